@@ -1,0 +1,44 @@
+cmake_minimum_required(VERSION 3.25)
+project(isowave VERSION 0.1.0 LANGUAGES CXX)
+
+# Release by default: the numbers in README.md are Release numbers.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(ISO_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(ISO_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
+option(ISO_ENABLE_CUDA "Build the CUDA backend when nvcc is found" ON)
+
+include(cmake/CompilerWarnings.cmake)
+include(cmake/Sanitizers.cmake)
+
+# CUDA is optional: detect it without failing when nvcc is missing.
+if(ISO_ENABLE_CUDA)
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    message(STATUS "isowave: CUDA compiler found at ${CMAKE_CUDA_COMPILER}")
+    set(ISO_HAVE_CUDA ON)
+  else()
+    message(STATUS "isowave: no CUDA compiler; building the CPU backend only")
+    set(ISO_HAVE_CUDA OFF)
+  endif()
+endif()
+
+find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
+
+add_subdirectory(renderer)
+add_subdirectory(cuda)
+add_subdirectory(tools)
+
+if(ISO_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

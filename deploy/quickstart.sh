@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# One command from a fresh Debian 12 machine to a picture: installs what is missing, builds, then renders the
+# bundled default dataset (the Colin27 T1 MRI head from Debian's mricron-data) to out/head.png.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+deploy/install-deps.sh
+deploy/build.sh
+head=/usr/share/mricron/templates/ch2.nii.gz
+mkdir -p out
+./build/isowave info "$head" --degree 3
+./build/isowave render "$head" --degree 3 --iso 60:0.95,0.8,0.7 --size 800x600 --out out/head.png \
+  --depth out/head_depth.npy --stats out/head_stats.json --repeat 3
+echo "isowave: wrote out/head.png (depth in out/head_depth.npy, timings in out/head_stats.json)"

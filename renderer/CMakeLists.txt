@@ -1,0 +1,14 @@
+# iso::renderer — the core library: volumes, spline field, wavelets, render tree and the CPU ray caster.
+# Plain C++20 with zlib only; no Boost, JSON, JPEG or CUDA headers (see ../shared/DESIGN.md).
+file(GLOB ISO_RENDERER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(iso_renderer STATIC ${ISO_RENDERER_SOURCES})
+add_library(iso::renderer ALIAS iso_renderer)
+target_include_directories(iso_renderer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(iso_renderer PUBLIC Threads::Threads PRIVATE ZLIB::ZLIB)
+if(ISO_NATIVE)
+  target_compile_options(iso_renderer PUBLIC -march=native)
+endif()
+# The per-ray code must stay deterministic: no -ffast-math, but allow contraction into FMAs.
+target_compile_options(iso_renderer PUBLIC -ffp-contract=fast)
+iso_set_warnings(iso_renderer)
+iso_enable_sanitizers(iso_renderer)

@@ -1,0 +1,32 @@
+#pragma once
+/// \file level_view.h
+/// The plain, pointer-only view of one resolution level that the per-ray code reads. The same struct is filled
+/// with host pointers (CPU backend) or device pointers (CUDA backend, later); it owns nothing.
+
+#include "iso/hd.h"
+
+namespace iso {
+
+/// Most min/max pyramid levels a view can carry: enough for 2^(kMaxMips+1) cells per axis.
+constexpr int kMaxMips = 14;
+
+/// One resolution level: a B-spline coefficient grid and a min/max pyramid of conservative bounds.
+///
+/// Cell (i, j, k) is the polynomial piece whose (d+1)³ coefficients are coef[(i..i+d), (j..j+d), (k..k+d)].
+/// In level-0 index space it spans cell_lo + [i, i+1]·h (per axis), with h = 2^level. Leaf bounds cover blocks
+/// of 2×2×2 cells; mip m covers 2^(m+1) cells per axis.
+struct LevelView {
+  const float* coef = nullptr;
+  int dims[3] = {0, 0, 0};     ///< coefficient grid size, x fastest
+  int ncells[3] = {0, 0, 0};   ///< dims − degree
+  double cell_lo[3] = {0, 0, 0};
+  double h = 1.0;
+  int degree = 3;
+  int level = 0;
+  int mip_count = 0;
+  int mip_dims[kMaxMips][3] = {};
+  const float* mip_min[kMaxMips] = {};
+  const float* mip_max[kMaxMips] = {};
+};
+
+}  // namespace iso

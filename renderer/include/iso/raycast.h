@@ -1,0 +1,270 @@
+#pragma once
+/// \file raycast.h
+/// The per-ray isosurface caster: box clip → pyramid traversal → per cell, the ray polynomial and its first root
+/// (or fixed-step marching) → gradient normal → Blinn–Phong shading → front-to-back compositing of up to four
+/// surfaces. No allocation, exceptions or virtual calls, so it compiles unchanged for the GPU.
+
+#include "iso/camera.h"
+#include "iso/cell_poly.h"
+#include "iso/hd.h"
+#include "iso/level_view.h"
+#include "iso/roots.h"
+#include "iso/traverse.h"
+#include "iso/vec.h"
+
+namespace iso {
+
+/// Colour and opacity of one isosurface.
+template <class T>
+struct SurfaceStyle {
+  T color[3] = {T(0.9), T(0.9), T(0.9)};
+  T opacity = T(1);
+};
+
+/// Headlight Blinn–Phong parameters.
+template <class T>
+struct Shading {
+  T ambient = T(0.12), diffuse = T(0.78), specular = T(0.3), shininess = T(40);
+  T background[3] = {T(0.06), T(0.07), T(0.09)};
+};
+
+/// Everything one ray needs besides the level itself.
+template <class T>
+struct TraceParams {
+  IsoSet<T> isos;
+  SurfaceStyle<T> style[4];
+  Shading<T> shading;
+  RootMethod method = RootMethod::bernstein;
+  T march_step = T(0.25);  ///< world units between samples (march only)
+  bool cull = true;         ///< min/max culling of pyramid nodes and cells
+  Vec3<T> spacing{T(1), T(1), T(1)};
+  Vec3<T> domain_hi{T(1), T(1), T(1)};  ///< (nx−1, ny−1, nz−1) in index space
+};
+
+/// What a ray returns: the first hit (depth = s, +inf when none) with its world normal −∇F/|∇F|, the composited
+/// colour over the background, and counters.
+template <class T>
+struct TraceResult {
+  T depth;
+  Vec3<T> normal{T(0), T(0), T(0)};
+  T rgb[3] = {T(0), T(0), T(0)};
+  T alpha = T(0);
+  bool hit = false;
+  TraversalCounters traversal;
+  RootCounters roots;
+};
+
+template <class T>
+ISO_HD_INLINE T infinity_value() {
+  return T(1) / T(0) > T(0) ? T(1) / T(0) : T(0);  // constant-folded to +inf without <limits>
+}
+
+/// Shades one hit with a headlight (light from the eye), two-sided, and composites it under what is already there.
+template <class T>
+ISO_HD_INLINE void shade_and_composite(const Shading<T>& sh, const SurfaceStyle<T>& st, Vec3<T> n, Vec3<T> dir,
+                                       TraceResult<T>& out) {
+  T ndl = -dot(n, dir);
+  if (ndl < T(0)) ndl = -ndl;  // two-sided: flip toward the viewer
+  T spec = ndl;                // headlight: the half vector is the view vector
+  T p = T(1);
+  for (int e = static_cast<int>(sh.shininess); e > 0; e >>= 1) {  // spec^shininess by squaring (integer exponent)
+    if (e & 1) p *= spec;
+    spec *= spec;
+  }
+  const T a = st.opacity * (T(1) - out.alpha);
+  for (int ch = 0; ch < 3; ++ch) {
+    T c = st.color[ch] * (sh.ambient + sh.diffuse * ndl) + sh.specular * p;
+    out.rgb[ch] += a * (c < T(1) ? c : T(1));
+  }
+  out.alpha += a;
+}
+
+namespace detail {
+
+/// The visitor run on each candidate cell: finds the surfaces' hits in the cell's interval in order.
+template <class T, int D>
+struct CellVisitor {
+  const LevelView& v;
+  const TraceParams<T>& p;
+  const CellRay<T>& ray;
+  Vec3<T> world_dir;
+  T t_min, t_max;
+  TraceResult<T>& out;
+  T t_last;  ///< last composited hit, so overlapping cell intervals never composite a root twice
+
+  ISO_HD_INLINE void record_hit(const T* c, const T* u, T t, int iso) {
+    // Gradient: local → index space (÷h) → world space (÷spacing).
+    T g[3];
+    cell_gradient<T, D>(c, u, g);
+    const T inv_h = T(1) / T(v.h);
+    Vec3<T> grad{g[0] * inv_h / p.spacing.x, g[1] * inv_h / p.spacing.y, g[2] * inv_h / p.spacing.z};
+    Vec3<T> n = normalize(-grad);
+    if (!out.hit) {
+      out.hit = true;
+      out.depth = t;
+      out.normal = n;
+    }
+    shade_and_composite(p.shading, p.style[iso], n, world_dir, out);
+    t_last = t;
+  }
+
+  ISO_HD bool operator()(int ci, int cj, int ck, T t0, T t1) {
+    T c[(D + 1) * (D + 1) * (D + 1)];
+    gather_cell<T, D>(v, ci, cj, ck, c);
+    if (p.cull) {
+      T lo, hi;
+      coefficient_range<T, D>(c, lo, hi);
+      if (!p.isos.any_within(lo, hi)) return false;
+    }
+    // Widen the interval a little so that rounding at cell borders leaves no holes, but stay in the domain.
+    const T dmax = max3(abs_value(ray.d.x), abs_value(ray.d.y), abs_value(ray.d.z));
+    const T widen = (sizeof(T) == 4 ? T(2e-4) : T(1e-9)) / dmax;
+    T a = t0 - widen, b = t1 + widen;
+    a = a > t_min ? a : t_min;
+    b = b < t_max ? b : t_max;
+    const T start = t_last > a ? t_last + (b - a) * T(1e-4) + widen : a;
+    if (!(start < b)) return false;
+    const Vec3<T> cell{T(ci), T(cj), T(ck)};
+    const Vec3<T> pa = ray.o + ray.d * a - cell, pb = ray.o + ray.d * b - cell;
+    const T u0[3] = {pa.x, pa.y, pa.z}, u1[3] = {pb.x, pb.y, pb.z};
+    if (p.method == RootMethod::march) return march(c, u0, u1, a, b, start);
+    T F[3 * D + 1];
+    ray_bernstein<T, D>(c, u0, u1, F);
+    // Rounding level of F: a few ulps of the largest coefficient (the contraction has non-negative weights).
+    T cmax = T(0);
+    for (int n = 0; n < (D + 1) * (D + 1) * (D + 1); ++n) cmax = abs_value(c[n]) > cmax ? abs_value(c[n]) : cmax;
+    const T zero_tol = cmax * (sizeof(T) == 4 ? T(4e-7) : T(1e-15));
+    T s_start = (start - a) / (b - a);
+    for (int guard = 0; guard < 16; ++guard) {
+      T best = T(2);
+      int best_iso = -1;
+      for (int i = 0; i < p.isos.count; ++i) {
+        T bi[3 * D + 1];
+        for (int q = 0; q <= 3 * D; ++q) bi[q] = F[q] - p.isos.value[i];
+        T s;
+        if (p.method == RootMethod::sturm) {
+          s = first_root_sturm<T>(bi, 3 * D, out.roots, s_start);
+        } else {
+          if (s_start > T(0)) {
+            T left[3 * D + 1];
+            bernstein_split(bi, 3 * D, s_start, left, bi);
+          }
+          s = first_root_bernstein<T>(bi, 3 * D, out.roots, zero_tol);
+          if (s >= T(0) && s_start > T(0)) s = s_start + s * (T(1) - s_start);
+        }
+        if (s >= T(0) && s < best) {
+          best = s;
+          best_iso = i;
+        }
+      }
+      if (best_iso < 0) return false;
+      const T t = a + best * (b - a);
+      const T u[3] = {u0[0] + best * (u1[0] - u0[0]), u0[1] + best * (u1[1] - u0[1]), u0[2] + best * (u1[2] - u0[2])};
+      record_hit(c, u, t, best_iso);
+      if (out.alpha >= T(0.995)) return true;
+      s_start = best + T(1e-4) + widen / (b - a);
+      if (!(s_start < T(1))) return false;
+    }
+    return false;
+  }
+
+  /// Fixed-step marching: samples at the interval start and on the global grid t = k·step, bisection on a sign
+  /// change. Misses features thinner than a step, by design: it is the baseline.
+  ISO_HD bool march(const T* c, const T* u0, const T* u1, T a, T b, T start) {
+    const T step = p.march_step;
+    auto local = [&](T t, T* u) {
+      const T s = (t - a) / (b - a);
+      for (int ax = 0; ax < 3; ++ax) u[ax] = u0[ax] + s * (u1[ax] - u0[ax]);
+    };
+    auto field = [&](T t) {
+      T u[3];
+      local(t, u);
+      return cell_value<T, D>(c, u);
+    };
+    T t_prev = start, f_prev = field(start);
+    T k = floor_value(start / step) + T(1);
+    for (;;) {
+      T t_next = k * step;
+      if (t_next > b) t_next = b;
+      const T f_next = field(t_next);
+      int best_iso = -1;
+      T best_t = b + T(1);
+      for (int i = 0; i < p.isos.count; ++i) {
+        const T l = p.isos.value[i];
+        T ga = f_prev - l, gb = f_next - l;
+        if (ga == T(0)) {
+          if (t_prev < best_t) { best_t = t_prev; best_iso = i; }
+          continue;
+        }
+        if ((ga > T(0)) == (gb > T(0)) && gb != T(0)) continue;
+        ++out.roots.polys;
+        T lo = t_prev, hi = t_next;
+        for (int it = 0; it < 40 && hi - lo > T(1e-6) * step; ++it) {
+          T mid = T(0.5) * (lo + hi);
+          T gm = field(mid) - l;
+          if ((gm > T(0)) == (ga > T(0)) && gm != T(0)) lo = mid;
+          else hi = mid;
+        }
+        const T th = T(0.5) * (lo + hi);
+        if (th < best_t) { best_t = th; best_iso = i; }
+      }
+      if (best_iso >= 0) {
+        ++out.roots.roots;
+        T u[3];
+        local(best_t, u);
+        record_hit(c, u, best_t, best_iso);
+        if (out.alpha >= T(0.995)) return true;
+        // Continue marching after this hit for the surfaces behind it.
+        t_prev = best_t + T(1e-3) * step;
+        if (!(t_prev < b)) return false;
+        f_prev = field(t_prev);
+        continue;
+      }
+      if (t_next >= b) return false;
+      t_prev = t_next;
+      f_prev = f_next;
+      k += T(1);
+    }
+  }
+
+  ISO_HD_INLINE static T max3(T x, T y, T z) {
+    T m = x > y ? x : y;
+    return m > z ? m : z;
+  }
+  ISO_HD_INLINE static T floor_value(T x) {
+    T f = static_cast<T>(static_cast<long long>(x));
+    return f > x ? f - T(1) : f;
+  }
+};
+
+}  // namespace detail
+
+/// Casts one world-space ray against level `v` of a degree-D field.
+template <class T, int D>
+ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray) {
+  TraceResult<T> out;
+  out.depth = infinity_value<T>();
+  // World → level cell coordinates: q = (p / spacing − cell_lo) / h. The parameter s stays world distance.
+  const T inv_h = T(1) / T(v.h);
+  Vec3<T> o, d;
+  for (int ax = 0; ax < 3; ++ax) {
+    o[ax] = (ray.origin[ax] / p.spacing[ax] - T(v.cell_lo[ax])) * inv_h;
+    d[ax] = ray.dir[ax] / p.spacing[ax] * inv_h;
+  }
+  const CellRay<T> cr = make_cell_ray(o, d);
+  // Clip to the domain box [0, n−1] (CONVENTIONS §1) and to s ≥ 0.
+  Vec3<T> lo, hi;
+  for (int ax = 0; ax < 3; ++ax) {
+    lo[ax] = (T(0) - T(v.cell_lo[ax])) * inv_h;
+    hi[ax] = (p.domain_hi[ax] - T(v.cell_lo[ax])) * inv_h;
+  }
+  T t_min, t_max;
+  if (slab(cr, lo, hi, T(0), infinity_value<T>(), t_min, t_max)) {
+    detail::CellVisitor<T, D> visitor{v, p, cr, ray.dir, t_min, t_max, out, -infinity_value<T>()};
+    traverse_level(v, cr, p.isos, t_min, t_max, p.cull, out.traversal, visitor);
+  }
+  for (int ch = 0; ch < 3; ++ch) out.rgb[ch] += (T(1) - out.alpha) * p.shading.background[ch];
+  return out;
+}
+
+}  // namespace iso

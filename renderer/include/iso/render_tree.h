@@ -1,0 +1,107 @@
+#pragma once
+/// \file render_tree.h
+/// The render tree: per resolution level, the B-spline coefficients (float32) and a min/max pyramid of
+/// conservative cell bounds (CONVENTIONS §2–3, DESIGN.md). Built once per dataset, immutable afterwards, shared by
+/// every session. Coefficients are stored, not per-voxel polynomials: a cell's polynomial is built on the fly.
+
+#include <array>
+#include <cstddef>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "iso/big_buffer.h"
+#include "iso/level_view.h"
+#include "iso/volume.h"
+#include "iso/wavelet.h"
+
+namespace iso {
+
+enum class SplineMode { interpolate, approximate };
+SplineMode parse_spline_mode(const std::string& s);  ///< "interpolate" | "approximate"; throws std::invalid_argument
+std::string to_string(SplineMode m);
+
+/// Reports a build stage and its progress in [0, 1]; may be empty.
+using BuildProgressFn = std::function<void(const std::string& stage, double fraction)>;
+
+struct BuildOptions {
+  int degree = 3;                    ///< 1, 2 or 3
+  SplineMode mode = SplineMode::interpolate;
+  int levels = -1;                   ///< coarse levels beyond level 0; −1 = automatic (down to ~8 cells per axis)
+  int dual_order = 0;                ///< Ñ of the CDF pair; 0 = the default pair for the degree
+  Border border = Border::mirror;    ///< DWT border rule
+  double keep_fraction = 1.0;        ///< compression: keep this fraction of the largest detail coefficients
+  double threshold = 0.0;            ///< compression: drop details with |d| < threshold (absolute)
+  BuildProgressFn progress;
+};
+
+/// How well the stored (possibly compressed) level 0 reproduces the original samples.
+struct FieldError {
+  double rmse = 0, max_abs = 0, psnr_db = 0;
+};
+
+/// One resolution level as stored.
+struct Level {
+  int level = 0;
+  std::array<int, 3> dims{};        ///< coefficient grid
+  std::array<int, 3> ncells{};
+  std::array<double, 3> cell_lo{};  ///< lower corner of cell 0 in level-0 index space
+  double h = 1.0;
+  BigVector<float> coef;
+  std::vector<std::array<int, 3>> mip_dims;
+  std::vector<BigVector<float>> mip_min, mip_max;
+  std::size_t coef_bytes() const { return coef.size() * sizeof(float); }
+  std::size_t bounds_bytes() const;
+};
+
+struct BuildStats {
+  double prefilter_ms = 0, dwt_ms = 0, compress_ms = 0, bounds_ms = 0, total_ms = 0;  ///< total = the build
+  double error_ms = 0;  ///< measuring `error` (after the build)
+  std::size_t detail_coefficients = 0, kept_details = 0;
+  double compression_ratio = 1.0;   ///< all coefficients / kept coefficients (1 without compression)
+  bool compressed = false;
+  FieldError error;                 ///< stored level 0 at the sample points against the samples
+};
+
+class RenderTree {
+ public:
+  /// Builds every level from `volume`. Throws std::invalid_argument on bad options.
+  static std::shared_ptr<const RenderTree> build(const Volume& volume, const BuildOptions& options);
+
+  int degree() const { return degree_; }
+  SplineMode mode() const { return mode_; }
+  const WaveletPair& wavelet() const { return wavelet_; }
+  int level_count() const { return static_cast<int>(levels_.size()); }
+  const Level& level(int j) const { return levels_.at(static_cast<std::size_t>(j)); }
+  std::array<int, 3> dims() const { return dims_; }          ///< sample grid
+  std::array<double, 3> spacing() const { return spacing_; }
+  std::array<float, 2> value_range() const { return value_range_; }
+  const BuildStats& stats() const { return stats_; }
+  std::size_t resident_bytes() const;
+  const std::string& source() const { return source_; }
+
+  /// The pointer view of level j for the per-ray code (valid while the tree lives).
+  LevelView view(int j) const;
+
+  /// F_j at a point in level-0 index space (host convenience; the per-ray code has its own).
+  double evaluate(int j, double x, double y, double z) const;
+
+ private:
+  int degree_ = 3;
+  SplineMode mode_ = SplineMode::interpolate;
+  WaveletPair wavelet_;
+  std::array<int, 3> dims_{};
+  std::array<double, 3> spacing_{1, 1, 1};
+  std::array<float, 2> value_range_{0, 0};
+  std::vector<Level> levels_;
+  BuildStats stats_;
+  std::string source_;
+};
+
+/// The interpolating prefilter (CONVENTIONS §2): B-spline coefficients c with F(i,j,k) = v[i,j,k] under
+/// whole-sample mirror extension, computed in place (scipy.ndimage.spline_filter, mode='mirror'). Degree 1 is
+/// the identity.
+void prefilter_inplace(Array3<float>& values, int degree);
+
+}  // namespace iso

@@ -1,0 +1,13 @@
+#pragma once
+/// \file volume_stats.h
+/// Summaries of a volume's values used for sensible defaults (an isovalue when the user gives none).
+
+#include "iso/volume.h"
+
+namespace iso {
+
+/// Otsu's threshold over a 256-bin histogram of the samples: the isovalue that best separates the two main
+/// populations (background and object in most CT and MR scans).
+double suggest_isovalue(const Volume& v);
+
+}  // namespace iso

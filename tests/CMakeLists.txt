@@ -1,0 +1,34 @@
+# GoogleTest suites, registered with ctest. Labels let a run pick or skip groups:
+#   unit    fast, self-contained
+#   data    reads ../shared/data or ../shared/golden
+#   gpu     needs a CUDA device (none yet; CI has no GPU, so `ctest -LE gpu` is the CI selection)
+find_package(GTest REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+include(GoogleTest)
+
+set(ISO_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared folder with data/ and golden/")
+
+file(GLOB ISO_RENDERER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/renderer/*_test.cpp)
+add_executable(iso_renderer_tests ${ISO_RENDERER_TESTS} support/test_support.cpp)
+target_include_directories(iso_renderer_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(iso_renderer_tests PRIVATE iso::renderer GTest::gmock GTest::gtest GTest::gtest_main ZLIB::ZLIB
+                      nlohmann_json::nlohmann_json)
+target_compile_definitions(iso_renderer_tests PRIVATE ISO_SHARED_DIR="${ISO_SHARED_DIR}")
+iso_set_warnings(iso_renderer_tests)
+iso_enable_sanitizers(iso_renderer_tests)
+# Test names that start with Data/Golden read ../shared; everything else is a unit test.
+gtest_discover_tests(iso_renderer_tests
+  TEST_FILTER "-Data*:Golden*"
+  PROPERTIES LABELS "unit" TIMEOUT 300
+  DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(iso_renderer_tests
+  TEST_FILTER "Data*:Golden*"
+  TEST_SUFFIX ".data"
+  PROPERTIES LABELS "data" TIMEOUT 600
+  DISCOVERY_TIMEOUT 60)
+
+if(TARGET isowave)
+  # The command-line tool, end to end, on a synthetic field (no ../shared needed).
+  add_test(NAME cli.info_synthetic COMMAND isowave info synth:sphere:32 --degree 3 --levels 2)
+  set_tests_properties(cli.info_synthetic PROPERTIES LABELS "unit")
+endif()

@@ -1,0 +1,345 @@
+// The ray caster on analytic fields and on the hard cases of DESIGN.md: tangent rays, rays along cell faces and
+// edges, the camera inside the volume and inside the surface, an isovalue on a flat plateau, 12-bit ranges and
+// Marschner–Lobb.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "iso/cpu_renderer.h"
+#include "iso/raycast.h"
+#include "iso/synthetic.h"
+
+namespace iso {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+template <class T>
+TraceParams<T> params_for(const RenderTree& tree, double iso, RootMethod m = RootMethod::bernstein) {
+  TraceParams<T> p;
+  p.isos.count = 1;
+  p.isos.value[0] = static_cast<T>(iso);
+  p.method = m;
+  const auto d = tree.dims();
+  const auto sp = tree.spacing();
+  p.spacing = Vec3<T>{T(sp[0]), T(sp[1]), T(sp[2])};
+  p.domain_hi = Vec3<T>{T(d[0] - 1), T(d[1] - 1), T(d[2] - 1)};
+  return p;
+}
+
+template <class T>
+double cast(const RenderTree& tree, Vec3<double> o, Vec3<double> dir, double iso, RootMethod m = RootMethod::bernstein,
+            int level = 0) {
+  const LevelView v = tree.view(level);
+  const TraceParams<T> p = params_for<T>(tree, iso, m);
+  Ray<T> r{cast<T>(o), cast<T>(normalize(dir))};
+  TraceResult<T> res;
+  switch (tree.degree()) {
+    case 1: res = trace_ray<T, 1>(v, p, r); break;
+    case 2: res = trace_ray<T, 2>(v, p, r); break;
+    default: res = trace_ray<T, 3>(v, p, r); break;
+  }
+  return res.hit ? static_cast<double>(res.depth) : kInf;
+}
+
+// Distance along a unit ray to the sphere |x − c| = r (front root, or the exit when the origin is inside).
+double sphere_hit(Vec3<double> o, Vec3<double> dir, Vec3<double> c, double r) {
+  dir = normalize(dir);
+  const Vec3<double> oc = o - c;
+  const double b = dot(oc, dir), cc = dot(oc, oc) - r * r;
+  const double disc = b * b - cc;
+  if (disc < 0) return kInf;
+  const double s0 = -b - std::sqrt(disc), s1 = -b + std::sqrt(disc);
+  if (s0 >= 0) return s0;
+  if (s1 >= 0) return s1;
+  return kInf;
+}
+
+std::shared_ptr<const RenderTree> sphere_tree(int n, int degree, SplineMode mode = SplineMode::interpolate) {
+  BuildOptions opt;
+  opt.degree = degree;
+  opt.mode = mode;
+  opt.levels = 0;
+  return RenderTree::build(make_sphere(n), opt);
+}
+
+// Degree 2 and 3 reproduce |x − c|² exactly, so the iso r² surface is the sphere: depth exact to 1e-4 voxel.
+TEST(Raycast, AnalyticSphereIsExactAtDegreesTwoAndThree) {
+  const int n = 48;
+  const Vec3<double> c{23.5, 23.5, 23.5};
+  const double r = 14.0;
+  for (int d = 2; d <= 3; ++d) {
+    auto tree = sphere_tree(n, d);
+    FrameRequest req;
+    req.isos = {IsoSurface{r * r}};
+    req.camera.eye = {80, -60, 55};
+    req.camera.target = c;
+    req.camera.up = {0, 0, 1};
+    req.camera.fovy_deg = 30;
+    req.camera.width = 96;
+    req.camera.height = 80;
+    for (Precision prec : {Precision::f32, Precision::f64}) {
+      req.precision = prec;
+      CpuRenderer renderer(tree);
+      Frame f;
+      renderer.render(req, f);
+      const CameraFrame<double> fr = make_frame<double>(req.camera);
+      double worst = 0;
+      int holes = 0, false_hits = 0;
+      for (int py = 0; py < f.height; ++py)
+        for (int px = 0; px < f.width; ++px) {
+          const Ray<double> ray = pixel_ray(fr, double(px), double(py));
+          const double ref = sphere_hit(ray.origin, ray.dir, c, r);
+          const double got = f.depth[static_cast<std::size_t>(py) * f.width + px];
+          // Skip grazing rays, whose depth is ill-conditioned (|cos| < 0.05).
+          if (std::isfinite(ref)) {
+            const Vec3<double> nrm = normalize(ray.origin + ray.dir * ref - c);
+            if (std::fabs(dot(nrm, ray.dir)) < 0.05) continue;
+          }
+          if (std::isfinite(ref) && !std::isfinite(got)) ++holes;
+          else if (!std::isfinite(ref) && std::isfinite(got)) ++false_hits;
+          else if (std::isfinite(ref)) worst = std::max(worst, std::fabs(got - ref));
+        }
+      EXPECT_EQ(holes, 0) << "degree " << d << " " << to_string(prec);
+      EXPECT_EQ(false_hits, 0) << "degree " << d << " " << to_string(prec);
+      EXPECT_LE(worst, 1e-4) << "degree " << d << " " << to_string(prec);
+    }
+  }
+}
+
+// Rays tangent to the sphere: just inside must hit, just outside must miss, exactly tangent hits near the
+// tangent point or misses (a touching root at the rounding level), never a wild depth.
+// (The sphere sits 20 voxels inside the volume, where the mirror border's ringing is below 1e-11.)
+TEST(Raycast, TangentRaysAtTheSilhouette) {
+  auto tree = sphere_tree(64, 3);
+  const Vec3<double> c{31.5, 31.5, 31.5};
+  const double r = 12.0;
+  const Vec3<double> dir{1, 0, 0};
+  for (RootMethod m : {RootMethod::bernstein, RootMethod::sturm}) {
+    for (double offset : {-1e-2, -1e-3}) {
+      const Vec3<double> o{-5.0, c.y, c.z + r + offset};
+      const double ref = sphere_hit(o, dir, c, r);
+      EXPECT_NEAR(cast<double>(*tree, o, dir, r * r, m), ref, 1e-3) << to_string(m) << " inside by " << offset;
+      // Sturm chains in float lose near-double roots (see Roots.SturmInFloatDisagreesWithDouble...); the
+      // robust finder must not.
+      if (m == RootMethod::bernstein) {
+        EXPECT_NEAR(cast<float>(*tree, o, dir, r * r, m), ref, 0.05) << "float inside by " << offset;
+      }
+    }
+    for (double offset : {1e-3, 1e-2}) {
+      const Vec3<double> o{-5.0, c.y, c.z + r + offset};
+      EXPECT_EQ(cast<double>(*tree, o, dir, r * r, m), kInf) << to_string(m) << " outside by " << offset;
+      if (m == RootMethod::bernstein) {
+        EXPECT_EQ(cast<float>(*tree, o, dir, r * r, m), kInf) << "float outside by " << offset;
+      }
+    }
+    const Vec3<double> o{-5.0, c.y, c.z + r};
+    const double tangent_point = c.x - o.x;
+    for (double got : {cast<double>(*tree, o, dir, r * r, m), cast<float>(*tree, o, dir, r * r, m)})
+      if (std::isfinite(got)) {
+        EXPECT_NEAR(got, tangent_point, 0.05) << to_string(m);
+      }
+  }
+}
+
+// Rays exactly along grid lines and faces (the eye on integer coordinates, axis-aligned directions): no holes
+// where cells meet, the analytic depth everywhere.
+TEST(Raycast, RaysAlongCellFacesAndEdges) {
+  for (int d = 1; d <= 3; ++d) {
+    auto tree = sphere_tree(32, d);
+    const Vec3<double> c{15.5, 15.5, 15.5};
+    const double r = 9.0;
+    int checked = 0;
+    for (int a = 9; a <= 22; ++a)
+      for (double b : {12.0, 15.0, 15.5, 18.0}) {
+        for (int axis = 0; axis < 3; ++axis) {
+          Vec3<double> o{0, 0, 0}, dir{0, 0, 0};
+          o[axis] = -10.0;
+          dir[axis] = 1.0;
+          o[(axis + 1) % 3] = a;  // integer: on a cell face
+          o[(axis + 2) % 3] = b;  // integer too: along a cell edge
+          const double ref = sphere_hit(o, dir, c, r);
+          if (!std::isfinite(ref)) continue;
+          // Degree 1 does not reproduce the sphere exactly: compare loosely there, exactly otherwise.
+          const double tol = d == 1 ? 0.3 : 1e-4;
+          const double got = cast<float>(*tree, o, dir, r * r);
+          ASSERT_TRUE(std::isfinite(got)) << "hole at degree " << d << " axis " << axis << " a=" << a << " b=" << b;
+          EXPECT_NEAR(got, ref, tol) << "degree " << d << " axis " << axis;
+          ++checked;
+        }
+      }
+    EXPECT_GT(checked, 50);
+  }
+}
+
+TEST(Raycast, CameraInsideTheVolumeAndInsideTheSurface) {
+  auto tree = sphere_tree(64, 3);
+  const Vec3<double> c{31.5, 31.5, 31.5};
+  const double r = 10.0;
+  std::mt19937 rng(9);
+  std::normal_distribution<double> g(0, 1);
+  for (int n = 0; n < 40; ++n) {
+    const Vec3<double> dir = normalize(Vec3<double>{g(rng), g(rng), g(rng)});
+    // Inside the box, outside the sphere: the eye 14 voxels from the centre.
+    const Vec3<double> outside = c + normalize(Vec3<double>{g(rng), g(rng), g(rng)}) * 14.0;
+    const double ref_out = sphere_hit(outside, dir, c, r);
+    const double got_out = cast<float>(*tree, outside, dir, r * r);
+    if (std::isfinite(ref_out)) {
+      EXPECT_NEAR(got_out, ref_out, 1e-3);
+    }
+    // Inside the surface: the first crossing is the exit through the sphere.
+    const Vec3<double> inside = c + Vec3<double>{1.5, -2.0, 0.5};
+    const double ref_in = sphere_hit(inside, dir, c, r);
+    EXPECT_NEAR(cast<float>(*tree, inside, dir, r * r), ref_in, 1e-3);
+    EXPECT_NEAR(cast<double>(*tree, inside, dir, r * r), ref_in, 1e-6);
+  }
+}
+
+// An isovalue equal to a flat plateau: the approximating spline of a box of 50s is exactly 50 where every
+// coefficient is 50. The hit is where the plateau starts, found on the plateau's first cell.
+TEST(Raycast, IsovalueOnAFlatPlateau) {
+  Volume v;
+  v.dims = {24, 24, 24};
+  v.samples.assign(v.voxel_count(), 0.0f);
+  for (int k = 6; k <= 17; ++k)
+    for (int j = 6; j <= 17; ++j)
+      for (int i = 6; i <= 17; ++i) v.at(i, j, k) = 50.0f;
+  for (int d = 1; d <= 3; ++d) {
+    BuildOptions opt;
+    opt.degree = d;
+    opt.mode = SplineMode::approximate;
+    opt.levels = 0;
+    auto tree = RenderTree::build(v, opt);
+    const Vec3<double> dir{1, 0, 0};
+    const Vec3<double> o{-3.0, 11.3, 12.6};
+    // F = 50 from the first x whose basis support (x ± (d+1)/2) holds no zero coefficient: x0 = 5 + (d+1)/2
+    // (the other axes are deep inside the box).
+    const double x0 = 5.0 + 0.5 * (d + 1);
+    for (RootMethod m : {RootMethod::bernstein, RootMethod::sturm}) {
+      const double got = cast<float>(*tree, o, dir, 50.0, m);
+      ASSERT_TRUE(std::isfinite(got)) << "degree " << d << " " << to_string(m);
+      EXPECT_NEAR(got, x0 - o.x, m == RootMethod::bernstein ? 0.02 : 1.0) << "degree " << d << " " << to_string(m);
+    }
+  }
+}
+
+// 12-bit CT value ranges: a sphere field scaled to 0..4095 with an isovalue in the thousands.
+TEST(Raycast, TwelveBitValueRange) {
+  Volume v = make_sphere(48);
+  const auto rng = v.value_range();
+  for (auto& s : v.samples) s = std::round(4095.0f * (s - rng[0]) / (rng[1] - rng[0]));
+  BuildOptions opt;
+  opt.degree = 3;
+  opt.levels = 0;
+  auto tree = RenderTree::build(v, opt);
+  const Vec3<double> o{-20, 20.1, 25.3}, dir{1, 0.05, -0.02};
+  const double iso = 1000.0;
+  const double ref = cast<double>(*tree, o, dir, iso);
+  ASSERT_TRUE(std::isfinite(ref));
+  EXPECT_NEAR(cast<float>(*tree, o, dir, iso), ref, 1e-3);
+}
+
+// Marschner–Lobb: high frequencies near the Nyquist rate; float and double agree and every hit is on the surface.
+TEST(Raycast, MarschnerLobbFloatMatchesDouble) {
+  BuildOptions opt;
+  opt.degree = 3;
+  opt.levels = 0;
+  auto tree = RenderTree::build(make_marschner_lobb(41), opt);
+  FrameRequest req;
+  req.isos = {IsoSurface{0.5}};
+  req.camera.eye = {90, -70, 60};
+  req.camera.target = {20, 20, 20};
+  req.camera.up = {0, 0, 1};
+  req.camera.fovy_deg = 35;
+  req.camera.width = 80;
+  req.camera.height = 64;
+  CpuRenderer renderer(tree);
+  Frame ff, fd;
+  req.precision = Precision::f32;
+  renderer.render(req, ff);
+  req.precision = Precision::f64;
+  renderer.render(req, fd);
+  const CameraFrame<double> fr = make_frame<double>(req.camera);
+  int mismatched = 0, hits = 0;
+  for (std::size_t p = 0; p < ff.depth.size(); ++p) {
+    const double a = ff.depth[p], b = fd.depth[p];
+    if (std::isfinite(b)) {
+      ++hits;
+      const Ray<double> ray = pixel_ray(fr, double(p % 80), double(p / 80));
+      const Vec3<double> x = ray.origin + ray.dir * b;
+      EXPECT_NEAR(tree->evaluate(0, x.x, x.y, x.z), 0.5, 2e-5);  // the depth buffer is float32
+    }
+    if (std::isfinite(a) != std::isfinite(b) || (std::isfinite(a) && std::fabs(a - b) > 1e-2)) ++mismatched;
+  }
+  EXPECT_GT(hits, 400);
+  EXPECT_LE(mismatched, hits / 200) << "float vs double disagreements";
+}
+
+TEST(Raycast, MultipleSurfacesCompositeFrontToBack) {
+  auto tree = sphere_tree(40, 3);
+  FrameRequest req;
+  req.isos = {IsoSurface{144.0, {0.9, 0.8, 0.7}, 0.4}, IsoSurface{36.0, {1.0, 1.0, 1.0}, 1.0}};
+  req.camera.eye = {19.5, -60, 19.5};
+  req.camera.target = {19.5, 19.5, 19.5};
+  req.camera.up = {0, 0, 1};
+  req.camera.width = 33;
+  req.camera.height = 33;
+  req.camera.fovy_deg = 20;
+  CpuRenderer renderer(tree);
+  Frame f;
+  renderer.render(req, f);
+  // The centre pixel's first hit is the outer shell (radius 12).
+  const std::size_t centre = 16 * 33 + 16;
+  EXPECT_NEAR(f.depth[centre], 79.5 - 12.0, 1e-3);
+  // Its colour mixes both surfaces: brighter than the outer shell alone would make it over the background.
+  FrameRequest only_outer = req;
+  only_outer.isos.resize(1);
+  Frame g;
+  renderer.render(only_outer, g);
+  EXPECT_GT(f.rgb[centre * 3], g.rgb[centre * 3]);
+}
+
+TEST(Raycast, MarchFindsThickSurfacesAndCullingChangesNothing) {
+  auto tree = sphere_tree(40, 3);
+  const Vec3<double> c{19.5, 19.5, 19.5};
+  const Vec3<double> o{-10, 18.2, 21.7}, dir{1, 0.02, -0.01};
+  const double ref = sphere_hit(o, dir, c, 11.0);
+  EXPECT_NEAR(cast<double>(*tree, o, dir, 121.0, RootMethod::march), ref, 1e-4);
+  FrameRequest req;
+  req.isos = {IsoSurface{121.0}};
+  req.camera.eye = {70, -50, 40};
+  req.camera.target = c;
+  req.camera.width = 48;
+  req.camera.height = 40;
+  CpuRenderer renderer(tree);
+  Frame a, b;
+  const FrameStats culled = renderer.render(req, a);
+  req.culling = false;
+  const FrameStats brute = renderer.render(req, b);
+  EXPECT_EQ(a.depth, b.depth);
+  EXPECT_LT(culled.cells, brute.cells);
+}
+
+TEST(Raycast, RejectsBadRequests) {
+  auto tree = sphere_tree(16, 3);
+  CpuRenderer renderer(tree);
+  Frame f;
+  FrameRequest req;
+  req.camera.target = {7.5, 7.5, 7.5};
+  req.camera.eye = {30, 30, 30};
+  EXPECT_THROW(renderer.render(req, f), std::invalid_argument);  // no isosurface
+  req.isos = {IsoSurface{10}};
+  req.camera.width = 0;
+  EXPECT_THROW(renderer.render(req, f), std::invalid_argument);
+  req.camera.width = 32;
+  req.level = 7;
+  EXPECT_THROW(renderer.render(req, f), std::invalid_argument);
+  req.level = 0;
+  req.camera.up = normalize(req.camera.target - req.camera.eye);
+  EXPECT_THROW(renderer.render(req, f), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace iso

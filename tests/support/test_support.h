@@ -1,0 +1,29 @@
+#pragma once
+/// Helpers shared by the test suites: where ../shared is, and small readers for the golden files.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace iso::test {
+
+/// Absolute path of `relative` inside the shared folder (ISO_SHARED_DIR, overridable with $ISO_SHARED_DIR).
+std::string shared_path(const std::string& relative);
+/// True when the shared folder holds data/ and golden/.
+bool shared_available();
+
+/// A NumPy .npy array (float64, float32 or bool), C order, as doubles.
+struct NpyArray {
+  std::vector<std::size_t> shape;
+  std::vector<double> values;
+};
+/// Reads version 1/2 .npy files with dtypes <f8, <f4, |b1, |u1; throws std::runtime_error otherwise.
+NpyArray read_npy(const std::string& path);
+
+}  // namespace iso::test
+
+/// Skips the test (with the reason) when ../shared is not there.
+#define ISO_REQUIRE_SHARED()                                                   \
+  do {                                                                         \
+    if (!::iso::test::shared_available()) GTEST_SKIP() << "no ../shared folder"; \
+  } while (0)

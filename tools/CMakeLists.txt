@@ -1,0 +1,23 @@
+# The `isowave` command-line tool: info, render and bench (serve comes with the service stage).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+
+add_library(iso_image_io STATIC isowave/image_io.cpp)
+add_library(iso::image_io ALIAS iso_image_io)
+target_include_directories(iso_image_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(iso_image_io PUBLIC iso::renderer PRIVATE ZLIB::ZLIB PkgConfig::TURBOJPEG)
+iso_set_warnings(iso_image_io)
+
+add_executable(isowave
+  isowave/main.cpp
+  isowave/cli_common.cpp
+  isowave/cmd_info.cpp
+  isowave/cmd_render.cpp
+  isowave/render_setup.cpp)
+target_link_libraries(isowave PRIVATE iso::renderer iso::image_io nlohmann_json::nlohmann_json)
+target_link_libraries(isowave PRIVATE CLI11::CLI11)
+iso_set_warnings(isowave)
+iso_enable_sanitizers(isowave)
+set_target_properties(isowave PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

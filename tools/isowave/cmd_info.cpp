@@ -1,0 +1,108 @@
+// `isowave info`: what a volume becomes as a render tree — dims, levels, memory, build time, compression error.
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "isowave/cli_common.h"
+#include "isowave/commands.h"
+
+namespace iso::cli {
+namespace {
+
+struct InfoArgs {
+  VolumeArgs volume;
+  BuildArgs build;
+  bool json = false;
+};
+
+nlohmann::json info_json(const Loaded& l) {
+  const RenderTree& t = *l.tree;
+  const auto& st = t.stats();
+  nlohmann::json j;
+  j["source"] = t.source();
+  j["dims"] = t.dims();
+  j["spacing"] = t.spacing();
+  j["value_range"] = t.value_range();
+  j["degree"] = t.degree();
+  j["mode"] = to_string(t.mode());
+  j["wavelet"] = t.wavelet().name();
+  nlohmann::json levels = nlohmann::json::array();
+  for (int k = 0; k < t.level_count(); ++k) {
+    const Level& lv = t.level(k);
+    levels.push_back({{"level", k}, {"cell_size", lv.h}, {"coef_dims", lv.dims}, {"cells", lv.ncells},
+                      {"coef_bytes", lv.coef_bytes()}, {"bounds_bytes", lv.bounds_bytes()},
+                      {"pyramid_levels", lv.mip_min.size()}});
+  }
+  j["levels"] = levels;
+  const double volume_bytes = static_cast<double>(t.dims()[0]) * t.dims()[1] * t.dims()[2] * 4.0;
+  j["resident_bytes"] = t.resident_bytes();
+  j["resident_ratio"] = static_cast<double>(t.resident_bytes()) / volume_bytes;
+  j["load_ms"] = l.load_ms;
+  j["build_ms"] = {{"total", st.total_ms}, {"prefilter", st.prefilter_ms}, {"wavelet", st.dwt_ms},
+                   {"compress", st.compress_ms}, {"bounds", st.bounds_ms}};
+  j["compression"] = {{"compressed", st.compressed}, {"ratio", st.compression_ratio},
+                      {"detail_coefficients", st.detail_coefficients}, {"kept_details", st.kept_details}};
+  j["error"] = {{"rmse", st.error.rmse}, {"max_abs", st.error.max_abs},
+                {"psnr_db", std::isfinite(st.error.psnr_db) ? nlohmann::json(st.error.psnr_db) : nlohmann::json("inf")}};
+  return j;
+}
+
+std::string bytes_text(double b) {
+  char buf[64];
+  if (b >= 1 << 20) std::snprintf(buf, sizeof buf, "%.2f MiB", b / (1 << 20));
+  else std::snprintf(buf, sizeof buf, "%.1f KiB", b / 1024);
+  return buf;
+}
+
+void print_text(const Loaded& l) {
+  const RenderTree& t = *l.tree;
+  const auto& st = t.stats();
+  const auto d = t.dims();
+  const auto sp = t.spacing();
+  const auto r = t.value_range();
+  std::printf("source        %s\n", t.source().c_str());
+  std::printf("dims          %d x %d x %d\n", d[0], d[1], d[2]);
+  std::printf("spacing       %g, %g, %g\n", sp[0], sp[1], sp[2]);
+  std::printf("value range   %g .. %g\n", static_cast<double>(r[0]), static_cast<double>(r[1]));
+  std::printf("field         degree %d, %s, wavelet %s\n", t.degree(), to_string(t.mode()).c_str(), t.wavelet().name().c_str());
+  std::printf("levels        %d\n", t.level_count());
+  std::printf("  %-5s %-6s %-18s %-18s %-12s %-12s\n", "level", "cell", "coefficients", "cells", "coef bytes", "bounds bytes");
+  for (int k = 0; k < t.level_count(); ++k) {
+    const Level& lv = t.level(k);
+    char cd[40], cc[40];
+    std::snprintf(cd, sizeof cd, "%dx%dx%d", lv.dims[0], lv.dims[1], lv.dims[2]);
+    std::snprintf(cc, sizeof cc, "%dx%dx%d", lv.ncells[0], lv.ncells[1], lv.ncells[2]);
+    std::printf("  %-5d %-6g %-18s %-18s %-12s %-12s\n", k, lv.h, cd, cc, bytes_text(static_cast<double>(lv.coef_bytes())).c_str(),
+                bytes_text(static_cast<double>(lv.bounds_bytes())).c_str());
+  }
+  const double volume_bytes = static_cast<double>(d[0]) * d[1] * d[2] * 4.0;
+  std::printf("resident      %s (%.3f x the float32 volume)\n", bytes_text(static_cast<double>(t.resident_bytes())).c_str(),
+              static_cast<double>(t.resident_bytes()) / volume_bytes);
+  std::printf("load          %.1f ms\n", l.load_ms);
+  std::printf("build         %.1f ms (prefilter %.1f, wavelet %.1f, compress %.1f, bounds %.1f)\n", st.total_ms,
+              st.prefilter_ms, st.dwt_ms, st.compress_ms, st.bounds_ms);
+  if (st.compressed)
+    std::printf("compression   ratio %.2f (%zu of %zu details kept)\n", st.compression_ratio, st.kept_details, st.detail_coefficients);
+  else
+    std::printf("compression   none\n");
+  std::printf("error         RMSE %.4g, max abs %.4g, PSNR %.2f dB (level 0 at the samples)\n", st.error.rmse,
+              st.error.max_abs, st.error.psnr_db);
+}
+
+}  // namespace
+
+void register_info(CLI::App& app) {
+  auto args = std::make_shared<InfoArgs>();
+  CLI::App* sub = app.add_subcommand("info", "Build a volume's render tree and report its levels, memory, time and error");
+  args->volume.add_to(*sub);
+  args->build.add_to(*sub);
+  sub->add_flag("--json", args->json, "Print JSON instead of text");
+  sub->callback([args] {
+    Loaded l = load_and_build(args->volume, args->build, false);
+    if (args->json) std::cout << info_json(l).dump(2) << "\n";
+    else print_text(l);
+  });
+}
+
+}  // namespace iso::cli

@@ -1,0 +1,21 @@
+#pragma once
+/// \file image_io.h
+/// Writing frames and buffers: PNG (zlib), JPEG (libjpeg-turbo) and NumPy .npy files.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace iso {
+
+/// 8-bit RGB, row 0 at the top. Throws std::runtime_error naming the path on failure.
+void write_png(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb);
+/// JPEG-encodes 8-bit RGB (quality 1..100).
+std::vector<std::uint8_t> encode_jpeg(int width, int height, const std::vector<std::uint8_t>& rgb, int quality);
+void write_jpeg(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality);
+/// Writes by extension: .png, .jpg/.jpeg; throws std::invalid_argument for anything else.
+void write_image(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality = 92);
+/// A float32 C-order array of the given shape as a version-1 .npy file.
+void write_npy(const std::string& path, const std::vector<std::size_t>& shape, const std::vector<float>& data);
+
+}  // namespace iso
