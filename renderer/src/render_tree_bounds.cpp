@@ -1,12 +1,12 @@
 // Conservative min/max bounds per block of 2×2×2 cells and the pyramid above them.
 //
-// Block b along an axis holds cells 2b and 2b+1, whose coefficients are 2b .. 2b+1+d (clamped to the grid): by
-// the convex-hull property of B-splines no value of the field in the block lies outside their min and max.
-// The leaf pass is fused per z-plane (x then y window reduction into a small per-plane result, then z), so the
-// only large buffers are the outputs themselves: on these VMs fresh memory costs more than the arithmetic.
+// Block b along an axis holds cells 2b and 2b+1. The leaf pass streams over coefficient planes with small
+// per-chunk buffers, so the only large buffers are the outputs themselves: on these VMs fresh memory costs more
+// than the arithmetic.
 #include <algorithm>
 #include <limits>
 
+#include "iso/bspline.h"
 #include "iso/thread_pool.h"
 #include "render_tree_detail.h"
 
@@ -15,68 +15,113 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
-// Min/max over [lo, hi) of a strided sequence.
-inline void window_minmax(const float* mn, const float* mx, std::size_t stride, int lo, int hi, float& out_mn, float& out_mx) {
-  float a = kInf, b = -kInf;
-  for (int e = lo; e < hi; ++e) {
-    a = std::min(a, mn[static_cast<std::size_t>(e) * stride]);
-    b = std::max(b, mx[static_cast<std::size_t>(e) * stride]);
+// Bernstein matrix of one axis: b_r = Σ_a B[r][a] c_a gives a cell's Bernstein coefficients from its d+1
+// control coefficients (row r, column a), from the scaled table of bspline.h.
+void bernstein_matrix(int degree, float B[4][4]) {
+  for (int r = 0; r <= degree; ++r) {
+    float binom = 1;
+    for (int i = 1; i <= r; ++i) binom = binom * static_cast<float>(degree - r + i) / static_cast<float>(i);
+    for (int a = 0; a <= degree; ++a) B[r][a] = bspline_scaled_bernstein<float>(degree, a, r) / binom;
   }
-  out_mn = a;
-  out_mx = b;
 }
 
-// The leaf blocks: per coefficient plane z, reduce x then y windows; then reduce z windows of those planes.
-void leaf_bounds(const Level& level, int degree, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
-  const int dx = level.dims[0], dy = level.dims[1], dz = level.dims[2];
-  const int window = degree + 2;
-  const std::size_t plane_out = static_cast<std::size_t>(nb[0]) * nb[1];
-  BigVector<float> plane_mn(plane_out * dz), plane_mx(plane_out * dz);
-  parallel_for(0, static_cast<std::size_t>(dz), 1, [&](std::size_t k) {
-    // x pass into a scratch row set (nb[0] × dy), then the y pass into this plane's result.
-    thread_local std::vector<float> sx_mn, sx_mx;
-    sx_mn.resize(static_cast<std::size_t>(nb[0]) * dy);
-    sx_mx.resize(sx_mn.size());
-    const float* plane = level.coef.data() + static_cast<std::size_t>(dx) * dy * k;
-    for (int j = 0; j < dy; ++j) {
-      const float* row = plane + static_cast<std::size_t>(dx) * j;
-      for (int b = 0; b < nb[0]; ++b) {
-        const int lo = 2 * b, hi = std::min(dx, lo + window);
-        float a = kInf, c = -kInf;
-        for (int e = lo; e < hi; ++e) {
-          a = std::min(a, row[e]);
-          c = std::max(c, row[e]);
+// The leaf blocks from the cells' Bernstein coefficients: each cell's (d+1)³ tensor Bernstein coefficients bound
+// its polynomial (convex hull) and are convex combinations of its control coefficients, so they are never looser.
+// For noisy scans they are much tighter (the interpolating prefilter amplifies noise in the control
+// coefficients): on the 128³ foot at iso 80, 100k cells pass instead of 590k.
+//
+// Separable and streamed: per coefficient plane z, the x then y transforms give (d+1)² planes of cell values;
+// a ring of d+1 such planes feeds the z transform of one cell layer, whose min/max folds into the blocks.
+template <int D>
+void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
+  const int dx = level.dims[0], dy = level.dims[1];
+  const int ncx = level.ncells[0], ncy = level.ncells[1], ncz = level.ncells[2];
+  constexpr int R = D + 1;
+  float B[4][4] = {};
+  bernstein_matrix(D, B);
+  const std::size_t plane_cells = static_cast<std::size_t>(ncx) * ncy;
+  const std::size_t plane_blocks = static_cast<std::size_t>(nb[0]) * nb[1];
+  out_mn.resize(plane_blocks * nb[2]);
+  out_mx.resize(plane_blocks * nb[2]);
+  // Chunks of cell layers (even-aligned, so that each block layer belongs to one chunk).
+  const int chunk = 16;
+  const int chunks = (ncz + chunk - 1) / chunk;
+  parallel_for(0, static_cast<std::size_t>(chunks), 1, [&](std::size_t ch) {
+    const int k0 = static_cast<int>(ch) * chunk, k1 = std::min(ncz, k0 + chunk);
+    // xy[slot][r1 * R + r2][cell] for the ring of R coefficient planes.
+    std::vector<float> xy(static_cast<std::size_t>(R) * R * R * plane_cells);
+    std::vector<float> xrow(static_cast<std::size_t>(R) * ncx * dy);
+    std::vector<float> cell_mn(plane_cells), cell_mx(plane_cells);
+    auto plane_xy = [&](int z, int slot) {
+      const float* plane = level.coef.data() + static_cast<std::size_t>(dx) * dy * z;
+      // x transform: xrow[r1][j][i]
+      for (int r1 = 0; r1 < R; ++r1)
+        for (int j = 0; j < dy; ++j) {
+          float* out = &xrow[(static_cast<std::size_t>(r1) * dy + j) * ncx];
+          const float* in = plane + static_cast<std::size_t>(dx) * j;
+          for (int i = 0; i < ncx; ++i) out[i] = 0;
+          for (int a = 0; a < R; ++a) {
+            const float w = B[r1][a];
+            if (w == 0) continue;
+            for (int i = 0; i < ncx; ++i) out[i] += w * in[i + a];
+          }
         }
-        sx_mn[static_cast<std::size_t>(nb[0]) * j + b] = a;
-        sx_mx[static_cast<std::size_t>(nb[0]) * j + b] = c;
+      // y transform: xy[slot][r1][r2][j][i]
+      for (int r1 = 0; r1 < R; ++r1)
+        for (int r2 = 0; r2 < R; ++r2) {
+          float* out = &xy[((static_cast<std::size_t>(slot) * R + r1) * R + r2) * plane_cells];
+          for (int j = 0; j < ncy; ++j) {
+            float* o = out + static_cast<std::size_t>(j) * ncx;
+            for (int i = 0; i < ncx; ++i) o[i] = 0;
+            for (int b = 0; b < R; ++b) {
+              const float w = B[r2][b];
+              if (w == 0) continue;
+              const float* in = &xrow[(static_cast<std::size_t>(r1) * dy + j + b) * ncx];
+              for (int i = 0; i < ncx; ++i) o[i] += w * in[i];
+            }
+          }
+        }
+    };
+    for (int z = k0; z < k0 + D; ++z) plane_xy(z, z % R);
+    for (int k = k0; k < k1; ++k) {
+      plane_xy(k + D, (k + D) % R);
+      for (std::size_t p = 0; p < plane_cells; ++p) {
+        cell_mn[p] = kInf;
+        cell_mx[p] = -kInf;
       }
-    }
-    float* pm = plane_mn.data() + plane_out * k;
-    float* px = plane_mx.data() + plane_out * k;
-    for (int b = 0; b < nb[1]; ++b) {
-      const int lo = 2 * b, hi = std::min(dy, lo + window);
-      for (int i = 0; i < nb[0]; ++i)
-        window_minmax(sx_mn.data() + i, sx_mx.data() + i, static_cast<std::size_t>(nb[0]), lo, hi,
-                      pm[static_cast<std::size_t>(nb[0]) * b + i], px[static_cast<std::size_t>(nb[0]) * b + i]);
-    }
-  });
-  out_mn.resize(plane_out * nb[2]);
-  out_mx.resize(plane_out * nb[2]);
-  parallel_for(0, static_cast<std::size_t>(nb[2]), 1, [&](std::size_t b) {
-    const int lo = 2 * static_cast<int>(b), hi = std::min(dz, lo + window);
-    float* om = out_mn.data() + plane_out * b;
-    float* ox = out_mx.data() + plane_out * b;
-    for (std::size_t p = 0; p < plane_out; ++p) {
-      om[p] = kInf;
-      ox[p] = -kInf;
-    }
-    for (int e = lo; e < hi; ++e) {
-      const float* sm = plane_mn.data() + plane_out * e;
-      const float* sx = plane_mx.data() + plane_out * e;
-      for (std::size_t p = 0; p < plane_out; ++p) {
-        om[p] = std::min(om[p], sm[p]);
-        ox[p] = std::max(ox[p], sx[p]);
-      }
+      // z transform of the R planes k..k+D, folded into the cells' min/max.
+      for (int r12 = 0; r12 < R * R; ++r12)
+        for (int r3 = 0; r3 < R; ++r3) {
+          const float* src[R];
+          float w[R];
+          for (int c = 0; c < R; ++c) {
+            src[c] = &xy[((static_cast<std::size_t>((k + c) % R) * R * R) + r12) * plane_cells];
+            w[c] = B[r3][c];
+          }
+          float* __restrict mn = cell_mn.data();
+          float* __restrict mx = cell_mx.data();
+          for (std::size_t p = 0; p < plane_cells; ++p) {
+            float v = 0;
+            for (int c = 0; c < R; ++c) v += w[c] * src[c][p];
+            mn[p] = std::min(mn[p], v);
+            mx[p] = std::max(mx[p], v);
+          }
+        }
+      // Fold the layer into its block layer (cells 2b, 2b+1 per axis).
+      float* om = out_mn.data() + plane_blocks * static_cast<std::size_t>(k / 2);
+      float* ox = out_mx.data() + plane_blocks * static_cast<std::size_t>(k / 2);
+      if (k % 2 == 0)
+        for (std::size_t q = 0; q < plane_blocks; ++q) {
+          om[q] = kInf;
+          ox[q] = -kInf;
+        }
+      for (int j = 0; j < ncy; ++j)
+        for (int i = 0; i < ncx; ++i) {
+          const std::size_t p = static_cast<std::size_t>(j) * ncx + i;
+          const std::size_t q = static_cast<std::size_t>(j / 2) * nb[0] + i / 2;
+          om[q] = std::min(om[q], cell_mn[p]);
+          ox[q] = std::max(ox[q], cell_mx[p]);
+        }
     }
   });
 }
@@ -113,7 +158,9 @@ void build_bounds(Level& level, int degree) {
   level.mip_dims.assign(1, dims);
   level.mip_min.resize(1);
   level.mip_max.resize(1);
-  leaf_bounds(level, degree, dims, level.mip_min[0], level.mip_max[0]);
+  if (degree == 1) leaf_bounds<1>(level, dims, level.mip_min[0], level.mip_max[0]);
+  else if (degree == 2) leaf_bounds<2>(level, dims, level.mip_min[0], level.mip_max[0]);
+  else leaf_bounds<3>(level, dims, level.mip_min[0], level.mip_max[0]);
   while (dims[0] > 1 || dims[1] > 1 || dims[2] > 1) {
     std::array<int, 3> next{(dims[0] + 1) / 2, (dims[1] + 1) / 2, (dims[2] + 1) / 2};
     BigVector<float> mn, mx;

@@ -1,6 +1,9 @@
 #include "iso/volume_stats.h"
 
+#include <algorithm>
 #include <array>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace iso {
@@ -34,6 +37,38 @@ double suggest_isovalue(const Volume& v) {
     }
   }
   return lo + (best_bin + 0.5) / scale;
+}
+
+}  // namespace iso
+
+namespace iso {
+
+Volume downsample_average(const Volume& v, int factor) {
+  if (factor < 1) throw std::invalid_argument("downsample factor must be ≥ 1");
+  if (factor == 1) return v;
+  Volume out;
+  for (int ax = 0; ax < 3; ++ax) {
+    out.dims[ax] = (v.dims[ax] + factor - 1) / factor;
+    out.spacing[ax] = v.spacing[ax] * factor;
+  }
+  if (out.dims[0] < 2 || out.dims[1] < 2 || out.dims[2] < 2)
+    throw std::invalid_argument("downsampling by " + std::to_string(factor) + " leaves fewer than 2 samples on an axis");
+  out.source = v.source + " averaged " + std::to_string(factor) + "³";
+  out.samples.assign(out.voxel_count(), 0.0f);
+  for (int k = 0; k < out.dims[2]; ++k)
+    for (int j = 0; j < out.dims[1]; ++j)
+      for (int i = 0; i < out.dims[0]; ++i) {
+        double sum = 0;
+        int count = 0;
+        for (int c = k * factor; c < std::min(v.dims[2], (k + 1) * factor); ++c)
+          for (int b = j * factor; b < std::min(v.dims[1], (j + 1) * factor); ++b)
+            for (int a = i * factor; a < std::min(v.dims[0], (i + 1) * factor); ++a) {
+              sum += v.at(a, b, c);
+              ++count;
+            }
+        out.at(i, j, k) = static_cast<float>(sum / count);
+      }
+  return out;
 }
 
 }  // namespace iso

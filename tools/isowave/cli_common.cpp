@@ -1,5 +1,7 @@
 #include "isowave/cli_common.h"
 
+#include "iso/volume_stats.h"
+
 #include <unistd.h>
 
 #include <chrono>
@@ -37,6 +39,8 @@ void VolumeArgs::add_to(CLI::App& app) {
   app.add_option("--dtype", dtype, "Raw files: uint8 int8 uint16 int16 uint32 int32 float32 float64");
   app.add_option("--spacing", spacing, "World spacing sx,sy,sz (overrides the file's)");
   app.add_option("--endian", endian, "Raw files: little or big")->check(CLI::IsMember({"little", "big"}));
+  app.add_option("--downsample", downsample, "Average blocks of F³ samples first (the paper's 64³/128³ foot)")
+      ->check(CLI::Range(1, 16));
 }
 
 LoadOptions VolumeArgs::load_options() const {
@@ -113,6 +117,7 @@ Loaded load_and_build(const VolumeArgs& v, const BuildArgs& b, bool keep_samples
   Progress progress(true);
   const auto t0 = std::chrono::steady_clock::now();
   out.volume = load_volume(v.path, v.load_options(), [&](double f) { progress.update("loading", f); });
+  if (v.downsample > 1) out.volume = downsample_average(out.volume, v.downsample);
   out.load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   BuildOptions opts = b.build_options();
   opts.progress = [&](const std::string& stage, double f) { progress.update(stage, f); };

@@ -18,6 +18,7 @@ namespace iso::cli {
 struct VolumeArgs {
   std::string path;
   std::string dims, dtype, spacing, endian;
+  int downsample = 1;
   void add_to(CLI::App& app);
   LoadOptions load_options() const;
 };

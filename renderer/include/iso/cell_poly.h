@@ -7,6 +7,7 @@
 
 #include "iso/bspline.h"
 #include "iso/hd.h"
+#include "iso/lanes.h"
 #include "iso/level_view.h"
 
 namespace iso {
@@ -22,6 +23,28 @@ ISO_HD_INLINE void gather_cell(const LevelView& v, int i, int j, int k, T* c) {
       const float* row = base + cy * sy + cz * sz;
       for (int cx = 0; cx <= D; ++cx) c[n++] = static_cast<T>(row[cx]);
     }
+}
+
+/// Gathers like gather_cell and returns the coefficients' min and max (a conservative range of the field over
+/// the cell, by the convex hull property) in the same pass.
+template <class T, int D>
+ISO_HD_INLINE void gather_cell_range(const LevelView& v, int i, int j, int k, T* c, T& lo, T& hi) {
+  const long sy = v.dims[0], sz = static_cast<long>(v.dims[0]) * v.dims[1];
+  const float* base = v.coef + i + j * sy + k * sz;
+  float mn = base[0], mx = base[0];
+  int n = 0;
+  for (int cz = 0; cz <= D; ++cz)
+    for (int cy = 0; cy <= D; ++cy) {
+      const float* row = base + cy * sy + cz * sz;
+      for (int cx = 0; cx <= D; ++cx) {
+        const float f = row[cx];
+        mn = f < mn ? f : mn;
+        mx = f > mx ? f : mx;
+        c[n++] = static_cast<T>(f);
+      }
+    }
+  lo = static_cast<T>(mn);
+  hi = static_cast<T>(mx);
 }
 
 /// Min and max of the gathered coefficients: a conservative range of the field over the cell (convex hull).
@@ -89,28 +112,41 @@ ISO_HD_INLINE void cell_gradient(const T* c, const T* u, T* g) {
 
 /// Scaled Bernstein coefficients (of (1−s)^(D−q) s^q) of each basis function w_a(u(s)) along a segment on which
 /// the local coordinate runs linearly from u0 to u1. Products of scaled Bernstein forms are plain convolutions.
+/// A degree-D polynomial's Bernstein coefficients follow from its values and derivatives at the two ends
+/// (Hermite to Bézier): b0 = w(u0), b1 = w(u0) + δ/D·w'(u0), …, bD = w(u1), with δ = u1 − u0; for D = 3 the two
+/// end derivatives give b1 and b2. That costs four basis evaluations instead of a product expansion.
 template <class T, int D>
 ISO_HD_INLINE void segment_basis(T u0, T u1, T out[D + 1][D + 1]) {
-  const T v0 = T(1) - u0, v1 = T(1) - u1;
-  T p[D + 1][D + 1];  // p[r] = u^r (1−u)^(D−r)
-  for (int r = 0; r <= D; ++r) {
-    T acc[D + 1];
-    acc[0] = T(1);
-    for (int q = 1; q <= D; ++q) acc[q] = T(0);
-    int len = 1;
-    for (int m = 0; m < D; ++m, ++len) {
-      const T l0 = m < r ? u0 : v0, l1 = m < r ? u1 : v1;
-      for (int q = len; q >= 1; --q) acc[q] = l0 * acc[q] + l1 * acc[q - 1];
-      acc[0] = l0 * acc[0];
+  T w0[D + 1], w1[D + 1];
+  bspline_weights<T>(D, u0, w0);
+  bspline_weights<T>(D, u1, w1);
+  if constexpr (D == 1) {
+    for (int a = 0; a <= 1; ++a) {
+      out[a][0] = w0[a];
+      out[a][1] = w1[a];
     }
-    for (int q = 0; q <= D; ++q) p[r][q] = acc[q];
+  } else {
+    T d0[D + 1], d1[D + 1];
+    bspline_derivatives<T>(D, u0, d0);
+    const T delta = u1 - u0;
+    if constexpr (D == 2) {
+      // Quadratic: b1 = w(u0) + δ/2·w'(u0); scaled by binom(2,1) = 2.
+      for (int a = 0; a <= 2; ++a) {
+        out[a][0] = w0[a];
+        out[a][1] = T(2) * w0[a] + delta * d0[a];
+        out[a][2] = w1[a];
+      }
+    } else {
+      bspline_derivatives<T>(D, u1, d1);
+      // Cubic: b1 = w(u0) + δ/3·w'(u0), b2 = w(u1) − δ/3·w'(u1); scaled by binom(3,·) = 1,3,3,1.
+      for (int a = 0; a <= 3; ++a) {
+        out[a][0] = w0[a];
+        out[a][1] = T(3) * w0[a] + delta * d0[a];
+        out[a][2] = T(3) * w1[a] - delta * d1[a];
+        out[a][3] = w1[a];
+      }
+    }
   }
-  for (int a = 0; a <= D; ++a)
-    for (int q = 0; q <= D; ++q) {
-      T s = 0;
-      for (int r = 0; r <= D; ++r) s += bspline_scaled_bernstein<T>(D, a, r) * p[r][q];
-      out[a][q] = s;
-    }
 }
 
 /// binom(n, k) for n ≤ 9 as T.
@@ -123,33 +159,50 @@ ISO_HD_INLINE T binomial(int n, int k) {
 
 /// Bernstein coefficients b[0..3D] over s ∈ [0,1] of the field along the segment from local point u0 to u1.
 /// Every weight in the contraction is non-negative, so rounding stays relative to the coefficient magnitudes.
+///
+/// The contraction f = Σ_abc c_abc X_a ⊛ Y_b ⊛ Z_c (⊛ = product of scaled Bernstein forms = convolution) runs on
+/// four lanes over the output power q: S_bc = Σ_a c_abc X_a, then the outer products S_bc[q1]·Y_b accumulate
+/// into a 4×4 block whose anti-diagonals are the degree-2D coefficients, and likewise for z.
 template <class T, int D>
 ISO_HD_INLINE void ray_bernstein(const T* c, const T* u0, const T* u1, T* b) {
-  T X[D + 1][D + 1], Y[D + 1][D + 1], Z[D + 1][D + 1];
-  segment_basis<T, D>(u0[0], u1[0], X);
-  segment_basis<T, D>(u0[1], u1[1], Y);
-  segment_basis<T, D>(u0[2], u1[2], Z);
-  T F[3 * D + 1];
-  for (int q = 0; q <= 3 * D; ++q) F[q] = T(0);
+  T xs[D + 1][D + 1], ys[D + 1][D + 1], zs[D + 1][D + 1];
+  segment_basis<T, D>(u0[0], u1[0], xs);
+  segment_basis<T, D>(u0[1], u1[1], ys);
+  segment_basis<T, D>(u0[2], u1[2], zs);
+  Lanes4<T> X[D + 1], Y[D + 1], Z[D + 1];
+  for (int a = 0; a <= D; ++a) {
+    X[a] = lanes_zero<T>();
+    Y[a] = lanes_zero<T>();
+    Z[a] = lanes_zero<T>();
+    for (int q = 0; q <= D; ++q) {
+      X[a][q] = xs[a][q];
+      Y[a][q] = ys[a][q];
+      Z[a][q] = zs[a][q];
+    }
+  }
+  Lanes4<T> NZ[2 * D + 1];
+  for (int k = 0; k <= 2 * D; ++k) NZ[k] = lanes_zero<T>();
   int n = 0;
   for (int cz = 0; cz <= D; ++cz) {
-    T Tc[2 * D + 1];
-    for (int q = 0; q <= 2 * D; ++q) Tc[q] = T(0);
-    for (int cy = 0; cy <= D; ++cy) {
-      // S = Σ_a c[a, cy, cz] X_a (degree D)
-      T S[D + 1];
-      for (int q = 0; q <= D; ++q) S[q] = T(0);
-      for (int cx = 0; cx <= D; ++cx, ++n) {
-        const T cv = c[n];
-        for (int q = 0; q <= D; ++q) S[q] += cv * X[cx][q];
-      }
-      for (int q1 = 0; q1 <= D; ++q1)
-        for (int q2 = 0; q2 <= D; ++q2) Tc[q1 + q2] += S[q1] * Y[cy][q2];
+    Lanes4<T> M[D + 1];
+    for (int q = 0; q <= D; ++q) M[q] = lanes_zero<T>();
+    for (int cy = 0; cy <= D; ++cy, n += D + 1) {
+      Lanes4<T> S = lanes_zero<T>();
+      for (int cx = 0; cx <= D; ++cx) S = lanes_fma(S, X[cx], c[n + cx]);
+      for (int q1 = 0; q1 <= D; ++q1) M[q1] = lanes_fma(M[q1], Y[cy], S[q1]);
     }
-    for (int q1 = 0; q1 <= 2 * D; ++q1)
-      for (int q2 = 0; q2 <= D; ++q2) F[q1 + q2] += Tc[q1] * Z[cz][q2];
+    // Anti-diagonals of M: the degree-2D polynomial of this z slice, then its product with Z_cz.
+    for (int k = 0; k <= 2 * D; ++k) {
+      T t = T(0);
+      for (int q1 = (k > D ? k - D : 0); q1 <= (k < D ? k : D); ++q1) t += M[q1][k - q1];
+      NZ[k] = lanes_fma(NZ[k], Z[cz], t);
+    }
   }
-  for (int q = 0; q <= 3 * D; ++q) b[q] = F[q] / binomial<T>(3 * D, q);
+  for (int m = 0; m <= 3 * D; ++m) {
+    T f = T(0);
+    for (int k = (m > D ? m - D : 0); k <= (m < 2 * D ? m : 2 * D); ++k) f += NZ[k][m - k];
+    b[m] = f / binomial<T>(3 * D, m);
+  }
 }
 
 }  // namespace iso

@@ -110,12 +110,9 @@ struct CellVisitor {
 
   ISO_HD bool operator()(int ci, int cj, int ck, T t0, T t1) {
     T c[(D + 1) * (D + 1) * (D + 1)];
-    gather_cell<T, D>(v, ci, cj, ck, c);
-    if (p.cull) {
-      T lo, hi;
-      coefficient_range<T, D>(c, lo, hi);
-      if (!p.isos.any_within(lo, hi)) return false;
-    }
+    T lo, hi;
+    gather_cell_range<T, D>(v, ci, cj, ck, c, lo, hi);
+    if (p.cull && !p.isos.any_within(lo, hi)) return false;
     // Widen the interval a little so that rounding at cell borders leaves no holes, but stay in the domain.
     const T dmax = max3(abs_value(ray.d.x), abs_value(ray.d.y), abs_value(ray.d.z));
     const T widen = (sizeof(T) == 4 ? T(2e-4) : T(1e-9)) / dmax;
@@ -131,8 +128,7 @@ struct CellVisitor {
     T F[3 * D + 1];
     ray_bernstein<T, D>(c, u0, u1, F);
     // Rounding level of F: a few ulps of the largest coefficient (the contraction has non-negative weights).
-    T cmax = T(0);
-    for (int n = 0; n < (D + 1) * (D + 1) * (D + 1); ++n) cmax = abs_value(c[n]) > cmax ? abs_value(c[n]) : cmax;
+    const T cmax = abs_value(lo) > abs_value(hi) ? abs_value(lo) : abs_value(hi);
     const T zero_tol = cmax * (sizeof(T) == 4 ? T(4e-7) : T(1e-15));
     T s_start = (start - a) / (b - a);
     for (int guard = 0; guard < 16; ++guard) {

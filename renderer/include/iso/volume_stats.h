@@ -11,3 +11,11 @@ namespace iso {
 double suggest_isovalue(const Volume& v);
 
 }  // namespace iso
+
+namespace iso {
+
+/// Averages blocks of factor³ samples (the last partial block averages what it has): the paper's 64³ and 128³
+/// foot were made this way from the 256³ scan. factor 1 returns a copy.
+Volume downsample_average(const Volume& v, int factor);
+
+}  // namespace iso

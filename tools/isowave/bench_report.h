@@ -1,0 +1,85 @@
+#pragma once
+/// \file bench_report.h
+/// What `isowave bench` measured, and the writers that turn it into bench.json, bench.md and speed_vs_error.svg.
+/// The sweep (cmd_bench.cpp) fills these records; nothing here renders.
+
+#include <array>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "isowave/render_setup.h"
+
+namespace iso::cli {
+
+/// The machine the numbers came from: timings mean little without it.
+struct MachineInfo {
+  std::string cpu_model;  ///< /proc/cpuinfo "model name" ("unknown" where there is none)
+  std::string hostname;
+  unsigned threads = 0;   ///< std::thread::hardware_concurrency()
+  std::string date;       ///< UTC, ISO 8601
+};
+MachineInfo probe_machine();
+
+/// Depth error of one configuration against the float64 reference frame, in level-0 voxels.
+/// The statistics cover pixels where both hit; they are NaN when there are none (written as null / "—").
+struct DepthError {
+  double median = 0, p99 = 0, max = 0;
+  std::size_t compared = 0;        ///< pixels where both the reference and the configuration hit
+  std::size_t holes = 0;           ///< the reference hit, the configuration missed
+  std::size_t false_hits = 0;      ///< the configuration hit, the reference missed
+  std::size_t reference_hits = 0;
+};
+
+/// One configuration of the sweep and everything measured for it.
+struct BenchResult {
+  // The dataset and its tree.
+  std::string dataset;       ///< the path (or synth: name) as given
+  std::string dataset_name;  ///< a short name for tables ("foot")
+  int downsample = 1;
+  std::array<int, 3> dims{};
+  std::array<double, 3> spacing{};
+  double load_ms = 0, build_ms = 0;
+  std::size_t resident_bytes = 0;
+  int tree_levels = 0;
+  // The configuration.
+  int degree = 3;
+  std::string roots;          ///< bernstein | sturm | march
+  double step = 0;            ///< march step in voxels; meaningful only for march
+  std::string precision;      ///< float | double
+  std::string level;          ///< "0", "1", … or "auto"
+  bool culling = true;
+  int width = 0, height = 0;
+  double iso = 0;
+  bool is_reference = false;  ///< this configuration is the float64 reference itself (error 0 by construction)
+  // The measurements.
+  std::vector<double> frame_ms;  ///< every timed frame, in order
+  TimeSummary time;
+  double mrays_per_s = 0;
+  std::size_t rays = 0, hit_pixels = 0, nodes = 0, cells = 0, polys = 0, roots_found = 0;
+  int level_min = 0, level_max = 0;  ///< levels actually used (differ under auto)
+  DepthError error;
+  double reference_ms = 0;           ///< the one untimed reference frame this was compared with
+
+  bool is_march() const { return roots == "march"; }
+  double fps() const { return time.median > 0 ? 1000.0 / time.median : 0.0; }
+};
+
+struct BenchReport {
+  MachineInfo machine;
+  std::string preset;                  ///< the preset the sweep started from
+  std::vector<BenchResult> results;    ///< in the order they ran
+  std::vector<std::string> skipped;    ///< configurations that could not run, with the reason
+  double elapsed_s = 0;
+  bool complete = false;               ///< false while the sweep is still running (the files are rewritten as it goes)
+};
+
+/// The three outputs. Each is written to NAME.tmp and renamed, so a reader never sees half a file.
+void write_bench_json(const BenchReport& report, const std::string& path);
+void write_bench_markdown(const BenchReport& report, const std::string& path);
+void write_speed_vs_error_svg(const BenchReport& report, const std::string& path);
+
+/// The p99 the reports quote: nearest rank, the value at sorted index ceil(0.99·n) − 1. Sorts `v` partially.
+double percentile_nearest_rank(std::vector<double>& v, double q);
+
+}  // namespace iso::cli
