@@ -8,7 +8,8 @@ target_link_libraries(iso_renderer PUBLIC Threads::Threads PRIVATE ZLIB::ZLIB)
 if(ISO_NATIVE)
   target_compile_options(iso_renderer PUBLIC -march=native)
 endif()
-# The per-ray code must stay deterministic: no -ffast-math, but allow contraction into FMAs.
-target_compile_options(iso_renderer PUBLIC -ffp-contract=fast)
+# The per-ray code must stay deterministic: no -ffast-math, but allow contraction into FMAs, and let sqrt
+# and friends compile inline (no errno, no trap semantics; results are the same IEEE values).
+target_compile_options(iso_renderer PUBLIC -ffp-contract=fast -fno-math-errno -fno-trapping-math)
 iso_set_warnings(iso_renderer)
 iso_enable_sanitizers(iso_renderer)

@@ -15,7 +15,10 @@ add_executable(isowave
   isowave/cli_common.cpp
   isowave/cmd_info.cpp
   isowave/cmd_render.cpp
-  isowave/render_setup.cpp)
+  isowave/render_setup.cpp
+  isowave/cmd_bench.cpp
+  isowave/bench_report.cpp)
+target_compile_definitions(isowave PRIVATE ISO_HAVE_BENCH)
 target_link_libraries(isowave PRIVATE iso::renderer iso::image_io nlohmann_json::nlohmann_json)
 target_link_libraries(isowave PRIVATE CLI11::CLI11)
 iso_set_warnings(isowave)

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdarg>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
@@ -20,9 +21,13 @@
 namespace iso::cli {
 namespace {
 
-std::string format(const char* fmt, double v) {
+// printf-style, with the format checked at each call site.
+[[gnu::format(printf, 1, 2)]] std::string format(const char* fmt, ...) {
   char buf[64];
-  std::snprintf(buf, sizeof buf, fmt, v);
+  va_list args;
+  va_start(args, fmt);
+  std::vsnprintf(buf, sizeof buf, fmt, args);
+  va_end(args);
   return buf;
 }
 
@@ -52,6 +57,12 @@ std::string level_text(const BenchResult& r) {
 
 std::string dims_text(const std::array<int, 3>& d) {
   return std::to_string(d[0]) + "×" + std::to_string(d[1]) + "×" + std::to_string(d[2]);
+}
+
+// "128³" for the cubes the presets use, "256×256×128" otherwise: legend space is short.
+std::string compact_dims(const std::array<int, 3>& d) {
+  if (d[0] == d[1] && d[1] == d[2]) return std::to_string(d[0]) + "³";
+  return dims_text(d);
 }
 
 // Errors span many decades (1e-6 for float Bernstein, ~0.1 for a coarse march), so three significant digits.
@@ -154,7 +165,8 @@ void write_bench_json(const BenchReport& report, const std::string& path) {
     c["depth_error_voxels"] = {{"median", number_or_null(r.error.median)}, {"p99", number_or_null(r.error.p99)},
                                {"max", number_or_null(r.error.max)}, {"compared_pixels", r.error.compared},
                                {"holes", r.error.holes}, {"false_hits", r.error.false_hits},
-                               {"reference_hits", r.error.reference_hits}};
+                               {"reference_hits", r.error.reference_hits},
+                               {"float32_resolution", number_or_null(r.error.resolution)}};
     c["reference_ms"] = r.reference_ms;
     configs.push_back(std::move(c));
   }
@@ -175,7 +187,15 @@ void write_bench_markdown(const BenchReport& report, const std::string& path) {
   md << "- Times: median of the timed frames after one warm-up (counts, min and max in bench.json).\n";
   md << "- Error: depth against the float64 reference (bernstein, double, same degree/level/camera, culling on), in "
         "level-0 voxels, over pixels where both hit; holes = reference hit, configuration missed; false hits = the "
-        "reverse.\n\n";
+        "reverse.\n";
+  double res_lo = 1e300, res_hi = 0;
+  for (const auto& r : report.results)
+    if (std::isfinite(r.error.resolution)) res_lo = std::min(res_lo, r.error.resolution), res_hi = std::max(res_hi, r.error.resolution);
+  if (res_hi > 0)
+    md << "- The depth buffer is float32: its resolution here (median ulp(s) in voxels) is " << error_text(res_lo)
+       << (res_hi > res_lo * 1.001 ? "–" + error_text(res_hi) : std::string()) << ", so errors within a few of that are "
+       << "the stored depth's rounding, not the root finder.\n";
+  md << "\n";
   md << "| dataset | dims | degree | roots | step | precision | level | culling | size | median ms | fps | Mrays/s "
         "| err median | err p99 | err max | holes | false hits |\n";
   md << "|---|---|--:|---|--:|---|---|---|---|--:|--:|--:|--:|--:|--:|--:|--:|\n";
@@ -202,19 +222,28 @@ namespace {
 constexpr double kErrorFloor = 1e-7;
 
 struct LogAxis {
-  int lo = 0, hi = 1;  // decades
+  double lo = 0, hi = 1;  // log10 of the values at the two ends
   double pixel_lo = 0, pixel_hi = 1;
   double map(double v) const {
     const double t = (std::log10(v) - lo) / (hi - lo);
     return pixel_lo + t * (pixel_hi - pixel_lo);
   }
+  bool contains(double v) const { return std::log10(v) >= lo - 1e-9 && std::log10(v) <= hi + 1e-9; }
+  bool short_span() const { return hi - lo <= 2.5; }  // few decades: label 2 and 5 as well
 };
 
+// The data range padded by 6% each side (no marker sits on the frame), and at least one decade wide so that
+// there is always a labelled decade tick inside.
 LogAxis make_axis(double vmin, double vmax, double pixel_lo, double pixel_hi) {
   LogAxis a;
-  a.lo = static_cast<int>(std::floor(std::log10(vmin) + 1e-9));
-  a.hi = static_cast<int>(std::ceil(std::log10(vmax) - 1e-9));
-  if (a.hi <= a.lo) a.hi = a.lo + 1;
+  a.lo = std::log10(vmin);
+  a.hi = std::log10(vmax);
+  if (a.hi - a.lo < 1) {
+    const double mid = 0.5 * (a.lo + a.hi);
+    a.lo = mid - 0.5, a.hi = mid + 0.5;
+  }
+  const double pad = 0.06 * (a.hi - a.lo);
+  a.lo -= pad, a.hi += pad;
   a.pixel_lo = pixel_lo;
   a.pixel_hi = pixel_hi;
   return a;
@@ -232,8 +261,17 @@ struct Point {
   double order;   // position along that line
 };
 
+struct Box {
+  double x0, y0, x1, y1;
+};
+double overlap(const Box& a, const Box& b) {
+  const double w = std::min(a.x1, b.x1) - std::max(a.x0, b.x0), h = std::min(a.y1, b.y1) - std::max(a.y0, b.y0);
+  return w > 0 && h > 0 ? w * h : 0.0;
+}
+
 struct Series {
-  std::string name;
+  std::string name;    // roots · precision: the legend's first line
+  std::string detail;  // what else sets it apart (culling, level, dataset): the legend's second line
   std::vector<Point> points;
 };
 
@@ -274,17 +312,20 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
     if (std::pair{r.width, r.height} == size) ++datasets[r.dataset_name + " " + dims_text(r.dims)];
 
   std::vector<Series> series;
+  std::map<std::string, std::vector<double>> resolutions;  // per dataset: the ulp of s grows with the distance
   std::size_t other_sizes = 0, no_overlap = 0, clamped = 0;
   double xmin = 1e300, xmax = 0, ymin = 1e300, ymax = 0;
   for (const auto& r : report.results) {
     if (std::pair{r.width, r.height} != size) { ++other_sizes; continue; }
     if (!std::isfinite(r.error.p99) || !(r.time.median > 0)) { ++no_overlap; continue; }
-    std::string name = r.roots + " · " + r.precision;
-    if (!r.culling) name += " · no culling";
-    if (r.level != "0") name += " · level " + r.level;
-    if (datasets.size() > 1) name += " · " + r.dataset_name + " " + dims_text(r.dims);
-    auto it = std::find_if(series.begin(), series.end(), [&](const Series& s) { return s.name == name; });
-    if (it == series.end()) it = series.insert(series.end(), Series{name, {}});
+    const std::string name = r.roots + " · " + r.precision;
+    std::string detail;
+    const auto add = [&](const std::string& part) { detail += (detail.empty() ? "" : ", ") + part; };
+    if (datasets.size() > 1) add(r.dataset_name + " " + compact_dims(r.dims));
+    if (!r.culling) add("no culling");
+    if (r.level != "0") add("level " + r.level);
+    auto it = std::find_if(series.begin(), series.end(), [&](const Series& x) { return x.name == name && x.detail == detail; });
+    if (it == series.end()) it = series.insert(series.end(), Series{name, detail, {}});
     const double y = std::max(r.error.p99, kErrorFloor);
     if (r.error.p99 < kErrorFloor) ++clamped;
     // March: one line per degree through its steps (coarse to fine); the exact finders: one line through degrees.
@@ -292,9 +333,18 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
             r.is_march() ? -r.step : static_cast<double>(r.degree)};
     if (r.is_march()) p.label += " s" + format("%g", r.step);
     it->points.push_back(p);
+    if (std::isfinite(r.error.resolution) && r.error.resolution > 0)
+      resolutions[r.dataset_name + " " + compact_dims(r.dims)].push_back(r.error.resolution);
     xmin = std::min(xmin, p.x), xmax = std::max(xmax, p.x), ymin = std::min(ymin, y), ymax = std::max(ymax, y);
   }
   if (series.empty()) xmin = 1, xmax = 100, ymin = kErrorFloor, ymax = 1;
+  // The float32 depth buffer's resolution is the floor any finder can reach: drawn so a reader does not take a
+  // difference below it for a difference between finders.
+  std::vector<std::pair<std::string, double>> floors;
+  for (auto& [name, v] : resolutions) {
+    floors.emplace_back(name, summarize(v).median);
+    ymin = std::min(ymin, floors.back().second), ymax = std::max(ymax, floors.back().second);
+  }
 
   const double W = 960, H = 640, left = 90, right = 270, top = 70, bottom = 110;
   const LogAxis ax = make_axis(xmin, xmax, left, W - right);
@@ -315,22 +365,24 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
                   (report.complete ? "" : " (sweep still running)"))
     << "</text>\n";
 
-  // Grid and ticks: a labelled line per decade, unlabelled minor ticks at 2..9; a one-decade axis also labels 2 and 5.
+  // Grid and ticks: a labelled line per decade, unlabelled minor ticks at 2..9; a short axis also labels 2 and 5.
   const double x0 = ax.pixel_lo, x1 = ax.pixel_hi, y0 = ay.pixel_lo, y1 = ay.pixel_hi;
   s << "<g font-size=\"11\" fill=\"#333\">\n";
-  for (int d = ax.lo; d <= ax.hi; ++d) {
-    for (int m = 1; m <= 9 && (m == 1 || d < ax.hi); ++m) {
+  for (int d = static_cast<int>(std::floor(ax.lo)); d <= static_cast<int>(std::ceil(ax.hi)); ++d) {
+    for (int m = 1; m <= 9; ++m) {
+      if (!ax.contains(m * std::pow(10.0, d))) continue;
       const double px = ax.map(m * std::pow(10.0, d));
-      const bool major = m == 1, labelled = major || (ax.hi - ax.lo == 1 && (m == 2 || m == 5));
+      const bool major = m == 1, labelled = major || (ax.short_span() && (m == 2 || m == 5));
       s << "<line x1=\"" << px << "\" y1=\"" << y0 << "\" x2=\"" << px << "\" y2=\"" << (major ? y1 : y0 - 4)
         << "\" stroke=\"" << (major ? "#ddd" : "#888") << "\"/>\n";
       if (labelled) s << "<text x=\"" << px << "\" y=\"" << y0 + 17 << "\" text-anchor=\"middle\">" << tick_label(m, d) << "</text>\n";
     }
   }
-  for (int d = ay.lo; d <= ay.hi; ++d) {
-    for (int m = 1; m <= 9 && (m == 1 || d < ay.hi); ++m) {
+  for (int d = static_cast<int>(std::floor(ay.lo)); d <= static_cast<int>(std::ceil(ay.hi)); ++d) {
+    for (int m = 1; m <= 9; ++m) {
+      if (!ay.contains(m * std::pow(10.0, d))) continue;
       const double py = ay.map(m * std::pow(10.0, d));
-      const bool major = m == 1, labelled = major || (ay.hi - ay.lo == 1 && (m == 2 || m == 5));
+      const bool major = m == 1, labelled = major || (ay.short_span() && (m == 2 || m == 5));
       s << "<line x1=\"" << x0 << "\" y1=\"" << py << "\" x2=\"" << (major ? x1 : x0 + 4) << "\" y2=\"" << py
         << "\" stroke=\"" << (major ? "#ddd" : "#888") << "\"/>\n";
       if (labelled) s << "<text x=\"" << x0 - 7 << "\" y=\"" << py + 4 << "\" text-anchor=\"end\">" << tick_label(m, d) << "</text>\n";
@@ -343,6 +395,15 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
     << "median time per frame, ms (log scale)</text>\n";
   s << "<text transform=\"translate(" << 24 << " " << (y0 + y1) / 2 << ") rotate(-90)\" text-anchor=\"middle\" "
     << "font-size=\"13\">p99 depth error, voxels (log scale)</text>\n";
+
+  for (const auto& [name, ulp] : floors) {
+    const double py = ay.map(ulp);
+    s << "<line x1=\"" << x0 << "\" y1=\"" << py << "\" x2=\"" << x1 << "\" y2=\"" << py
+      << "\" stroke=\"#999\" stroke-dasharray=\"6 4\"/>\n";
+    s << "<text x=\"" << x1 - 4 << "\" y=\"" << py + 13 << "\" text-anchor=\"end\" font-size=\"10\" fill=\"#777\">"
+      << xml_escape(floors.size() > 1 ? "float32 depth resolution, " + name : "float32 depth resolution (median ulp of s)")
+      << "</text>\n";
+  }
 
   // Lines first, then markers and labels on top of them.
   for (std::size_t i = 0; i < series.size(); ++i) {
@@ -362,6 +423,11 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
       k = e;
     }
   }
+  // Labels go greedily to the first of a few spots around their point that overlaps no marker or earlier label:
+  // configurations of similar speed and error cluster, and stacked labels are unreadable.
+  std::vector<Box> taken;
+  for (const auto& se : series)
+    for (const auto& p : se.points) taken.push_back(Box{ax.map(p.x) - 5, ay.map(p.y) - 5, ax.map(p.x) + 5, ay.map(p.y) + 5});
   s << "<g font-size=\"10\">\n";
   for (std::size_t i = 0; i < series.size(); ++i) {
     const char* colour = kColours[i % kColourCount];
@@ -369,7 +435,19 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
     for (const auto& p : series[i].points) {
       const double px = ax.map(p.x), py = ay.map(p.y);
       s << marker(shape, px, py, colour);
-      s << "<text x=\"" << px + 6 << "\" y=\"" << py - 6 << "\" fill=\"" << colour << "\">" << xml_escape(p.label) << "</text>\n";
+      const double w = 6.0 * static_cast<double>(p.label.size());
+      const double spots[][2] = {{6, -6}, {6, 13}, {-6 - w, -6}, {-6 - w, 13}, {6, -17}, {6, 24}, {-6 - w, -17}, {-6 - w, 24}};
+      Box spot{};
+      double best_overlap = 1e300;
+      for (const auto& d : spots) {
+        const Box b{px + d[0], py + d[1] - 9, px + d[0] + w, py + d[1] + 2};
+        double o = 0;
+        for (const auto& t : taken) o += overlap(b, t);
+        if (o < best_overlap) best_overlap = o, spot = b;
+        if (o == 0) break;
+      }
+      taken.push_back(spot);
+      s << "<text x=\"" << spot.x0 << "\" y=\"" << spot.y1 - 2 << "\" fill=\"" << colour << "\">" << xml_escape(p.label) << "</text>\n";
     }
   }
   s << "</g>\n";
@@ -377,13 +455,19 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
   // Legend to the right of the plot.
   const double lx = x1 + 18;
   s << "<g font-size=\"12\">\n<text x=\"" << lx << "\" y=\"" << y1 + 4 << "\" font-weight=\"bold\">root finder · precision</text>\n";
+  double ly = y1 + 6;
   for (std::size_t i = 0; i < series.size(); ++i) {
-    const double ly = y1 + 26 + 20 * static_cast<double>(i);
+    ly += 20;
     const int shape = static_cast<int>(i / kColourCount + i) % 4;
     s << "<line x1=\"" << lx << "\" y1=\"" << ly << "\" x2=\"" << lx + 24 << "\" y2=\"" << ly << "\" stroke=\""
       << kColours[i % kColourCount] << "\" stroke-width=\"1.5\"/>\n";
     s << marker(shape, lx + 12, ly, kColours[i % kColourCount]);
     s << "<text x=\"" << lx + 32 << "\" y=\"" << ly + 4 << "\">" << xml_escape(series[i].name) << "</text>\n";
+    if (!series[i].detail.empty()) {
+      ly += 14;
+      s << "<text x=\"" << lx + 32 << "\" y=\"" << ly + 4 << "\" font-size=\"11\" fill=\"#555\">"
+        << xml_escape(series[i].detail) << "</text>\n";
+    }
   }
   if (series.empty()) s << "<text x=\"" << lx << "\" y=\"" << y1 + 26 << "\">no configurations to plot</text>\n";
   s << "</g>\n";

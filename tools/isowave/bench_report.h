@@ -29,6 +29,9 @@ struct DepthError {
   std::size_t holes = 0;           ///< the reference hit, the configuration missed
   std::size_t false_hits = 0;      ///< the configuration hit, the reference missed
   std::size_t reference_hits = 0;
+  /// The float32 depth buffer's own resolution: median over compared pixels of ulp(s_ref)·|dir ⊘ spacing|.
+  /// Errors within a few of these are rounding of the stored depth, not the root finder.
+  double resolution = 0;
 };
 
 /// One configuration of the sweep and everything measured for it.

@@ -77,53 +77,103 @@ struct TraversalCounters {
 /// Visits, front to back, every cell whose block bounds (and all ancestors' bounds) hold an isovalue, calling
 /// visit(ci, cj, ck, t0, t1) with the cell's ray interval clipped to [t_min, t_max]. The visitor returns true to
 /// stop. With `cull` false every cell the ray crosses is visited (the "no optimisation" baseline).
+///
+/// Parametric (Revelles et al.): each stack entry carries the per-axis entry and exit parameters of its node,
+/// taken in the order the ray meets them; a child's are the parent's or the mid-plane's, and the mid-plane's is
+/// their average (t is linear in position), so no child needs a slab test of its own.
 template <class T, class Visitor>
 ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, const IsoSet<T>& isos, T t_min, T t_max,
                                   bool cull, TraversalCounters& counters, Visitor&& visit) {
   struct Entry {
     int mip, i, j, k;
+    T t0[3], t1[3];  // per axis: where the ray enters and leaves the node's slab
   };
   Entry stack[8 * kMaxMips + 8];
   int top = 0;
-  stack[top++] = Entry{v.mip_count - 1, 0, 0, 0};
-  const Vec3<T> ncells{T(v.ncells[0]), T(v.ncells[1]), T(v.ncells[2])};
-  while (top > 0) {
-    Entry e = stack[--top];
-    ++counters.nodes;
-    // Culling by the node's bounds.
-    const int* md = v.mip_dims[e.mip];
-    const long idx = e.i + static_cast<long>(md[0]) * (e.j + static_cast<long>(md[1]) * e.k);
-    if (cull && !isos.any_within(T(v.mip_min[e.mip][idx]), T(v.mip_max[e.mip][idx]))) continue;
-    // Children: cells (2 per axis) below mip 0, else nodes of mip − 1.
-    const int child_mip = e.mip - 1;
-    const T child_size = child_mip < 0 ? T(1) : T(2 << child_mip);  // in cells
-    const int cmask = ray.sign_mask;
-    if (child_mip < 0) {
-      for (int n = 0; n < 8; ++n) {
-        const int c = n ^ cmask;
-        const int ci = 2 * e.i + (c & 1), cj = 2 * e.j + ((c >> 1) & 1), ck = 2 * e.k + ((c >> 2) & 1);
-        if (ci >= v.ncells[0] || cj >= v.ncells[1] || ck >= v.ncells[2]) continue;
-        T t0, t1;
-        const Vec3<T> lo{T(ci), T(cj), T(ck)};
-        if (!slab(ray, lo, lo + Vec3<T>{T(1), T(1), T(1)}, t_min, t_max, t0, t1)) continue;
-        ++counters.cells;
-        if (visit(ci, cj, ck, t0, t1)) return;
-      }
-      continue;
+  {
+    Entry root;
+    root.mip = v.mip_count - 1;
+    root.i = root.j = root.k = 0;
+    const T size = T(2 << root.mip);  // cells per axis under the root
+    for (int ax = 0; ax < 3; ++ax) {
+      const T a = (T(0) - ray.o[ax]) * ray.inv[ax], b = (size - ray.o[ax]) * ray.inv[ax];
+      root.t0[ax] = a < b ? a : b;
+      root.t1[ax] = a < b ? b : a;
     }
-    const int* cd = v.mip_dims[child_mip];
-    // Push in reverse front-to-back order so the nearest child is popped first.
-    for (int n = 7; n >= 0; --n) {
-      const int c = n ^ cmask;
+    ++counters.nodes;
+    if (cull && !isos.any_within(T(v.mip_min[root.mip][0]), T(v.mip_max[root.mip][0]))) return;
+    stack[top++] = root;
+  }
+  const int mask = ray.sign_mask;
+  while (top > 0) {
+    // Entries on the stack have passed their bounds test already: culled children are never pushed.
+    const Entry e = stack[--top];
+    T tm[3];
+    for (int ax = 0; ax < 3; ++ax) tm[ax] = T(0.5) * (e.t0[ax] + e.t1[ax]);
+    const int child_mip = e.mip - 1;
+    const int* cd = child_mip >= 0 ? v.mip_dims[child_mip] : v.ncells;
+    // The children the ray crosses, in order (Revelles et al.): start with the half-spaces already behind the
+    // entry point, then cross the remaining mid-planes in increasing t while they come before the exit.
+    T t_enter = e.t0[0] > e.t0[1] ? e.t0[0] : e.t0[1];
+    t_enter = e.t0[2] > t_enter ? e.t0[2] : t_enter;
+    t_enter = t_min > t_enter ? t_min : t_enter;
+    T t_exit = e.t1[0] < e.t1[1] ? e.t1[0] : e.t1[1];
+    t_exit = e.t1[2] < t_exit ? e.t1[2] : t_exit;
+    t_exit = t_max < t_exit ? t_max : t_exit;
+    int n = 0;
+    for (int ax = 0; ax < 3; ++ax)
+      if (tm[ax] < t_enter) n |= 1 << ax;
+    int pushed[4];
+    int count = 0;
+    for (;;) {
+      // n's bit a set: the far half along axis a in the ray's order; the child's index flips by the sign mask.
+      const int c = n ^ mask;
       const int ci = 2 * e.i + (c & 1), cj = 2 * e.j + ((c >> 1) & 1), ck = 2 * e.k + ((c >> 2) & 1);
-      if (ci >= cd[0] || cj >= cd[1] || ck >= cd[2]) continue;
-      Vec3<T> lo{T(ci) * child_size, T(cj) * child_size, T(ck) * child_size};
-      Vec3<T> hi = lo + Vec3<T>{child_size, child_size, child_size};
-      // Clamp to the grid so the slab is tight at the far borders.
-      for (int ax = 0; ax < 3; ++ax) hi[ax] = hi[ax] < ncells[ax] ? hi[ax] : ncells[ax];
-      T t0, t1;
-      if (!slab(ray, lo, hi, t_min, t_max, t0, t1)) continue;
-      stack[top++] = Entry{child_mip, ci, cj, ck};
+      if (ci < cd[0] && cj < cd[1] && ck < cd[2]) {
+        T a0 = t_min, a1 = t_max;
+        for (int ax = 0; ax < 3; ++ax) {
+          const bool far_half = (n >> ax) & 1;
+          const T lo = far_half ? tm[ax] : e.t0[ax], hi = far_half ? e.t1[ax] : tm[ax];
+          a0 = lo > a0 ? lo : a0;
+          a1 = hi < a1 ? hi : a1;
+        }
+        if (a0 <= a1) {
+          if (child_mip < 0) {
+            ++counters.cells;
+            if (visit(ci, cj, ck, a0, a1)) return;
+          } else {
+            ++counters.nodes;
+            const long idx = ci + static_cast<long>(cd[0]) * (cj + static_cast<long>(cd[1]) * ck);
+            if (!cull || isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) pushed[count++] = n;
+          }
+        }
+      }
+      // The next mid-plane the ray crosses inside this node.
+      int next_axis = -1;
+      T best = t_exit;
+      for (int ax = 0; ax < 3; ++ax)
+        if (!((n >> ax) & 1) && tm[ax] <= best) {
+          best = tm[ax];
+          next_axis = ax;
+        }
+      if (next_axis < 0) break;
+      n |= 1 << next_axis;
+    }
+    // Push in reverse so that the nearest child is popped first.
+    for (int m = count - 1; m >= 0; --m) {
+      const int n = pushed[m];
+      const int c = n ^ mask;
+      Entry child;
+      child.mip = child_mip;
+      child.i = 2 * e.i + (c & 1);
+      child.j = 2 * e.j + ((c >> 1) & 1);
+      child.k = 2 * e.k + ((c >> 2) & 1);
+      for (int ax = 0; ax < 3; ++ax) {
+        const bool far_half = (n >> ax) & 1;
+        child.t0[ax] = far_half ? tm[ax] : e.t0[ax];
+        child.t1[ax] = far_half ? e.t1[ax] : tm[ax];
+      }
+      stack[top++] = child;
     }
   }
 }
