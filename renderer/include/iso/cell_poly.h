@@ -31,20 +31,28 @@ template <class T, int D>
 ISO_HD_INLINE void gather_cell_range(const LevelView& v, int i, int j, int k, T* c, T& lo, T& hi) {
   const long sy = v.dims[0], sz = static_cast<long>(v.dims[0]) * v.dims[1];
   const float* base = v.coef + i + j * sy + k * sz;
-  float mn = base[0], mx = base[0];
+  // One running min/max per x offset: independent chains the compiler keeps in one vector register, instead
+  // of a 64-long chain of dependent compares.
+  float mn[D + 1], mx[D + 1];
+  for (int cx = 0; cx <= D; ++cx) mn[cx] = mx[cx] = base[cx];
   int n = 0;
   for (int cz = 0; cz <= D; ++cz)
-    for (int cy = 0; cy <= D; ++cy) {
+    for (int cy = 0; cy <= D; ++cy, n += D + 1) {
       const float* row = base + cy * sy + cz * sz;
       for (int cx = 0; cx <= D; ++cx) {
         const float f = row[cx];
-        mn = f < mn ? f : mn;
-        mx = f > mx ? f : mx;
-        c[n++] = static_cast<T>(f);
+        mn[cx] = f < mn[cx] ? f : mn[cx];
+        mx[cx] = f > mx[cx] ? f : mx[cx];
+        c[n + cx] = static_cast<T>(f);
       }
     }
-  lo = static_cast<T>(mn);
-  hi = static_cast<T>(mx);
+  float l = mn[0], h = mx[0];
+  for (int cx = 1; cx <= D; ++cx) {
+    l = mn[cx] < l ? mn[cx] : l;
+    h = mx[cx] > h ? mx[cx] : h;
+  }
+  lo = static_cast<T>(l);
+  hi = static_cast<T>(h);
 }
 
 /// Min and max of the gathered coefficients: a conservative range of the field over the cell (convex hull).
@@ -149,6 +157,16 @@ ISO_HD_INLINE void segment_basis(T u0, T u1, T out[D + 1][D + 1]) {
   }
 }
 
+/// binom(n, k) for the ray polynomial's degrees n = 3d ∈ {3, 6, 9} as constants, so the final scaling of the
+/// contraction needs no runtime binomial loop (it showed up in profiles). Dividing by the exact integer keeps
+/// the result identical to the loop's.
+ISO_HD_INLINE constexpr double ray_binomial(int n, int k) {
+  constexpr double b3[4] = {1, 3, 3, 1};
+  constexpr double b6[7] = {1, 6, 15, 20, 15, 6, 1};
+  constexpr double b9[10] = {1, 9, 36, 84, 126, 126, 84, 36, 9, 1};
+  return n == 3 ? b3[k] : (n == 6 ? b6[k] : b9[k]);
+}
+
 /// binom(n, k) for n ≤ 9 as T.
 template <class T>
 ISO_HD_INLINE T binomial(int n, int k) {
@@ -201,7 +219,7 @@ ISO_HD_INLINE void ray_bernstein(const T* c, const T* u0, const T* u1, T* b) {
   for (int m = 0; m <= 3 * D; ++m) {
     T f = T(0);
     for (int k = (m > D ? m - D : 0); k <= (m < 2 * D ? m : 2 * D); ++k) f += NZ[k][m - k];
-    b[m] = f / binomial<T>(3 * D, m);
+    b[m] = f / static_cast<T>(ray_binomial(3 * D, m));
   }
 }
 

@@ -161,15 +161,15 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     }
     // Push in reverse so that the nearest child is popped first.
     for (int m = count - 1; m >= 0; --m) {
-      const int n = pushed[m];
-      const int c = n ^ mask;
+      const int order = pushed[m];
+      const int c = order ^ mask;
       Entry child;
       child.mip = child_mip;
       child.i = 2 * e.i + (c & 1);
       child.j = 2 * e.j + ((c >> 1) & 1);
       child.k = 2 * e.k + ((c >> 2) & 1);
       for (int ax = 0; ax < 3; ++ax) {
-        const bool far_half = (n >> ax) & 1;
+        const bool far_half = (order >> ax) & 1;
         child.t0[ax] = far_half ? tm[ax] : e.t0[ax];
         child.t1[ax] = far_half ? e.t1[ax] : tm[ax];
       }
