@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <functional>
 #include <stdexcept>
 
 #include "iso/raycast.h"
@@ -133,7 +134,7 @@ void CpuRenderer::render_typed(const FrameRequest& r, Frame& out) {
   const Vec3<double> box_hi{(dims[0] - 1) * sp[0], (dims[1] - 1) * sp[1], (dims[2] - 1) * sp[2]};
   const CameraFrame<double> frame_d = make_frame<double>(r.camera);
 
-  pool_->parallel_for(0, tile_stats_.size(), 1, [&](std::size_t tile) {
+  auto render_tile = [&](std::size_t tile) {
     const int tx = static_cast<int>(tile) % tiles_x, ty = static_cast<int>(tile) / tiles_x;
     const int x0 = tx * kTile, y0 = ty * kTile, x1 = std::min(w, x0 + kTile), y1 = std::min(h, y0 + kTile);
     TileStats ts;
@@ -176,7 +177,9 @@ void CpuRenderer::render_typed(const FrameRequest& r, Frame& out) {
         ts.roots += res.roots.roots;
       }
     tile_stats_[tile] = ts;
-  });
+  };
+  // A reference wrapper fits std::function's small buffer: no allocation per frame.
+  pool_->parallel_for(0, tile_stats_.size(), 1, std::ref(render_tile));
 }
 
 }  // namespace iso

@@ -346,3 +346,102 @@ TEST(Raycast, RejectsBadRequests) {
 
 }  // namespace
 }  // namespace iso
+
+namespace iso {
+namespace {
+
+// The orthographic camera: parallel rays, so a sphere's depth map is the analytic one from the image plane.
+TEST(Raycast, OrthographicCameraOnTheSphere) {
+  auto tree = sphere_tree(64, 3);
+  const Vec3<double> c{31.5, 31.5, 31.5};
+  const double r = 12.0;
+  FrameRequest req;
+  req.isos = {IsoSurface{r * r}};
+  req.camera.orthographic = true;
+  req.camera.ortho_height = 30.0;
+  req.camera.eye = {31.5, -40.0, 31.5};
+  req.camera.target = c;
+  req.camera.up = {0, 0, 1};
+  req.camera.width = 41;
+  req.camera.height = 41;
+  CpuRenderer renderer(tree);
+  Frame f;
+  renderer.render(req, f);
+  const CameraFrame<double> fr = make_frame<double>(req.camera);
+  int hits = 0;
+  for (int py = 0; py < 41; ++py)
+    for (int px = 0; px < 41; ++px) {
+      const Ray<double> ray = pixel_ray(fr, double(px), double(py));
+      EXPECT_NEAR(length(ray.dir - Vec3<double>{0, 1, 0}), 0.0, 1e-12);
+      const double ref = sphere_hit(ray.origin, ray.dir, c, r);
+      const double got = f.depth[static_cast<std::size_t>(py) * 41 + px];
+      if (!std::isfinite(ref)) continue;
+      const Vec3<double> nrm = normalize(ray.origin + ray.dir * ref - c);
+      if (std::fabs(dot(nrm, ray.dir)) < 0.05) continue;
+      ++hits;
+      EXPECT_NEAR(got, ref, 1e-4);
+    }
+  EXPECT_GT(hits, 300);
+}
+
+// At a fixed coarse level the surface is one continuous spline too: no pixel is missed whose four neighbours
+// all hit (a crack between cells would show up as such holes).
+TEST(Raycast, NoCracksAtCoarseLevels) {
+  BuildOptions opt;
+  opt.degree = 3;
+  opt.levels = 3;
+  auto tree = RenderTree::build(make_torus(64), opt);
+  FrameRequest req;
+  req.isos = {IsoSurface{6.0}};
+  req.camera.eye = {120, -90, 80};
+  req.camera.target = {31.5, 31.5, 31.5};
+  req.camera.up = {0, 0, 1};
+  req.camera.width = 120;
+  req.camera.height = 90;
+  req.camera.fovy_deg = 35;
+  CpuRenderer renderer(tree);
+  for (int level = 0; level < tree->level_count(); ++level) {
+    req.level = level;
+    Frame f;
+    const FrameStats st = renderer.render(req, f);
+    EXPECT_GT(st.hit_pixels, 500u) << "level " << level;
+    int cracks = 0;
+    for (int py = 1; py + 1 < f.height; ++py)
+      for (int px = 1; px + 1 < f.width; ++px) {
+        auto hit = [&](int x, int y) { return std::isfinite(f.depth[static_cast<std::size_t>(y) * f.width + x]); };
+        if (!hit(px, py) && hit(px - 1, py) && hit(px + 1, py) && hit(px, py - 1) && hit(px, py + 1)) ++cracks;
+      }
+    EXPECT_EQ(cracks, 0) << "level " << level;
+  }
+}
+
+// A renderer reused across isovalues and levels gives exactly what a fresh one gives: nothing is cached that
+// depends on them.
+TEST(Raycast, ChangingIsovalueOrLevelNeedsNoRebuild) {
+  BuildOptions opt;
+  opt.degree = 3;
+  opt.levels = 2;
+  auto tree = RenderTree::build(make_marschner_lobb(33), opt);
+  FrameRequest req;
+  req.camera.eye = {80, -60, 50};
+  req.camera.target = {16, 16, 16};
+  req.camera.up = {0, 0, 1};
+  req.camera.width = 48;
+  req.camera.height = 36;
+  CpuRenderer reused(tree);
+  Frame a;
+  for (double iso : {0.3, 0.5, 0.7})
+    for (int level : {0, 1, 2}) {
+      req.isos = {IsoSurface{iso}};
+      req.level = level;
+      reused.render(req, a);
+      CpuRenderer fresh(tree);
+      Frame b;
+      fresh.render(req, b);
+      EXPECT_EQ(a.depth, b.depth) << "iso " << iso << " level " << level;
+      EXPECT_EQ(a.rgb, b.rgb);
+    }
+}
+
+}  // namespace
+}  // namespace iso

@@ -234,3 +234,56 @@ TEST(CellPolynomial, RayBernsteinMatchesPointEvaluation) {
 
 }  // namespace
 }  // namespace iso
+
+namespace iso {
+namespace {
+
+// The cell's trivariate polynomial, in Bernstein and in power form over local coordinates, equals the field.
+TEST(CellPolynomial, BernsteinAndPowerFormsMatchTheField) {
+  const Volume v = make_marschner_lobb(16);
+  for (int d = 1; d <= 3; ++d) {
+    BuildOptions opt;
+    opt.degree = d;
+    opt.levels = 0;
+    auto tree = RenderTree::build(v, opt);
+    const LevelView view = tree->view(0);
+    const int R = d + 1;
+    double c[64], bern[64], power[64];
+    const int i = 5, j = 7, k = 6;
+    if (d == 1) { gather_cell<double, 1>(view, i, j, k, c); cell_bernstein<double, 1>(c, bern); cell_power<double, 1>(c, power); }
+    if (d == 2) { gather_cell<double, 2>(view, i, j, k, c); cell_bernstein<double, 2>(c, bern); cell_power<double, 2>(c, power); }
+    if (d == 3) { gather_cell<double, 3>(view, i, j, k, c); cell_bernstein<double, 3>(c, bern); cell_power<double, 3>(c, power); }
+    auto bernstein_basis = [&](int r, double t) {
+      double b = 1;
+      for (int q = 1; q <= r; ++q) b = b * (d - r + q) / q;
+      return b * std::pow(t, r) * std::pow(1 - t, d - r);
+    };
+    for (const auto& u : {std::array<double, 3>{0.1, 0.5, 0.9}, std::array<double, 3>{0.0, 1.0, 0.3},
+                          std::array<double, 3>{0.77, 0.2, 0.45}}) {
+      double fb = 0, fp = 0;
+      for (int r3 = 0; r3 < R; ++r3)
+        for (int r2 = 0; r2 < R; ++r2)
+          for (int r1 = 0; r1 < R; ++r1) {
+            const int n = r1 + R * (r2 + R * r3);
+            fb += bern[n] * bernstein_basis(r1, u[0]) * bernstein_basis(r2, u[1]) * bernstein_basis(r3, u[2]);
+            fp += power[n] * std::pow(u[0], r1) * std::pow(u[1], r2) * std::pow(u[2], r3);
+          }
+      const double expect = tree->evaluate(0, view.cell_lo[0] + i + u[0], view.cell_lo[1] + j + u[1], view.cell_lo[2] + k + u[2]);
+      EXPECT_NEAR(fb, expect, 1e-6) << "degree " << d;
+      EXPECT_NEAR(fp, expect, 1e-6) << "degree " << d;
+    }
+    // The Bernstein coefficients lie within the control coefficients' range (they are convex combinations).
+    double lo = c[0], hi = c[0];
+    for (int n = 0; n < R * R * R; ++n) {
+      lo = std::min(lo, c[n]);
+      hi = std::max(hi, c[n]);
+    }
+    for (int n = 0; n < R * R * R; ++n) {
+      EXPECT_GE(bern[n], lo - 1e-9);
+      EXPECT_LE(bern[n], hi + 1e-9);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace iso

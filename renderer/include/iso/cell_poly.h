@@ -118,6 +118,84 @@ ISO_HD_INLINE void cell_gradient(const T* c, const T* u, T* g) {
   g[2] = gz;
 }
 
+/// A cell's trivariate polynomial in Bernstein form over local [0,1]³: bern[r1 + (D+1)(r2 + (D+1) r3)] multiplies
+/// B_r1(u) B_r2(v) B_r3(w). Built on demand from the (D+1)³ gathered coefficients (the tree stores coefficients,
+/// not polynomials): one (D+1)×(D+1) B-spline-to-Bernstein transform per axis.
+template <class T, int D>
+ISO_HD_INLINE void cell_bernstein(const T* c, T* bern) {
+  constexpr int R = D + 1;
+  T M[R][R];  // M[r][a]: Bernstein coefficient r of basis function a
+  for (int r = 0; r < R; ++r)
+    for (int a = 0; a < R; ++a) M[r][a] = bspline_scaled_bernstein<T>(D, a, r);
+  // bspline_scaled_bernstein holds binom(D, r)·b_r: divide it back out.
+  for (int r = 0; r < R; ++r) {
+    T binom = T(1);
+    for (int i = 1; i <= r; ++i) binom = binom * T(D - r + i) / T(i);
+    for (int a = 0; a < R; ++a) M[r][a] /= binom;
+  }
+  T tmp1[R * R * R], tmp2[R * R * R];
+  // x, then y, then z.
+  for (int z = 0; z < R; ++z)
+    for (int y = 0; y < R; ++y)
+      for (int r = 0; r < R; ++r) {
+        T s = T(0);
+        for (int a = 0; a < R; ++a) s += M[r][a] * c[a + R * (y + R * z)];
+        tmp1[r + R * (y + R * z)] = s;
+      }
+  for (int z = 0; z < R; ++z)
+    for (int r = 0; r < R; ++r)
+      for (int x = 0; x < R; ++x) {
+        T s = T(0);
+        for (int b = 0; b < R; ++b) s += M[r][b] * tmp1[x + R * (b + R * z)];
+        tmp2[x + R * (r + R * z)] = s;
+      }
+  for (int r = 0; r < R; ++r)
+    for (int y = 0; y < R; ++y)
+      for (int x = 0; x < R; ++x) {
+        T s = T(0);
+        for (int cz = 0; cz < R; ++cz) s += M[r][cz] * tmp2[x + R * (y + R * cz)];
+        bern[x + R * (y + R * r)] = s;
+      }
+}
+
+/// The same cell polynomial in the power basis of local coordinates: power[i + (D+1)(j + (D+1)k)] multiplies
+/// u^i v^j w^k (the form of the seed paper's equation 2, but local to the cell).
+template <class T, int D>
+ISO_HD_INLINE void cell_power(const T* c, T* power) {
+  constexpr int R = D + 1;
+  T bern[R * R * R];
+  cell_bernstein<T, D>(c, bern);
+  // Per axis, Bernstein → power: a_i = binom(D,i) Σ_{r≤i} (−1)^(i−r) binom(i,r) b_r.
+  T P[R][R] = {};  // P[i][r]
+  for (int i = 0; i < R; ++i)
+    for (int r = 0; r <= i; ++r) {
+      T bi = T(1), bir = T(1);
+      for (int q = 1; q <= i; ++q) bi = bi * T(D - i + q) / T(q);
+      for (int q = 1; q <= r; ++q) bir = bir * T(i - r + q) / T(q);
+      P[i][r] = bi * bir * (((i - r) & 1) ? T(-1) : T(1));
+    }
+  T tmp1[R * R * R], tmp2[R * R * R];
+  for (int idx = 0; idx < R * R; ++idx)
+    for (int i = 0; i < R; ++i) {
+      T s = T(0);
+      for (int r = 0; r < R; ++r) s += P[i][r] * bern[r + R * idx];
+      tmp1[i + R * idx] = s;
+    }
+  for (int z = 0; z < R; ++z)
+    for (int j = 0; j < R; ++j)
+      for (int x = 0; x < R; ++x) {
+        T s = T(0);
+        for (int r = 0; r < R; ++r) s += P[j][r] * tmp1[x + R * (r + R * z)];
+        tmp2[x + R * (j + R * z)] = s;
+      }
+  for (int k = 0; k < R; ++k)
+    for (int xy = 0; xy < R * R; ++xy) {
+      T s = T(0);
+      for (int r = 0; r < R; ++r) s += P[k][r] * tmp2[xy + R * R * r];
+      power[xy + R * R * k] = s;
+    }
+}
+
 /// Scaled Bernstein coefficients (of (1−s)^(D−q) s^q) of each basis function w_a(u(s)) along a segment on which
 /// the local coordinate runs linearly from u0 to u1. Products of scaled Bernstein forms are plain convolutions.
 /// A degree-D polynomial's Bernstein coefficients follow from its values and derivatives at the two ends
@@ -187,16 +265,15 @@ ISO_HD_INLINE void ray_bernstein(const T* c, const T* u0, const T* u1, T* b) {
   segment_basis<T, D>(u0[0], u1[0], xs);
   segment_basis<T, D>(u0[1], u1[1], ys);
   segment_basis<T, D>(u0[2], u1[2], zs);
+  // Each basis polynomial in four lanes (q = 0..D, zero-padded).
+  auto lanes = [](const T* q) {
+    return lanes_make<T>(q[0], q[1], D >= 2 ? q[D >= 2 ? 2 : 0] : T(0), D >= 3 ? q[D >= 3 ? 3 : 0] : T(0));
+  };
   Lanes4<T> X[D + 1], Y[D + 1], Z[D + 1];
   for (int a = 0; a <= D; ++a) {
-    X[a] = lanes_zero<T>();
-    Y[a] = lanes_zero<T>();
-    Z[a] = lanes_zero<T>();
-    for (int q = 0; q <= D; ++q) {
-      X[a][q] = xs[a][q];
-      Y[a][q] = ys[a][q];
-      Z[a][q] = zs[a][q];
-    }
+    X[a] = lanes(xs[a]);
+    Y[a] = lanes(ys[a]);
+    Z[a] = lanes(zs[a]);
   }
   Lanes4<T> NZ[2 * D + 1];
   for (int k = 0; k <= 2 * D; ++k) NZ[k] = lanes_zero<T>();

@@ -23,6 +23,10 @@ template <class T>
 ISO_HD_INLINE Lanes4<T> lanes_fma(Lanes4<T> acc, Lanes4<T> a, T s) {
   return acc + a * s;
 }
+template <class T>
+ISO_HD_INLINE Lanes4<T> lanes_make(T a, T b, T c, T d) {
+  return Lanes4<T>{a, b, c, d};
+}
 #else
 template <class T>
 struct Lanes4 {
@@ -38,6 +42,10 @@ template <class T>
 ISO_HD_INLINE Lanes4<T> lanes_fma(Lanes4<T> acc, Lanes4<T> a, T s) {
   for (int i = 0; i < 4; ++i) acc.v[i] += a.v[i] * s;
   return acc;
+}
+template <class T>
+ISO_HD_INLINE Lanes4<T> lanes_make(T a, T b, T c, T d) {
+  return Lanes4<T>{{a, b, c, d}};
 }
 #endif
 

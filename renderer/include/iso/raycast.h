@@ -130,6 +130,15 @@ struct CellVisitor {
     // Rounding level of F: a few ulps of the largest coefficient (the contraction has non-negative weights).
     const T cmax = abs_value(lo) > abs_value(hi) ? abs_value(lo) : abs_value(hi);
     const T zero_tol = cmax * (sizeof(T) == 4 ? T(4e-7) : T(1e-15));
+    ++out.roots.polys;
+    // The convex hull of F's Bernstein coefficients bounds F on the segment: most candidate cells end here,
+    // before any per-isovalue work.
+    T f_lo = F[0], f_hi = F[0];
+    for (int q = 1; q <= 3 * D; ++q) {
+      f_lo = F[q] < f_lo ? F[q] : f_lo;
+      f_hi = F[q] > f_hi ? F[q] : f_hi;
+    }
+    if (!p.isos.any_within(f_lo - zero_tol, f_hi + zero_tol)) return false;
     T s_start = (start - a) / (b - a);
     for (int guard = 0; guard < 16; ++guard) {
       T best = T(2);
@@ -139,7 +148,7 @@ struct CellVisitor {
         for (int q = 0; q <= 3 * D; ++q) bi[q] = F[q] - p.isos.value[i];
         T s;
         if (p.method == RootMethod::sturm) {
-          s = first_root_sturm<T>(bi, 3 * D, out.roots, s_start);
+          s = first_root_sturm<T>(bi, 3 * D, out.roots, s_start, zero_tol);
         } else {
           if (s_start > T(0)) {
             T left[3 * D + 1];

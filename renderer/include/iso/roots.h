@@ -20,7 +20,7 @@ constexpr int kMaxBernsteinDegree = 9;
 
 /// Counters for the statistics of a frame.
 struct RootCounters {
-  unsigned polys = 0;  ///< polynomials handed to a root finder
+  unsigned polys = 0;  ///< ray polynomials built (one per candidate cell; march: one per bracketed crossing)
   unsigned roots = 0;  ///< roots found
 };
 
@@ -114,7 +114,6 @@ ISO_HD_INLINE T bernstein_polish(const T* b, int n) {
 /// it makes an isovalue equal to a flat plateau hit where the plateau starts instead of on rounding noise.
 template <class T>
 ISO_HD_INLINE T first_root_bernstein(const T* b_in, int n, RootCounters& counters, T zero_tol = T(0)) {
-  ++counters.polys;
   {
     // The whole segment within rounding of zero: a plateau at the isovalue, hit at its start.
     bool flat = true;
@@ -251,10 +250,19 @@ ISO_HD_INLINE void build_sturm(const T* a, int n, SturmSequence<T>& s) {
 }
 
 /// Algorithm 1 of the seed paper on [s_min, 1]: if the sign-change counts at both ends agree there is no root;
-/// otherwise bisect, keeping the front half whenever it holds a root, down to the tolerance.
+/// otherwise bisect, keeping the front half whenever it holds a root, down to the tolerance. A polynomial that
+/// is zero to `zero_tol` everywhere (an isovalue on a plateau) has no meaningful Sturm chain: it is a hit at
+/// s_min, as for the Bernstein finder.
 template <class T>
-ISO_HD_INLINE T first_root_sturm(const T* b, int n, RootCounters& counters, T s_min = T(0)) {
-  ++counters.polys;
+ISO_HD_INLINE T first_root_sturm(const T* b, int n, RootCounters& counters, T s_min = T(0), T zero_tol = T(0)) {
+  {
+    bool flat = true;
+    for (int i = 0; i <= n && flat; ++i) flat = abs_value(b[i]) <= zero_tol;
+    if (flat) {
+      ++counters.roots;
+      return s_min;
+    }
+  }
   T a[kMaxBernsteinDegree + 1] = {};
   bernstein_to_power(b, n, a);
   SturmSequence<T> seq;
