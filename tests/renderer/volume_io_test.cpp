@@ -1,6 +1,7 @@
 /// Volume loading: sample types and decoding, raw / NRRD / NIfTI round trips through fixture files the tests write,
 /// every malformed input giving a VolumeError that says what is wrong, and (Data*) every real volume in ../shared.
 
+#include <array>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <zlib.h>
@@ -81,10 +82,13 @@ Bytes concat(Bytes a, const Bytes& b) {
 
 /// `value` stored as type `t` in the given byte order.
 Bytes encode_one(iso::SampleType t, double value, bool big) {
-  Bytes b(iso::sample_size(t));
+  Bytes b;
   auto store = [&](auto typed) {
-    std::memcpy(b.data(), &typed, sizeof(typed));
-    if (big != (std::endian::native == std::endian::big)) std::reverse(b.begin(), b.end());
+    // Sized from the C++ type, so the compiler can see the copy fits.
+    std::array<std::uint8_t, sizeof(typed)> raw{};
+    std::memcpy(raw.data(), &typed, sizeof(typed));
+    if (big != (std::endian::native == std::endian::big)) std::reverse(raw.begin(), raw.end());
+    b.assign(raw.begin(), raw.end());
   };
   switch (t) {
     case iso::SampleType::u8: store(static_cast<std::uint8_t>(value)); break;
@@ -448,7 +452,11 @@ TEST(VolumeIo, NrrdEveryTypeSpelling) {
       {"double", iso::SampleType::f64}};
   int n = 0;
   for (const auto& [name, type] : spellings) {
-    const std::string path = dir.file("t" + std::to_string(n++) + ".nrrd");
+    // (Appending step by step avoids GCC 12's false -Wrestrict on "literal" + std::string.)
+    std::string file = std::to_string(n++);
+    file.insert(0, 1, 't');
+    file += ".nrrd";
+    const std::string path = dir.file(file);
     write_file(path, nrrd_file("type: " + name + "\ndimension: 3\nsizes: 4 3 2\nendian: big\nencoding: raw\n",
                                encode(type, pattern(type), true)));
     expect_samples(iso::load_volume(path), pattern(type));
@@ -531,7 +539,10 @@ TEST(VolumeIo, NiftiEveryDatatypeScalingAndOffset) {
     s.slope = 0.5f;
     s.inter = -3.0f;
     s.vox_offset = 400.0f;  // extensions between header and data
-    const std::string path = dir.file("t" + std::to_string(code) + ".nii");
+    std::string file = std::to_string(code);
+    file.insert(0, 1, 't');
+    file += ".nii";
+    const std::string path = dir.file(file);
     write_file(path, nifti_file(s, encode(type, pattern(type), s.big)));
     std::vector<double> scaled;
     for (double x : pattern(type)) scaled.push_back(0.5 * x - 3.0);
