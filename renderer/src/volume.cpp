@@ -336,6 +336,8 @@ Volume load_volume(const std::string& path, const LoadOptions& opts, const Progr
   }
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec)) throw VolumeError(path + ": is a directory, not a volume file");
+  // Say that the file is missing before anything about its name or format.
+  if (!std::filesystem::exists(path, ec)) throw VolumeError(path + ": cannot open file (No such file or directory)");
   const std::string name = lower(std::filesystem::path(path).filename().string());
   if (ends_with(name, ".nrrd") || ends_with(name, ".nhdr")) return load_nrrd(path, opts, progress);
   if (ends_with(name, ".nii") || ends_with(name, ".nii.gz")) return load_nifti(path, opts, progress);

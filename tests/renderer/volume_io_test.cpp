@@ -324,6 +324,9 @@ TEST(VolumeIo, RawErrorsExplainThemselves) {
 
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("missing_4x3x2_uint8.raw")); }),
               HasSubstr("missing_4x3x2_uint8.raw: cannot open file (No such file or directory)"));
+  // A missing file is reported as missing even when its name would not parse.
+  EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("scan.raw")); }),
+              HasSubstr("scan.raw: cannot open file (No such file or directory)"));
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("")); }), HasSubstr("directory"));
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("what.xyz")); }), HasSubstr("unknown volume format"));
 }

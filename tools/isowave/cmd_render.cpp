@@ -19,6 +19,7 @@ struct RenderArgs {
   std::vector<std::string> isos;
   std::string eye, target, up = "0,0,1";
   double fovy = 40;
+  double ortho = 0;
   std::string size = "800x600";
   std::string level = "0";
   double lod_bias = 1.0;
@@ -34,6 +35,16 @@ struct RenderArgs {
 void run_render(const RenderArgs& a) {
   if (!a.eye.empty() != !a.target.empty())
     throw CLI::ValidationError("--eye/--target", "give both --eye and --target, or neither for the default framing");
+  // Check the outputs' names before the (possibly long) load and build.
+  auto ends_with = [](const std::string& s, const char* e) {
+    const std::string ext(e);
+    return s.size() >= ext.size() && s.compare(s.size() - ext.size(), ext.size(), ext) == 0;
+  };
+  if (!ends_with(a.out, ".png") && !ends_with(a.out, ".jpg") && !ends_with(a.out, ".jpeg"))
+    throw CLI::ValidationError("--out", "the image must end in .png, .jpg or .jpeg, not '" + a.out + "'");
+  for (const std::string* npy : {&a.depth, &a.normals})
+    if (!npy->empty() && !ends_with(*npy, ".npy"))
+      throw CLI::ValidationError("--depth/--normals", "'" + *npy + "' must end in .npy");
   Loaded l = load_and_build(a.volume, a.build, a.isos.empty());
   FrameRequest req;
   if (a.isos.empty()) {
@@ -53,6 +64,10 @@ void run_render(const RenderArgs& a) {
   }
   auto u = parse_vec3(a.up, "--up");
   req.camera.up = {u[0], u[1], u[2]};
+  if (a.ortho > 0) {
+    req.camera.orthographic = true;
+    req.camera.ortho_height = a.ortho;
+  }
   if (a.level == "auto") {
     req.level = kAutoLevel;
   } else {
@@ -110,7 +125,8 @@ void run_render(const RenderArgs& a) {
     for (const auto& s : req.isos) j["settings"]["isos"].push_back({{"value", s.value}, {"color", s.color}, {"opacity", s.opacity}});
     j["camera"] = {{"eye", {req.camera.eye.x, req.camera.eye.y, req.camera.eye.z}},
                    {"target", {req.camera.target.x, req.camera.target.y, req.camera.target.z}},
-                   {"up", {req.camera.up.x, req.camera.up.y, req.camera.up.z}}, {"fovy", req.camera.fovy_deg}};
+                   {"up", {req.camera.up.x, req.camera.up.y, req.camera.up.z}}, {"fovy", req.camera.fovy_deg},
+                   {"orthographic", req.camera.orthographic}, {"ortho_height", req.camera.ortho_height}};
     std::ofstream f(a.stats);
     if (!f) throw std::runtime_error(a.stats + ": cannot open for writing");
     f << j.dump(2) << "\n";
@@ -129,6 +145,8 @@ void register_render(CLI::App& app) {
   sub->add_option("--target", a->target, "Point looked at x,y,z");
   sub->add_option("--up", a->up, "Up vector x,y,z")->capture_default_str();
   sub->add_option("--fovy", a->fovy, "Vertical field of view, degrees")->check(CLI::Range(1.0, 170.0))->capture_default_str();
+  sub->add_option("--ortho", a->ortho, "Orthographic camera with this image height in world units (default: perspective)")
+      ->check(CLI::PositiveNumber);
   sub->add_option("--size", a->size, "Image size WxH")->capture_default_str();
   sub->add_option("--level", a->level, "Resolution level, or 'auto' (per tile from the pixel footprint)")->capture_default_str();
   sub->add_option("--lod-bias", a->lod_bias, "Auto level: use a level while its cell is below bias x the pixel footprint")
