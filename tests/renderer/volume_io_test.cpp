@@ -328,6 +328,7 @@ TEST(VolumeIo, RawErrorsExplainThemselves) {
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("scan.raw")); }),
               HasSubstr("scan.raw: cannot open file (No such file or directory)"));
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("")); }), HasSubstr("directory"));
+  write_file(dir.file("what.xyz"), Bytes(24, 0));
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("what.xyz")); }), HasSubstr("unknown volume format"));
 }
 
