@@ -131,14 +131,17 @@ struct CellVisitor {
     const T cmax = abs_value(lo) > abs_value(hi) ? abs_value(lo) : abs_value(hi);
     const T zero_tol = cmax * (sizeof(T) == 4 ? T(4e-7) : T(1e-15));
     ++out.roots.polys;
-    // The convex hull of F's Bernstein coefficients bounds F on the segment: most candidate cells end here,
-    // before any per-isovalue work.
-    T f_lo = F[0], f_hi = F[0];
-    for (int q = 1; q <= 3 * D; ++q) {
-      f_lo = F[q] < f_lo ? F[q] : f_lo;
-      f_hi = F[q] > f_hi ? F[q] : f_hi;
+    if (p.method == RootMethod::bernstein) {
+      // The convex hull of F's Bernstein coefficients bounds F on the segment: most candidate cells end here,
+      // before any per-isovalue work. (Part of the Bernstein method; Sturm, the paper's baseline, runs on every
+      // candidate cell's polynomial as Algorithm 1 does.)
+      T f_lo = F[0], f_hi = F[0];
+      for (int q = 1; q <= 3 * D; ++q) {
+        f_lo = F[q] < f_lo ? F[q] : f_lo;
+        f_hi = F[q] > f_hi ? F[q] : f_hi;
+      }
+      if (!p.isos.any_within(f_lo - zero_tol, f_hi + zero_tol)) return false;
     }
-    if (!p.isos.any_within(f_lo - zero_tol, f_hi + zero_tol)) return false;
     T s_start = (start - a) / (b - a);
     for (int guard = 0; guard < 16; ++guard) {
       T best = T(2);
