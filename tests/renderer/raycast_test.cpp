@@ -144,6 +144,18 @@ TEST(Raycast, TangentRaysAtTheSilhouette) {
         EXPECT_NEAR(got, tangent_point, 0.05) << to_string(m);
       }
   }
+  // What float Sturm does on the same rays (the README's documented failure; printed, not asserted, since it
+  // is rounding-dependent): it finds surfaces outside the sphere and wrong depths near the tangent.
+  int sturm_float_wrong = 0;
+  for (double offset : {-1e-2, -1e-3, 0.0, 1e-3, 1e-2}) {
+    const Vec3<double> o{-5.0, c.y, c.z + r + offset};
+    const double ref = offset <= 0 ? sphere_hit(o, dir, c, r) : kInf;
+    const double got = cast<float>(*tree, o, dir, r * r, RootMethod::sturm);
+    const bool wrong = std::isfinite(ref) != std::isfinite(got) || (std::isfinite(ref) && std::fabs(got - ref) > 0.05);
+    sturm_float_wrong += wrong ? 1 : 0;
+    std::printf("tangent ray offset %+.0e: analytic %.4f, float sturm %.4f%s\n", offset, ref, got, wrong ? "  <- wrong" : "");
+  }
+  std::printf("float sturm wrong on %d of 5 near-tangent rays\n", sturm_float_wrong);
 }
 
 // Rays exactly along grid lines and faces (the eye on integer coordinates, axis-aligned directions): no holes
