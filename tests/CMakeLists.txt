@@ -16,13 +16,13 @@ target_link_libraries(iso_renderer_tests PRIVATE iso::renderer GTest::gmock GTes
 target_compile_definitions(iso_renderer_tests PRIVATE ISO_SHARED_DIR="${ISO_SHARED_DIR}")
 iso_set_warnings(iso_renderer_tests)
 iso_enable_sanitizers(iso_renderer_tests)
-# Test names that start with Data/Golden read ../shared; everything else is a unit test.
+# Suites named Data* or Golden* (also as parameterised "Prefix/Golden*") read ../shared; the rest are unit tests.
 gtest_discover_tests(iso_renderer_tests
-  TEST_FILTER "-Data*:Golden*"
+  TEST_FILTER "-Data*:Golden*:*/Golden*"
   PROPERTIES LABELS "unit" TIMEOUT 300
   DISCOVERY_TIMEOUT 60)
 gtest_discover_tests(iso_renderer_tests
-  TEST_FILTER "Data*:Golden*"
+  TEST_FILTER "Data*:Golden*:*/Golden*"
   TEST_SUFFIX ".data"
   PROPERTIES LABELS "data" TIMEOUT 600
   DISCOVERY_TIMEOUT 60)
