@@ -10,6 +10,7 @@
 #include "iso/cpu_renderer.h"
 #include "iso/raycast.h"
 #include "iso/synthetic.h"
+#include "support/test_support.h"
 
 namespace iso {
 namespace {
@@ -58,11 +59,7 @@ double sphere_hit(Vec3<double> o, Vec3<double> dir, Vec3<double> c, double r) {
 }
 
 std::shared_ptr<const RenderTree> sphere_tree(int n, int degree, SplineMode mode = SplineMode::interpolate) {
-  BuildOptions opt;
-  opt.degree = degree;
-  opt.mode = mode;
-  opt.levels = 0;
-  return RenderTree::build(make_sphere(n), opt);
+  return test::build_tree(make_sphere(n), degree, 0, mode);
 }
 
 // Degree 2 and 3 reproduce |x − c|² exactly, so the iso r² surface is the sphere: depth exact to 1e-4 voxel.
@@ -222,11 +219,7 @@ TEST(Raycast, IsovalueOnAFlatPlateau) {
     for (int j = 6; j <= 17; ++j)
       for (int i = 6; i <= 17; ++i) v.at(i, j, k) = 50.0f;
   for (int d = 1; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.mode = SplineMode::approximate;
-    opt.levels = 0;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 0, SplineMode::approximate);
     const Vec3<double> dir{1, 0, 0};
     const Vec3<double> o{-3.0, 11.3, 12.6};
     // F = 50 from the first x whose basis support (x ± (d+1)/2) holds no zero coefficient: x0 = 5 + (d+1)/2
@@ -245,10 +238,7 @@ TEST(Raycast, TwelveBitValueRange) {
   Volume v = make_sphere(48);
   const auto rng = v.value_range();
   for (auto& s : v.samples) s = std::round(4095.0f * (s - rng[0]) / (rng[1] - rng[0]));
-  BuildOptions opt;
-  opt.degree = 3;
-  opt.levels = 0;
-  auto tree = RenderTree::build(v, opt);
+  auto tree = test::build_tree(v, 3, 0);
   const Vec3<double> o{-20, 20.1, 25.3}, dir{1, 0.05, -0.02};
   const double iso = 1000.0;
   const double ref = cast<double>(*tree, o, dir, iso);
@@ -258,10 +248,7 @@ TEST(Raycast, TwelveBitValueRange) {
 
 // Marschner–Lobb: high frequencies near the Nyquist rate; float and double agree and every hit is on the surface.
 TEST(Raycast, MarschnerLobbFloatMatchesDouble) {
-  BuildOptions opt;
-  opt.degree = 3;
-  opt.levels = 0;
-  auto tree = RenderTree::build(make_marschner_lobb(41), opt);
+  auto tree = test::build_tree(make_marschner_lobb(41), 3, 0);
   FrameRequest req;
   req.isos = {IsoSurface{0.5}};
   req.camera.eye = {90, -70, 60};
@@ -399,10 +386,7 @@ TEST(Raycast, OrthographicCameraOnTheSphere) {
 // At a fixed coarse level the surface is one continuous spline too: no pixel is missed whose four neighbours
 // all hit (a crack between cells would show up as such holes).
 TEST(Raycast, NoCracksAtCoarseLevels) {
-  BuildOptions opt;
-  opt.degree = 3;
-  opt.levels = 3;
-  auto tree = RenderTree::build(make_torus(64), opt);
+  auto tree = test::build_tree(make_torus(64), 3, 3);
   FrameRequest req;
   req.isos = {IsoSurface{6.0}};
   req.camera.eye = {120, -90, 80};
@@ -430,10 +414,7 @@ TEST(Raycast, NoCracksAtCoarseLevels) {
 // A renderer reused across isovalues and levels gives exactly what a fresh one gives: nothing is cached that
 // depends on them.
 TEST(Raycast, ChangingIsovalueOrLevelNeedsNoRebuild) {
-  BuildOptions opt;
-  opt.degree = 3;
-  opt.levels = 2;
-  auto tree = RenderTree::build(make_marschner_lobb(33), opt);
+  auto tree = test::build_tree(make_marschner_lobb(33), 3, 2);
   FrameRequest req;
   req.camera.eye = {80, -60, 50};
   req.camera.target = {16, 16, 16};

@@ -8,6 +8,7 @@
 #include "iso/cell_poly.h"
 #include "iso/render_tree.h"
 #include "iso/synthetic.h"
+#include "support/test_support.h"
 
 namespace iso {
 namespace {
@@ -25,10 +26,7 @@ Volume random_volume(std::array<int, 3> dims, unsigned seed) {
 TEST(RenderTree, InterpolatesTheSamplesAtEveryDegree) {
   const Volume v = random_volume({13, 9, 11}, 7);
   for (int d = 1; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.levels = 0;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 0);
     double worst = 0;
     for (int k = 0; k < v.dims[2]; ++k)
       for (int j = 0; j < v.dims[1]; ++j)
@@ -40,11 +38,7 @@ TEST(RenderTree, InterpolatesTheSamplesAtEveryDegree) {
 
 TEST(RenderTree, ApproximatingModeUsesTheSamplesAsCoefficients) {
   const Volume v = random_volume({8, 8, 8}, 3);
-  BuildOptions opt;
-  opt.degree = 3;
-  opt.mode = SplineMode::approximate;
-  opt.levels = 0;
-  auto tree = RenderTree::build(v, opt);
+  auto tree = test::build_tree(v, 3, 0, SplineMode::approximate);
   // At a sample the cubic B-spline gives (c[i−1] + 4c[i] + c[i+1]) / 6 per axis.
   const int i = 3, j = 4, k = 5;
   double expect = 0;
@@ -59,10 +53,7 @@ TEST(RenderTree, ApproximatingModeUsesTheSamplesAsCoefficients) {
 TEST(RenderTree, EveryLevelReproducesALinearRamp) {
   const Volume v = make_ramp(112, 104, 100, 0.5, -0.25, 0.75, 3.0);
   for (int d = 1; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.levels = 3;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 3);
     std::mt19937 rng(11);
     for (int j = 0; j < tree->level_count(); ++j) {
       // Stay away from the borders, where the mirror rule bends the ramp: the prefilter's ringing decays like
@@ -85,10 +76,7 @@ TEST(RenderTree, QuadraticAndCubicReproduceASphereField) {
   const Volume v = make_sphere(40);
   const double c = 19.5;
   for (int d = 2; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.levels = 0;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 0);
     std::mt19937 rng(5);
     // The mirror border bends the quadric; its effect decays like 0.27^distance, so stay 8 voxels inside.
     std::uniform_real_distribution<double> u(8.0, 31.0);
@@ -106,10 +94,7 @@ TEST(RenderTree, QuadraticAndCubicReproduceASphereField) {
 TEST(RenderTree, BoundsAreConservativeAtEveryLevel) {
   const Volume v = make_marschner_lobb(33);
   for (int d = 1; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.levels = 3;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 3);
     std::mt19937 rng(21 + d);
     for (int j = 0; j < tree->level_count(); ++j) {
       const Level& l = tree->level(j);
@@ -199,10 +184,7 @@ TEST(RenderTree, RejectsBadOptions) {
 TEST(CellPolynomial, RayBernsteinMatchesPointEvaluation) {
   const Volume v = make_marschner_lobb(20);
   for (int d = 1; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.levels = 0;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 0);
     const LevelView view = tree->view(0);
     std::mt19937 rng(d);
     std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -242,10 +224,7 @@ namespace {
 TEST(CellPolynomial, BernsteinAndPowerFormsMatchTheField) {
   const Volume v = make_marschner_lobb(16);
   for (int d = 1; d <= 3; ++d) {
-    BuildOptions opt;
-    opt.degree = d;
-    opt.levels = 0;
-    auto tree = RenderTree::build(v, opt);
+    auto tree = test::build_tree(v, d, 0);
     const LevelView view = tree->view(0);
     const int R = d + 1;
     double c[64], bern[64], power[64];

@@ -8,6 +8,14 @@
 
 namespace iso::test {
 
+std::shared_ptr<const RenderTree> build_tree(const Volume& v, int degree, int levels, SplineMode mode) {
+  BuildOptions opt;
+  opt.degree = degree;
+  opt.levels = levels;
+  opt.mode = mode;
+  return RenderTree::build(v, opt);
+}
+
 std::string shared_path(const std::string& relative) {
   const char* env = std::getenv("ISO_SHARED_DIR");
   std::string base = env && *env ? env : ISO_SHARED_DIR;

@@ -2,10 +2,17 @@
 /// Helpers shared by the test suites: where ../shared is, and small readers for the golden files.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "iso/render_tree.h"
+
 namespace iso::test {
+
+/// A render tree of `v` with the given degree and coarse levels (the tests' usual build).
+std::shared_ptr<const RenderTree> build_tree(const Volume& v, int degree, int levels,
+                                             SplineMode mode = SplineMode::interpolate);
 
 /// Absolute path of `relative` inside the shared folder (ISO_SHARED_DIR, overridable with $ISO_SHARED_DIR).
 std::string shared_path(const std::string& relative);
