@@ -19,12 +19,12 @@ iso_enable_sanitizers(iso_renderer_tests)
 # Suites named Data* or Golden* (also as parameterised "Prefix/Golden*") read ../shared; the rest are unit tests.
 gtest_discover_tests(iso_renderer_tests
   TEST_FILTER "-Data*:Golden*:*/Golden*"
-  PROPERTIES LABELS "unit" TIMEOUT 300
+  PROPERTIES LABELS "unit" TIMEOUT 300 SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]"
   DISCOVERY_TIMEOUT 60)
 gtest_discover_tests(iso_renderer_tests
   TEST_FILTER "Data*:Golden*:*/Golden*"
   TEST_SUFFIX ".data"
-  PROPERTIES LABELS "data" TIMEOUT 600
+  PROPERTIES LABELS "data" TIMEOUT 600 SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]"
   DISCOVERY_TIMEOUT 60)
 
 if(TARGET isowave)

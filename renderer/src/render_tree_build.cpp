@@ -142,7 +142,7 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
     throw std::invalid_argument("keep fraction must be in (0, 1], not " + std::to_string(opt.keep_fraction));
   if (!(opt.threshold >= 0.0) || !std::isfinite(opt.threshold))
     throw std::invalid_argument("threshold must be a finite value ≥ 0");
-  if (opt.levels < -1 || opt.levels > 12) throw std::invalid_argument("levels must be in [0, 12] or −1 (auto)");
+  if (opt.levels < -1 || opt.levels > 12) throw std::invalid_argument("--levels must be in 0..12, or -1 for automatic, not " + std::to_string(opt.levels));
   for (int ax = 0; ax < 3; ++ax)
     if (volume.dims[ax] < 2) throw std::invalid_argument("every axis needs at least 2 samples");
   if (volume.samples.size() != volume.voxel_count()) throw std::invalid_argument("volume sample count does not match its dims");

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <ostream>
 #include <nlohmann/json.hpp>
 
 #include "iso/render_tree.h"
@@ -17,6 +18,9 @@ struct FieldCase {
   std::string dataset;
   int degree;
 };
+
+// Printed as "neghip_d3" so test names and ctest entries stay short and stable.
+void PrintTo(const FieldCase& c, std::ostream* os) { *os << c.dataset << "_d" << c.degree; }
 
 class GoldenField : public ::testing::TestWithParam<FieldCase> {};
 

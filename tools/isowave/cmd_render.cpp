@@ -1,5 +1,9 @@
 // `isowave render`: one (or N timed) frames of a volume's isosurfaces to PNG/JPEG, with depth, normals and stats.
+#include <unistd.h>
+
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -32,10 +36,21 @@ struct RenderArgs {
   int jpeg_quality = 92;
 };
 
+// A directory that exists and that we may write into, so a long render cannot fail at the very end.
+void check_writable(const std::string& path, const std::string& flag) {
+  if (path.empty()) return;
+  std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  if (dir.empty()) dir = ".";
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec))
+    throw CLI::ValidationError(flag, "the folder '" + dir.string() + "' for '" + path + "' does not exist");
+  if (access(dir.c_str(), W_OK) != 0) throw CLI::ValidationError(flag, "cannot write into '" + dir.string() + "'");
+}
+
 void run_render(const RenderArgs& a) {
+  // Everything that can be checked without the volume is checked before the (possibly long) load and build.
   if (!a.eye.empty() != !a.target.empty())
     throw CLI::ValidationError("--eye/--target", "give both --eye and --target, or neither for the default framing");
-  // Check the outputs' names before the (possibly long) load and build.
   auto ends_with = [](const std::string& s, const char* e) {
     const std::string ext(e);
     return s.size() >= ext.size() && s.compare(s.size() - ext.size(), ext.size(), ext) == 0;
@@ -45,37 +60,29 @@ void run_render(const RenderArgs& a) {
   for (const std::string* npy : {&a.depth, &a.normals})
     if (!npy->empty() && !ends_with(*npy, ".npy"))
       throw CLI::ValidationError("--depth/--normals", "'" + *npy + "' must end in .npy");
-  Loaded l = load_and_build(a.volume, a.build, a.isos.empty());
+  check_writable(a.out, "--out");
+  check_writable(a.depth, "--depth");
+  check_writable(a.normals, "--normals");
+  check_writable(a.stats, "--stats");
   FrameRequest req;
-  if (a.isos.empty()) {
-    IsoSurface s;
-    s.value = suggest_isovalue(l.volume);
-    std::fprintf(stderr, "isowave: no --iso given; using Otsu's threshold %g\n", s.value);
-    req.isos.push_back(s);
-  } else {
-    for (const auto& text : a.isos) req.isos.push_back(parse_iso(text));
-  }
+  if (a.isos.size() > static_cast<std::size_t>(kMaxIsosurfaces))
+    throw CLI::ValidationError("--iso", "at most 4 isosurfaces per frame, got " + std::to_string(a.isos.size()));
+  for (const auto& text : a.isos) req.isos.push_back(parse_iso(text));
   const auto sz = parse_size(a.size);
-  req.camera = default_camera(*l.tree, sz[0], sz[1], a.fovy);
+  std::array<double, 3> eye{}, target{};
   if (!a.eye.empty()) {
-    auto e = parse_vec3(a.eye, "--eye"), t = parse_vec3(a.target, "--target");
-    req.camera.eye = {e[0], e[1], e[2]};
-    req.camera.target = {t[0], t[1], t[2]};
+    eye = parse_vec3(a.eye, "--eye");
+    target = parse_vec3(a.target, "--target");
   }
-  auto u = parse_vec3(a.up, "--up");
-  req.camera.up = {u[0], u[1], u[2]};
-  if (a.ortho > 0) {
-    req.camera.orthographic = true;
-    req.camera.ortho_height = a.ortho;
-  }
+  const auto up = parse_vec3(a.up, "--up");
   if (a.level == "auto") {
     req.level = kAutoLevel;
   } else {
-    try {
-      req.level = std::stoi(a.level);
-    } catch (const std::exception&) {
-      throw CLI::ValidationError("--level", "expected a level number or 'auto', got '" + a.level + "'");
-    }
+    // Digits only: "1.5", "-1" or "0x1" are mistakes, not levels.
+    const bool digits = !a.level.empty() && a.level.size() <= 2 &&
+                        std::all_of(a.level.begin(), a.level.end(), [](char ch) { return ch >= '0' && ch <= '9'; });
+    if (!digits) throw CLI::ValidationError("--level", "expected a level number (0, 1, ...) or 'auto', got '" + a.level + "'");
+    req.level = std::stoi(a.level);
   }
   req.lod_bias = a.lod_bias;
   req.roots = parse_root_method(a.roots);
@@ -84,6 +91,32 @@ void run_render(const RenderArgs& a) {
   req.culling = !a.no_cull;
   req.want_depth = true;
   req.want_normals = !a.normals.empty();
+  if (req.roots == RootMethod::sturm && req.precision == Precision::f32)
+    std::fprintf(stderr, "isowave: note: Sturm sequences in float are the seed paper's baseline and lose close or "
+                         "double roots (speckle); use --precision double with --roots sturm for clean images\n");
+
+  Loaded l = load_and_build(a.volume, a.build, a.isos.empty());
+  if (req.isos.empty()) {
+    IsoSurface s;
+    s.value = suggest_isovalue(l.volume);
+    std::fprintf(stderr, "isowave: no --iso given; using Otsu's threshold %g\n", s.value);
+    req.isos.push_back(s);
+  }
+  const auto range = l.tree->value_range();
+  for (const auto& s : req.isos)
+    if (s.value < range[0] || s.value > range[1])
+      std::fprintf(stderr, "isowave: warning: isovalue %g is outside the volume's values [%g, %g]: no surface\n", s.value,
+                   static_cast<double>(range[0]), static_cast<double>(range[1]));
+  req.camera = default_camera(*l.tree, sz[0], sz[1], a.fovy);
+  if (!a.eye.empty()) {
+    req.camera.eye = {eye[0], eye[1], eye[2]};
+    req.camera.target = {target[0], target[1], target[2]};
+  }
+  req.camera.up = {up[0], up[1], up[2]};
+  if (a.ortho > 0) {
+    req.camera.orthographic = true;
+    req.camera.ortho_height = a.ortho;
+  }
 
   CpuRenderer renderer(l.tree);
   Frame frame;
@@ -140,7 +173,7 @@ void register_render(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("render", "Ray cast isosurfaces of a volume to an image");
   a->volume.add_to(*sub);
   a->build.add_to(*sub);
-  sub->add_option("--iso", a->isos, "Isosurface V[:r,g,b[:opacity]], up to 4 (default: Otsu's threshold)")->expected(1, 4);
+  sub->add_option("--iso", a->isos, "Isosurface V[:r,g,b[:opacity]]; repeat for up to 4 (default: Otsu's threshold)");
   sub->add_option("--eye", a->eye, "Camera position x,y,z (world units)");
   sub->add_option("--target", a->target, "Point looked at x,y,z");
   sub->add_option("--up", a->up, "Up vector x,y,z")->capture_default_str();
@@ -157,10 +190,11 @@ void register_render(CLI::App& app) {
   sub->add_option("--precision", a->precision, "Per-ray arithmetic")->check(CLI::IsMember({"float", "double"}))->capture_default_str();
   sub->add_flag("--no-cull", a->no_cull, "Disable min/max culling (the 'no optimisation' baseline)");
   sub->add_option("--out", a->out, "Output image (.png, .jpg)")->required();
-  sub->add_option("--depth", a->depth, "Depth buffer as .npy (float32 H x W, +inf = no hit)");
-  sub->add_option("--normals", a->normals, "Normals as .npy (float32 H x W x 3)");
+  sub->add_option("--depth", a->depth, "Depth as .npy: distance along each ray, float32 H x W, +inf = no hit");
+  sub->add_option("--normals", a->normals, "Normals as .npy: -grad F/|grad F| of the first hit, float32 H x W x 3 (0 = no hit)");
   sub->add_option("--stats", a->stats, "Frame statistics as JSON");
-  sub->add_option("--repeat", a->repeat, "Render N timed frames after one warm-up")->check(CLI::Range(0, 100000));
+  sub->add_option("--repeat", a->repeat, "Render N timed frames after one warm-up (0: a single, timed frame)")
+      ->check(CLI::Range(0, 100000));
   sub->add_option("--jpeg-quality", a->jpeg_quality, "JPEG quality")->check(CLI::Range(1, 100))->capture_default_str();
   sub->callback([a] { run_render(*a); });
 }
