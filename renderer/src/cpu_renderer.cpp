@@ -15,6 +15,7 @@
 namespace iso {
 namespace {
 constexpr int kTile = 16;
+constexpr double kPi = 3.14159265358979323846;
 }
 
 Precision parse_precision(const std::string& s) {
@@ -57,7 +58,8 @@ void validate_request(const FrameRequest& r, const RenderTree& tree) {
   if (length(f) <= 0) fail("camera eye and target coincide");
   if (length(cross(normalize(f), c.up)) < 1e-9) fail("camera up is parallel to the view direction");
   if (!c.orthographic && !(c.fovy_deg > 0 && c.fovy_deg < 180)) fail("fovy must be in (0, 180) degrees");
-  if (c.orthographic && !(c.ortho_height > 0)) fail("orthographic height must be positive");
+  if (c.orthographic && !(c.ortho_height > 0 && std::isfinite(c.ortho_height)))
+    fail("orthographic height must be positive and finite");
 }
 
 CpuRenderer::CpuRenderer(std::shared_ptr<const RenderTree> tree, ThreadPool* pool)
@@ -70,7 +72,7 @@ int CpuRenderer::auto_level(const FrameRequest& r, double distance) const {
   const auto sp = tree_->spacing();
   const double min_spacing = std::min({sp[0], sp[1], sp[2]});
   const double pixel = c.orthographic ? c.ortho_height / c.height
-                                      : std::max(distance, 1e-9) * 2.0 * std::tan(c.fovy_deg * M_PI / 360.0) / c.height;
+                                      : std::max(distance, 1e-9) * 2.0 * std::tan(c.fovy_deg * kPi / 360.0) / c.height;
   // The coarsest level whose cell (2^j voxels) stays below bias × the pixel footprint.
   const double ratio = r.lod_bias * pixel / min_spacing;
   int j = ratio >= 1.0 ? static_cast<int>(std::floor(std::log2(ratio))) : 0;
@@ -86,8 +88,9 @@ FrameStats CpuRenderer::render(const FrameRequest& r, Frame& out) {
     out.height = h;
     out.rgb.assign(static_cast<std::size_t>(w) * h * 3, 0);
   }
-  if (r.want_depth) out.depth.resize(static_cast<std::size_t>(w) * h);
-  if (r.want_normals) out.normals.resize(static_cast<std::size_t>(w) * h * 3);
+  // Buffers that were not asked for are emptied rather than left holding an older frame.
+  out.depth.resize(r.want_depth ? static_cast<std::size_t>(w) * h : 0);
+  out.normals.resize(r.want_normals ? static_cast<std::size_t>(w) * h * 3 : 0);
   const int tiles = ((w + kTile - 1) / kTile) * ((h + kTile - 1) / kTile);
   if (static_cast<int>(tile_stats_.size()) != tiles) tile_stats_.resize(static_cast<std::size_t>(tiles));
   const int d = tree_->degree();

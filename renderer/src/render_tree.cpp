@@ -24,7 +24,7 @@ std::size_t RenderTree::resident_bytes() const {
 LevelView RenderTree::view(int j) const {
   const Level& l = level(j);
   if (static_cast<int>(l.mip_min.size()) > kMaxMips)
-    throw std::length_error("volume too large for the bounds pyramid (more than 2^15 cells per axis)");
+    throw std::length_error("volume too large for the bounds pyramid (more than 2^14 cells per axis)");
   LevelView v;
   v.coef = l.coef.data();
   for (int ax = 0; ax < 3; ++ax) {

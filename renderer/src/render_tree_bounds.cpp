@@ -4,6 +4,7 @@
 // per-chunk buffers, so the only large buffers are the outputs themselves: on these VMs fresh memory costs more
 // than the arithmetic.
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 #include "iso/bspline.h"
@@ -121,6 +122,14 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
           const std::size_t q = static_cast<std::size_t>(j / 2) * nb[0] + i / 2;
           om[q] = std::min(om[q], cell_mn[p]);
           ox[q] = std::max(ox[q], cell_mx[p]);
+        }
+      // The transforms ran in float: widen by their rounding (a few ulps of the magnitude) so that the bounds
+      // stay conservative, e.g. for a constant region whose Bernstein values rounded one ulp up.
+      if (k % 2 == 1 || k + 1 == k1)
+        for (std::size_t q = 0; q < plane_blocks; ++q) {
+          const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
+          om[q] -= slack;
+          ox[q] += slack;
         }
     }
   });

@@ -438,3 +438,104 @@ TEST(Raycast, ChangingIsovalueOrLevelNeedsNoRebuild) {
 
 }  // namespace
 }  // namespace iso
+
+namespace iso {
+namespace {
+
+// Regressions from review: each of these once hung, missed or composited twice.
+
+// March from a far camera: a float sample counter once stopped advancing past 2^24 steps and never returned.
+TEST(RaycastRegression, MarchFromAFarCameraTerminates) {
+  auto tree = sphere_tree(48, 3);  // the sphere 14 voxels clear of the border's ringing
+  const Vec3<double> c{23.5, 23.5, 23.5};
+  for (double dist : {1e7, 2e7}) {
+    const Vec3<double> o{23.5 + dist, 23.5, 23.5};
+    const Vec3<double> dir = Vec3<double>{23.5, 25.5, 22.5} - o;
+    // Returning at all is the main point; float holds the eye only to about one unit this far out.
+    const double got = cast<float>(*tree, o, dir, 81.0, RootMethod::march);
+    EXPECT_NEAR(got, sphere_hit(o, dir, c, 9.0), 4.0) << dist;
+    // (The analytic formula itself cancels badly this far out; compare with the exact finder in double.)
+    EXPECT_NEAR(cast<double>(*tree, o, dir, 81.0, RootMethod::march), cast<double>(*tree, o, dir, 81.0), 1e-3) << dist;
+  }
+}
+
+// Rays lying exactly on the far faces (x = n−1 and so on) are inside the domain, like those on the near faces:
+// an orthographic camera whose pixel centres fall on every grid line hits every pixel.
+TEST(RaycastRegression, RaysOnTheFarFacesHit) {
+  for (int d = 1; d <= 3; ++d) {
+    auto tree = test::build_tree(make_ramp(17, 17, 17, 1.0, 0.0, 0.0, 0.0), d, 0);
+    FrameRequest req;
+    req.isos = {IsoSurface{8.25}};
+    req.camera.orthographic = true;
+    req.camera.ortho_height = 17.0;
+    req.camera.eye = {-10, 8, 8};
+    req.camera.target = {8, 8, 8};
+    req.camera.up = {0, 0, 1};
+    req.camera.width = 17;
+    req.camera.height = 17;
+    for (Precision prec : {Precision::f32, Precision::f64}) {
+      req.precision = prec;
+      CpuRenderer renderer(tree);
+      Frame f;
+      const FrameStats st = renderer.render(req, f);
+      EXPECT_EQ(st.hit_pixels, 289u) << "degree " << d << " " << to_string(prec);
+      for (float depth : f.depth) EXPECT_NEAR(depth, 18.25, 1e-3);
+    }
+  }
+}
+
+// A transparent surface is composited once: at a crossing exactly on a cell border (double), on a march sample,
+// on a plateau at the isovalue, for every finder.
+TEST(RaycastRegression, ATransparentSurfaceCompositesOnce) {
+  auto composited_alpha = [](const RenderTree& tree, Vec3<double> o, Vec3<double> dir, double iso, RootMethod m,
+                             bool dbl) {
+    auto run = [&](auto zero) {
+      using T = decltype(zero);
+      TraceParams<T> p = params_for<T>(tree, iso, m);
+      p.style[0].opacity = T(0.3);
+      p.march_step = T(0.25);
+      const Ray<T> r{cast<T>(o), cast<T>(normalize(dir))};
+      const LevelView v = tree.view(0);
+      TraceResult<T> res = tree.degree() == 1 ? trace_ray<T, 1>(v, p, r)
+                           : tree.degree() == 2 ? trace_ray<T, 2>(v, p, r) : trace_ray<T, 3>(v, p, r);
+      return static_cast<double>(res.alpha);
+    };
+    return dbl ? run(0.0) : run(0.0f);
+  };
+  auto ramp = test::build_tree(make_ramp(12, 12, 12, 1.0, 0.0, 0.0, 0.0), 3, 0);
+  Volume box;
+  box.dims = {24, 24, 24};
+  box.samples.assign(box.voxel_count(), 0.0f);
+  for (int k = 6; k <= 17; ++k)
+    for (int j = 6; j <= 17; ++j)
+      for (int i = 6; i <= 17; ++i) box.at(i, j, k) = 50.0f;
+  auto plateau = test::build_tree(box, 3, 0, SplineMode::approximate);
+  for (RootMethod m : {RootMethod::bernstein, RootMethod::sturm, RootMethod::march})
+    for (bool dbl : {false, true}) {
+      const char* name = dbl ? "double" : "float";
+      // x = 2 is a cell border and (from x = −3 with step 0.25) a march sample.
+      EXPECT_NEAR(composited_alpha(*ramp, {-3.0, 5.3, 6.1}, {1, 0, 0}, 2.0, m, dbl), 0.3, 1e-6) << to_string(m) << " " << name;
+      if (m != RootMethod::march) {
+        EXPECT_NEAR(composited_alpha(*plateau, {-3.0, 11.3, 12.6}, {1, 0, 0}, 50.0, m, dbl), 0.3, 1e-6)
+            << "plateau " << to_string(m) << " " << name;
+      }
+    }
+}
+
+// Bounds stay conservative through the float rounding of the Bernstein transform: a constant field is hit at
+// its own value with culling on.
+TEST(RaycastRegression, ConstantFieldAtItsOwnValueWithCulling) {
+  for (float value : {982.416443f, 0.1f, 3.3333333f, 1e6f + 0.5f}) {
+    Volume v;
+    v.dims = {12, 12, 12};
+    v.samples.assign(v.voxel_count(), value);
+    auto tree = test::build_tree(v, 3, 0, SplineMode::approximate);
+    for (RootMethod m : {RootMethod::bernstein, RootMethod::sturm}) {
+      EXPECT_NEAR(cast<float>(*tree, {-2.0, 5.5, 5.5}, {1, 0, 0}, value, m), 2.0, 1e-3) << value << " " << to_string(m);
+      EXPECT_NEAR(cast<double>(*tree, {-2.0, 5.5, 5.5}, {1, 0, 0}, value, m), 2.0, 1e-6) << value << " " << to_string(m);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace iso

@@ -50,7 +50,7 @@ Camera default_camera(const RenderTree& tree, int width, int height, double fovy
   c.target = hi * 0.5;
   const double radius = 0.5 * length(hi);
   // Fit the bounding sphere in the narrower of the two fields of view.
-  const double half_v = fovy_deg * M_PI / 360.0;
+  const double half_v = fovy_deg * 3.14159265358979323846 / 360.0;
   const double half_h = std::atan(std::tan(half_v) * width / height);
   const double dist = radius / std::sin(std::min(half_v, half_h)) * 1.02;
   // A three-quarter view from +y: the anterior side for RAS-ordered scans such as the NIfTI templates.

@@ -62,6 +62,8 @@ struct FrameStats {
   int level_min = 0, level_max = 0;
 };
 
+/// Not thread-safe: one CpuRenderer per session or thread (it keeps per-frame scratch); they may all share one
+/// RenderTree and one ThreadPool.
 class CpuRenderer {
  public:
   explicit CpuRenderer(std::shared_ptr<const RenderTree> tree, ThreadPool* pool = nullptr);

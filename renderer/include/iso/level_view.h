@@ -7,7 +7,7 @@
 
 namespace iso {
 
-/// Most min/max pyramid levels a view can carry: enough for 2^(kMaxMips+1) cells per axis.
+/// Most min/max pyramid levels a view can carry: mip m covers 2^(m+1) cells, so 2^kMaxMips cells per axis.
 constexpr int kMaxMips = 14;
 
 /// One resolution level: a B-spline coefficient grid and a min/max pyramid of conservative bounds.

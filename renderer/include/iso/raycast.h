@@ -90,7 +90,11 @@ struct CellVisitor {
   Vec3<T> world_dir;
   T t_min, t_max;
   TraceResult<T>& out;
-  T t_last;  ///< last composited hit, so overlapping cell intervals never composite a root twice
+  T t_last;    ///< last composited hit, so overlapping cell intervals never composite a root twice
+  T t_origin;  ///< world distance of the ray's local origin (its domain entry): depth = t_origin + t
+  /// Per isovalue: false right after a hit, until F − ℓ has been seen outside its rounding band again. Keeps a
+  /// plateau or a grazing touch from compositing one transparent surface many times.
+  bool armed[4] = {true, true, true, true};
 
   ISO_HD_INLINE void record_hit(const T* c, const T* u, T t, int iso) {
     // Gradient: local → index space (÷h) → world space (÷spacing).
@@ -101,11 +105,12 @@ struct CellVisitor {
     Vec3<T> n = normalize(-grad);
     if (!out.hit) {
       out.hit = true;
-      out.depth = t;
+      out.depth = t_origin + t;
       out.normal = n;
     }
     shade_and_composite(p.shading, p.style[iso], n, world_dir, out);
     t_last = t;
+    armed[iso] = false;
   }
 
   ISO_HD bool operator()(int ci, int cj, int ck, T t0, T t1) {
@@ -119,7 +124,10 @@ struct CellVisitor {
     T a = t0 - widen, b = t1 + widen;
     a = a > t_min ? a : t_min;
     b = b < t_max ? b : t_max;
-    const T start = t_last > a ? t_last + (b - a) * T(1e-4) + widen : a;
+    // Past the last hit by more than the widening: the same root found again from a neighbouring cell's overlap
+    // (or by march's bisection tolerance) must not composite twice.
+    T start = t_last + (b - a) * T(1e-4) + widen;
+    start = start > a ? start : a;
     if (!(start < b)) return false;
     const Vec3<T> cell{T(ci), T(cj), T(ck)};
     const Vec3<T> pa = ray.o + ray.d * a - cell, pb = ray.o + ray.d * b - cell;
@@ -149,29 +157,53 @@ struct CellVisitor {
       for (int i = 0; i < p.isos.count; ++i) {
         T bi[3 * D + 1];
         for (int q = 0; q <= 3 * D; ++q) bi[q] = F[q] - p.isos.value[i];
+        if (s_start > T(0)) {
+          T left[3 * D + 1];
+          bernstein_split(bi, 3 * D, s_start, left, bi);
+        }
+        // Disarmed (just hit): until F − ℓ leaves a band well above rounding, it is the same plateau or touch.
+        // Find where it leaves (a crossing of ±band, well defined) and search for the next surface from there.
+        T s_from = T(0);
+        if (!armed[i]) {
+          const T band = T(64) * zero_tol;
+          T up[3 * D + 1], dn[3 * D + 1];
+          for (int q = 0; q <= 3 * D; ++q) {
+            up[q] = bi[q] - band;
+            dn[q] = bi[q] + band;
+          }
+          RootCounters scratch;
+          const T s_up = first_root_bernstein<T>(up, 3 * D, scratch, T(0), false);
+          const T s_dn = first_root_bernstein<T>(dn, 3 * D, scratch, T(0), false);
+          T s_out = s_up >= T(0) ? s_up : T(2);
+          s_out = (s_dn >= T(0) && s_dn < s_out) ? s_dn : s_out;
+          if (!(s_out < T(1))) continue;  // still in the band at the end of the cell
+          armed[i] = true;
+          if (s_out > T(0)) {
+            T left[3 * D + 1];
+            bernstein_split(bi, 3 * D, s_out, left, bi);
+          }
+          s_from = s_out;
+        }
         T s;
         if (p.method == RootMethod::sturm) {
-          s = first_root_sturm<T>(bi, 3 * D, out.roots, s_start, zero_tol);
+          s = first_root_sturm<T>(bi, 3 * D, out.roots, T(0), zero_tol);
         } else {
-          if (s_start > T(0)) {
-            T left[3 * D + 1];
-            bernstein_split(bi, 3 * D, s_start, left, bi);
-          }
           s = first_root_bernstein<T>(bi, 3 * D, out.roots, zero_tol);
-          if (s >= T(0) && s_start > T(0)) s = s_start + s * (T(1) - s_start);
         }
+        if (s >= T(0)) s = s_from + s * (T(1) - s_from);
+        if (s >= T(0)) s = s_start + s * (T(1) - s_start);
         if (s >= T(0) && s < best) {
           best = s;
           best_iso = i;
         }
       }
-      if (best_iso < 0) return false;
+      if (best_iso < 0) break;
       const T t = a + best * (b - a);
       const T u[3] = {u0[0] + best * (u1[0] - u0[0]), u0[1] + best * (u1[1] - u0[1]), u0[2] + best * (u1[2] - u0[2])};
       record_hit(c, u, t, best_iso);
       if (out.alpha >= T(0.995)) return true;
       s_start = best + T(1e-4) + widen / (b - a);
-      if (!(s_start < T(1))) return false;
+      if (!(s_start < T(1))) break;
     }
     return false;
   }
@@ -190,10 +222,18 @@ struct CellVisitor {
       return cell_value<T, D>(c, u);
     };
     T t_prev = start, f_prev = field(start);
-    T k = floor_value(start / step) + T(1);
+    // The sample index is an integer: a float counter stops advancing past 2^24 steps (a far camera).
+    long long k = static_cast<long long>(floor_value(start / step)) + 1;
     for (;;) {
-      T t_next = k * step;
+      T t_next = static_cast<T>(k) * step;
       if (t_next > b) t_next = b;
+      if (!(t_next > t_prev)) {
+        // No progress at this distance's float resolution: step by whole ulps of t instead.
+        if (!(t_prev < b)) return false;
+        k = static_cast<long long>(floor_value(t_prev / step)) + 1;
+        t_next = t_prev + step > b ? b : t_prev + step;
+        if (!(t_next > t_prev)) return false;
+      }
       const T f_next = field(t_next);
       int best_iso = -1;
       T best_t = b + T(1);
@@ -201,7 +241,7 @@ struct CellVisitor {
         const T l = p.isos.value[i];
         T ga = f_prev - l, gb = f_next - l;
         if (ga == T(0)) {
-          if (t_prev < best_t) { best_t = t_prev; best_iso = i; }
+          if (armed[i] && t_prev < best_t) { best_t = t_prev; best_iso = i; }
           continue;
         }
         if ((ga > T(0)) == (gb > T(0)) && gb != T(0)) continue;
@@ -216,22 +256,25 @@ struct CellVisitor {
         const T th = T(0.5) * (lo + hi);
         if (th < best_t) { best_t = th; best_iso = i; }
       }
+      for (int i = 0; i < p.isos.count; ++i)
+        if (f_prev != p.isos.value[i]) armed[i] = true;
       if (best_iso >= 0) {
         ++out.roots.roots;
         T u[3];
         local(best_t, u);
         record_hit(c, u, best_t, best_iso);
         if (out.alpha >= T(0.995)) return true;
-        // Continue marching after this hit for the surfaces behind it.
+        // Continue after this hit for the surfaces behind it, on the sample grid beyond it.
         t_prev = best_t + T(1e-3) * step;
         if (!(t_prev < b)) return false;
         f_prev = field(t_prev);
+        k = static_cast<long long>(floor_value(t_prev / step)) + 1;
         continue;
       }
       if (t_next >= b) return false;
       t_prev = t_next;
       f_prev = f_next;
-      k += T(1);
+      ++k;
     }
   }
 
@@ -259,17 +302,24 @@ ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>&
     o[ax] = (ray.origin[ax] / p.spacing[ax] - T(v.cell_lo[ax])) * inv_h;
     d[ax] = ray.dir[ax] / p.spacing[ax] * inv_h;
   }
-  const CellRay<T> cr = make_cell_ray(o, d);
   // Clip to the domain box [0, n−1] (CONVENTIONS §1) and to s ≥ 0.
   Vec3<T> lo, hi;
   for (int ax = 0; ax < 3; ++ax) {
     lo[ax] = (T(0) - T(v.cell_lo[ax])) * inv_h;
     hi[ax] = (p.domain_hi[ax] - T(v.cell_lo[ax])) * inv_h;
   }
+  // A direction component that is exactly zero turns towards the box's middle, so a ray lying on a far face
+  // (x = n−1) is inside the box and its cells, like one on a near face.
+  const Vec3<T> mid{T(0.5) * (lo.x + hi.x), T(0.5) * (lo.y + hi.y), T(0.5) * (lo.z + hi.z)};
+  const CellRay<T> clip_ray = make_cell_ray(o, d, mid);
   T t_min, t_max;
-  if (slab(cr, lo, hi, T(0), infinity_value<T>(), t_min, t_max)) {
-    detail::CellVisitor<T, D> visitor{v, p, cr, ray.dir, t_min, t_max, out, -infinity_value<T>()};
-    traverse_level(v, cr, p.isos, t_min, t_max, p.cull, out.traversal, visitor);
+  if (slab(clip_ray, lo, hi, T(0), infinity_value<T>(), t_min, t_max)) {
+    // Re-origin at the domain entry: every cell computation then works with parameters of the size of the
+    // volume, not of the eye's distance (float keeps its digits for far cameras).
+    const Vec3<T> o_entry = o + d * t_min;
+    const CellRay<T> cr = make_cell_ray(o_entry, d, mid);
+    detail::CellVisitor<T, D> visitor{v, p, cr, ray.dir, T(0), t_max - t_min, out, -infinity_value<T>(), t_min};
+    traverse_level(v, cr, p.isos, T(0), t_max - t_min, p.cull, out.traversal, visitor);
   }
   for (int ch = 0; ch < 3; ++ch) out.rgb[ch] += (T(1) - out.alpha) * p.shading.background[ch];
   return out;

@@ -112,8 +112,11 @@ ISO_HD_INLINE T bernstein_polish(const T* b, int n) {
 /// The robust first root of b on [0,1]: convex-hull exclusion and subdivision, front half first.
 /// `zero_tol` is the magnitude below which a value counts as zero (the rounding level of the coefficients):
 /// it makes an isovalue equal to a flat plateau hit where the plateau starts instead of on rounding noise.
+/// With `accept_touching` false, a hull still straddling zero at the depth limit is not a hit (used right after a
+/// hit, where only a true sign change may count as the next surface).
 template <class T>
-ISO_HD_INLINE T first_root_bernstein(const T* b_in, int n, RootCounters& counters, T zero_tol = T(0)) {
+ISO_HD_INLINE T first_root_bernstein(const T* b_in, int n, RootCounters& counters, T zero_tol = T(0),
+                                     bool accept_touching = true) {
   {
     // The whole segment within rounding of zero: a plateau at the isovalue, hit at its start.
     bool flat = true;
@@ -152,6 +155,7 @@ ISO_HD_INLINE T first_root_bernstein(const T* b_in, int n, RootCounters& counter
     if (cur.depth >= RootTolerance<T>::max_depth) {
       // The hull still straddles zero on a tiny interval: a touching root (or two roots closer than the
       // tolerance). Report its midpoint.
+      if (!accept_touching) continue;
       ++counters.roots;
       return T(0.5) * (cur.lo + cur.hi);
     }
@@ -213,7 +217,8 @@ struct SturmSequence {
 /// relative to the largest (this trimming is where float32 Sturm chains go wrong on near-degenerate cells).
 template <class T>
 ISO_HD_INLINE void build_sturm(const T* a, int n, SturmSequence<T>& s) {
-  const T eps = sizeof(T) == 4 ? T(1e-6) : T(1e-13);
+  // Relative noise of the Bernstein-to-power conversion grows like 2^n·n·ε: trim and stop at that level.
+  const T eps = sizeof(T) == 4 ? T(1e-6) : T(1e-10);
   auto trim = [&](T* c, int d) {
     T m = T(0);
     for (int i = 0; i <= d; ++i) m = abs_value(c[i]) > m ? abs_value(c[i]) : m;

@@ -26,27 +26,36 @@ struct IsoSet {
   }
 };
 
-/// A ray in a level's cell coordinates. Direction components that are exactly zero are replaced by a tiny value of
-/// the same sign, so slab tests never compute 0·∞ for rays that run exactly along cell faces.
+/// A ray in a level's cell coordinates. Direction components that are exactly zero are replaced by a tiny value,
+/// so slab tests never compute 0·∞ for rays that run exactly along cell faces.
 template <class T>
 struct CellRay {
   Vec3<T> o, d, inv;
   int sign_mask = 0;
 };
 
+/// `toward` decides the sign of zero components: they point towards it (e.g. the box's middle), so a ray that
+/// lies exactly on a box face counts as inside, on either face.
 template <class T>
-ISO_HD_INLINE CellRay<T> make_cell_ray(Vec3<T> o, Vec3<T> d) {
+ISO_HD_INLINE CellRay<T> make_cell_ray(Vec3<T> o, Vec3<T> d, Vec3<T> toward) {
   CellRay<T> r;
   r.o = o;
   const T tiny = sizeof(T) == 4 ? T(1e-20) : T(1e-100);
   for (int ax = 0; ax < 3; ++ax) {
     T v = d[ax];
-    if (v < tiny && v > -tiny) v = v < T(0) ? -tiny : tiny;  // signed zero keeps its side
+    if (v < tiny && v > -tiny) v = toward[ax] < o[ax] ? -tiny : tiny;
     r.d[ax] = v;
     r.inv[ax] = T(1) / v;
     if (v < T(0)) r.sign_mask |= 1 << ax;
   }
   return r;
+}
+
+/// The same with zero components turned towards +∞ (for boxes the origin is not on the far face of).
+template <class T>
+ISO_HD_INLINE CellRay<T> make_cell_ray(Vec3<T> o, Vec3<T> d) {
+  const T big = sizeof(T) == 4 ? T(1e30) : T(1e300);
+  return make_cell_ray(o, d, Vec3<T>{big, big, big});
 }
 
 /// Ray interval inside the box [lo, hi], intersected with [t_min, t_max]; false when empty.
@@ -88,7 +97,8 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     int mip, i, j, k;
     T t0[3], t1[3];  // per axis: where the ray enters and leaves the node's slab
   };
-  Entry stack[8 * kMaxMips + 8];
+  // Depth first: each level leaves at most 3 siblings pushed (a node has at most 4 crossed children).
+  Entry stack[4 * kMaxMips + 4];
   int top = 0;
   {
     Entry root;
