@@ -58,6 +58,19 @@ double sphere_hit(Vec3<double> o, Vec3<double> dir, Vec3<double> c, double r) {
   return kInf;
 }
 
+// A perspective request looking at `target` from `eye`, z up.
+FrameRequest view_request(double iso, Vec3<double> eye, Vec3<double> target, int width, int height, double fovy) {
+  FrameRequest req;
+  req.isos = {IsoSurface{iso}};
+  req.camera.eye = eye;
+  req.camera.target = target;
+  req.camera.up = {0, 0, 1};
+  req.camera.fovy_deg = fovy;
+  req.camera.width = width;
+  req.camera.height = height;
+  return req;
+}
+
 std::shared_ptr<const RenderTree> sphere_tree(int n, int degree, SplineMode mode = SplineMode::interpolate) {
   return test::build_tree(make_sphere(n), degree, 0, mode);
 }
@@ -69,14 +82,7 @@ TEST(Raycast, AnalyticSphereIsExactAtDegreesTwoAndThree) {
   const double r = 14.0;
   for (int d = 2; d <= 3; ++d) {
     auto tree = sphere_tree(n, d);
-    FrameRequest req;
-    req.isos = {IsoSurface{r * r}};
-    req.camera.eye = {80, -60, 55};
-    req.camera.target = c;
-    req.camera.up = {0, 0, 1};
-    req.camera.fovy_deg = 30;
-    req.camera.width = 96;
-    req.camera.height = 80;
+    FrameRequest req = view_request(r * r, {80, -60, 55}, c, 96, 80, 30);
     for (Precision prec : {Precision::f32, Precision::f64}) {
       req.precision = prec;
       CpuRenderer renderer(tree);
@@ -249,14 +255,7 @@ TEST(Raycast, TwelveBitValueRange) {
 // Marschner–Lobb: high frequencies near the Nyquist rate; float and double agree and every hit is on the surface.
 TEST(Raycast, MarschnerLobbFloatMatchesDouble) {
   auto tree = test::build_tree(make_marschner_lobb(41), 3, 0);
-  FrameRequest req;
-  req.isos = {IsoSurface{0.5}};
-  req.camera.eye = {90, -70, 60};
-  req.camera.target = {20, 20, 20};
-  req.camera.up = {0, 0, 1};
-  req.camera.fovy_deg = 35;
-  req.camera.width = 80;
-  req.camera.height = 64;
+  FrameRequest req = view_request(0.5, {90, -70, 60}, Vec3<double>{20, 20, 20}, 80, 64, 35);
   CpuRenderer renderer(tree);
   Frame ff, fd;
   req.precision = Precision::f32;
@@ -387,14 +386,7 @@ TEST(Raycast, OrthographicCameraOnTheSphere) {
 // all hit (a crack between cells would show up as such holes).
 TEST(Raycast, NoCracksAtCoarseLevels) {
   auto tree = test::build_tree(make_torus(64), 3, 3);
-  FrameRequest req;
-  req.isos = {IsoSurface{6.0}};
-  req.camera.eye = {120, -90, 80};
-  req.camera.target = {31.5, 31.5, 31.5};
-  req.camera.up = {0, 0, 1};
-  req.camera.width = 120;
-  req.camera.height = 90;
-  req.camera.fovy_deg = 35;
+  FrameRequest req = view_request(6.0, {120, -90, 80}, Vec3<double>{31.5, 31.5, 31.5}, 120, 90, 35);
   CpuRenderer renderer(tree);
   for (int level = 0; level < tree->level_count(); ++level) {
     req.level = level;
