@@ -166,6 +166,7 @@ void write_bench_json(const BenchReport& report, const std::string& path) {
                                {"max", number_or_null(r.error.max)}, {"compared_pixels", r.error.compared},
                                {"holes", r.error.holes}, {"false_hits", r.error.false_hits},
                                {"reference_hits", r.error.reference_hits},
+                               {"over_1e-3", r.error.over_tolerance}, {"bad_fraction", r.error.bad_fraction},
                                {"float32_resolution", number_or_null(r.error.resolution)}};
     c["reference_ms"] = r.reference_ms;
     configs.push_back(std::move(c));
@@ -197,15 +198,16 @@ void write_bench_markdown(const BenchReport& report, const std::string& path) {
        << "the stored depth's rounding, not the root finder.\n";
   md << "\n";
   md << "| dataset | dims | degree | roots | step | precision | level | culling | size | median ms | fps | Mrays/s "
-        "| err median | err p99 | err max | holes | false hits |\n";
-  md << "|---|---|--:|---|--:|---|---|---|---|--:|--:|--:|--:|--:|--:|--:|--:|\n";
+        "| err median | err p99 | err max | holes | false hits | bad px |\n";
+  md << "|---|---|--:|---|--:|---|---|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|\n";
   for (const auto& r : report.results) {
     md << "| " << r.dataset_name << " | " << dims_text(r.dims) << " | " << r.degree << " | " << r.roots << " | "
        << (r.is_march() ? format("%g", r.step) : std::string("—")) << " | " << r.precision
        << (r.is_reference ? " (ref)" : "") << " | " << level_text(r) << " | " << (r.culling ? "on" : "off") << " | "
        << r.width << "x" << r.height << " | " << ms_text(r.time.median) << " | " << format("%.1f", r.fps()) << " | "
        << format("%.2f", r.mrays_per_s) << " | " << error_text(r.error.median) << " | " << error_text(r.error.p99)
-       << " | " << error_text(r.error.max) << " | " << r.error.holes << " | " << r.error.false_hits << " |\n";
+       << " | " << error_text(r.error.max) << " | " << r.error.holes << " | " << r.error.false_hits << " | "
+       << format("%.2e", r.error.bad_fraction) << " |\n";
   }
   if (!report.skipped.empty()) {
     md << "\nSkipped:\n\n";
@@ -312,12 +314,11 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
     if (std::pair{r.width, r.height} == size) ++datasets[r.dataset_name + " " + dims_text(r.dims)];
 
   std::vector<Series> series;
-  std::map<std::string, std::vector<double>> resolutions;  // per dataset: the ulp of s grows with the distance
   std::size_t other_sizes = 0, no_overlap = 0, clamped = 0;
   double xmin = 1e300, xmax = 0, ymin = 1e300, ymax = 0;
   for (const auto& r : report.results) {
     if (std::pair{r.width, r.height} != size) { ++other_sizes; continue; }
-    if (!std::isfinite(r.error.p99) || !(r.time.median > 0)) { ++no_overlap; continue; }
+    if (r.error.reference_hits + r.error.false_hits == 0 || !(r.time.median > 0)) { ++no_overlap; continue; }
     const std::string name = r.roots + " · " + r.precision;
     std::string detail;
     const auto add = [&](const std::string& part) { detail += (detail.empty() ? "" : ", ") + part; };
@@ -326,27 +327,19 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
     if (r.level != "0") add("level " + r.level);
     auto it = std::find_if(series.begin(), series.end(), [&](const Series& x) { return x.name == name && x.detail == detail; });
     if (it == series.end()) it = series.insert(series.end(), Series{name, detail, {}});
-    const double y = std::max(r.error.p99, kErrorFloor);
-    if (r.error.p99 < kErrorFloor) ++clamped;
+    // The share of wrong pixels: unlike p99, which sits at the float32 depth resolution for every finder here,
+    // it sees holes, false hits and the tail.
+    const double y = std::max(r.error.bad_fraction, kErrorFloor);
+    if (r.error.bad_fraction < kErrorFloor) ++clamped;
     // March: one line per degree through its steps (coarse to fine); the exact finders: one line through degrees.
     Point p{r.time.median, y, "d" + std::to_string(r.degree), r.is_march() ? r.degree : 0,
             r.is_march() ? -r.step : static_cast<double>(r.degree)};
     if (r.is_march()) p.label += " s" + format("%g", r.step);
     it->points.push_back(p);
-    if (std::isfinite(r.error.resolution) && r.error.resolution > 0)
-      resolutions[r.dataset_name + " " + compact_dims(r.dims)].push_back(r.error.resolution);
     xmin = std::min(xmin, p.x), xmax = std::max(xmax, p.x), ymin = std::min(ymin, y), ymax = std::max(ymax, y);
   }
   if (series.empty()) xmin = 1, xmax = 100, ymin = kErrorFloor, ymax = 1;
-  // The float32 depth buffer's resolution is the floor any finder can reach: drawn so a reader does not take a
-  // difference below it for a difference between finders.
-  std::vector<std::pair<std::string, double>> floors;
-  for (auto& [name, v] : resolutions) {
-    floors.emplace_back(name, summarize(v).median);
-    ymin = std::min(ymin, floors.back().second), ymax = std::max(ymax, floors.back().second);
-  }
-
-  const double W = 960, H = 640, left = 90, right = 270, top = 70, bottom = 110;
+  const double W = 960, H = 650, left = 90, right = 270, top = 70, bottom = 125;
   const LogAxis ax = make_axis(xmin, xmax, left, W - right);
   const LogAxis ay = make_axis(ymin, ymax, H - bottom, top);
 
@@ -394,16 +387,7 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
   s << "<text x=\"" << (x0 + x1) / 2 << "\" y=\"" << y0 + 40 << "\" text-anchor=\"middle\" font-size=\"13\">"
     << "median time per frame, ms (log scale)</text>\n";
   s << "<text transform=\"translate(" << 24 << " " << (y0 + y1) / 2 << ") rotate(-90)\" text-anchor=\"middle\" "
-    << "font-size=\"13\">p99 depth error, voxels (log scale)</text>\n";
-
-  for (const auto& [name, ulp] : floors) {
-    const double py = ay.map(ulp);
-    s << "<line x1=\"" << x0 << "\" y1=\"" << py << "\" x2=\"" << x1 << "\" y2=\"" << py
-      << "\" stroke=\"#999\" stroke-dasharray=\"6 4\"/>\n";
-    s << "<text x=\"" << x1 - 4 << "\" y=\"" << py + 13 << "\" text-anchor=\"end\" font-size=\"10\" fill=\"#777\">"
-      << xml_escape(floors.size() > 1 ? "float32 depth resolution, " + name : "float32 depth resolution (median ulp of s)")
-      << "</text>\n";
-  }
+    << "font-size=\"13\">wrong pixels: error > 1e-3 voxel, holes, false hits (share, log)</text>\n";
 
   // Lines first, then markers and labels on top of them.
   for (std::size_t i = 0; i < series.size(); ++i) {
@@ -474,9 +458,9 @@ void write_speed_vs_error_svg(const BenchReport& report, const std::string& path
 
   // The caption says how to read the plot and what was bent to fit it.
   std::vector<std::string> caption = {
-      "Labels: d = spline degree, s = march step (voxels). Lower left is better. Error: p99 over pixels where both hit, "
-      "against the float64 Bernstein reference",
-      "(same degree, level and camera, culling on), in level-0 voxels. Errors below " + tick_label(1, -7) +
+      "Labels: d = spline degree, s = march step (voxels). Lower left is better.",
+      "Error: the share of surface pixels off by more than 1e-3 level-0 voxel, missed or invented, against the float64",
+      "Bernstein reference (same degree, level and camera, culling on). Shares below " + tick_label(1, -7) +
           " (0 for the reference itself) are drawn at " + tick_label(1, -7) + " (" + std::to_string(clamped) +
           " point" + (clamped == 1 ? "" : "s") + " here)."};
   if (other_sizes || no_overlap) {

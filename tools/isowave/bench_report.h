@@ -23,12 +23,19 @@ MachineInfo probe_machine();
 
 /// Depth error of one configuration against the float64 reference frame, in level-0 voxels.
 /// The statistics cover pixels where both hit; they are NaN when there are none (written as null / "—").
+/// The depth error above which a pixel counts as wrong in bad_fraction (the 1e-3 voxel).
+constexpr double kBadPixelVoxels = 1e-3;
+
 struct DepthError {
   double median = 0, p99 = 0, max = 0;
   std::size_t compared = 0;        ///< pixels where both the reference and the configuration hit
   std::size_t holes = 0;           ///< the reference hit, the configuration missed
   std::size_t false_hits = 0;      ///< the configuration hit, the reference missed
   std::size_t reference_hits = 0;
+  /// Pixels whose depth is off by more than kBadPixelVoxels (of those where both hit).
+  std::size_t over_tolerance = 0;
+  /// (over_tolerance + holes + false hits) / (reference hits + false hits): the share of the surface that is wrong.
+  double bad_fraction = 0;
   /// The float32 depth buffer's own resolution: median over compared pixels of ulp(s_ref)·|dir ⊘ spacing|.
   /// Errors within a few of these are rounding of the stored depth, not the root finder.
   double resolution = 0;

@@ -267,6 +267,9 @@ DepthError compare_depth(const Reference& ref, const std::vector<float>& depth) 
       ++e.false_hits;
   }
   e.compared = errors.size();
+  for (double err : errors) e.over_tolerance += err > kBadPixelVoxels ? 1 : 0;
+  const std::size_t surface = e.reference_hits + e.false_hits;
+  e.bad_fraction = surface ? static_cast<double>(e.over_tolerance + e.holes + e.false_hits) / static_cast<double>(surface) : 0.0;
   if (errors.empty()) {
     e.median = e.p99 = e.max = e.resolution = std::numeric_limits<double>::quiet_NaN();
     return e;
