@@ -55,17 +55,6 @@ ISO_HD_INLINE void gather_cell_range(const LevelView& v, int i, int j, int k, T*
   hi = static_cast<T>(h);
 }
 
-/// Min and max of the gathered coefficients: a conservative range of the field over the cell (convex hull).
-template <class T, int D>
-ISO_HD_INLINE void coefficient_range(const T* c, T& lo, T& hi) {
-  lo = c[0];
-  hi = c[0];
-  for (int n = 1; n < (D + 1) * (D + 1) * (D + 1); ++n) {
-    lo = c[n] < lo ? c[n] : lo;
-    hi = c[n] > hi ? c[n] : hi;
-  }
-}
-
 /// Field value at local coordinates u of a gathered cell.
 template <class T, int D>
 ISO_HD_INLINE T cell_value(const T* c, const T* u) {
@@ -118,6 +107,14 @@ ISO_HD_INLINE void cell_gradient(const T* c, const T* u, T* g) {
   g[2] = gz;
 }
 
+/// binom(n, k) for n ≤ 9 as T.
+template <class T>
+ISO_HD_INLINE T binomial(int n, int k) {
+  T r = T(1);
+  for (int i = 1; i <= k; ++i) r = r * T(n - k + i) / T(i);
+  return r;
+}
+
 /// A cell's trivariate polynomial in Bernstein form over local [0,1]³: bern[r1 + (D+1)(r2 + (D+1) r3)] multiplies
 /// B_r1(u) B_r2(v) B_r3(w). Built on demand from the (D+1)³ gathered coefficients (the tree stores coefficients,
 /// not polynomials): one (D+1)×(D+1) B-spline-to-Bernstein transform per axis.
@@ -128,11 +125,8 @@ ISO_HD_INLINE void cell_bernstein(const T* c, T* bern) {
   for (int r = 0; r < R; ++r)
     for (int a = 0; a < R; ++a) M[r][a] = bspline_scaled_bernstein<T>(D, a, r);
   // bspline_scaled_bernstein holds binom(D, r)·b_r: divide it back out.
-  for (int r = 0; r < R; ++r) {
-    T binom = T(1);
-    for (int i = 1; i <= r; ++i) binom = binom * T(D - r + i) / T(i);
-    for (int a = 0; a < R; ++a) M[r][a] /= binom;
-  }
+  for (int r = 0; r < R; ++r)
+    for (int a = 0; a < R; ++a) M[r][a] /= binomial<T>(D, r);
   T tmp1[R * R * R], tmp2[R * R * R];
   // x, then y, then z.
   for (int z = 0; z < R; ++z)
@@ -168,12 +162,7 @@ ISO_HD_INLINE void cell_power(const T* c, T* power) {
   // Per axis, Bernstein → power: a_i = binom(D,i) Σ_{r≤i} (−1)^(i−r) binom(i,r) b_r.
   T P[R][R] = {};  // P[i][r]
   for (int i = 0; i < R; ++i)
-    for (int r = 0; r <= i; ++r) {
-      T bi = T(1), bir = T(1);
-      for (int q = 1; q <= i; ++q) bi = bi * T(D - i + q) / T(q);
-      for (int q = 1; q <= r; ++q) bir = bir * T(i - r + q) / T(q);
-      P[i][r] = bi * bir * (((i - r) & 1) ? T(-1) : T(1));
-    }
+    for (int r = 0; r <= i; ++r) P[i][r] = binomial<T>(D, i) * binomial<T>(i, r) * (((i - r) & 1) ? T(-1) : T(1));
   T tmp1[R * R * R], tmp2[R * R * R];
   for (int idx = 0; idx < R * R; ++idx)
     for (int i = 0; i < R; ++i) {
@@ -243,14 +232,6 @@ ISO_HD_INLINE constexpr double ray_binomial(int n, int k) {
   constexpr double b6[7] = {1, 6, 15, 20, 15, 6, 1};
   constexpr double b9[10] = {1, 9, 36, 84, 126, 126, 84, 36, 9, 1};
   return n == 3 ? b3[k] : (n == 6 ? b6[k] : b9[k]);
-}
-
-/// binom(n, k) for n ≤ 9 as T.
-template <class T>
-ISO_HD_INLINE T binomial(int n, int k) {
-  T r = T(1);
-  for (int i = 1; i <= k; ++i) r = r * T(n - k + i) / T(i);
-  return r;
 }
 
 /// Bernstein coefficients b[0..3D] over s ∈ [0,1] of the field along the segment from local point u0 to u1.
