@@ -16,16 +16,6 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
-// Bernstein matrix of one axis: b_r = Σ_a B[r][a] c_a gives a cell's Bernstein coefficients from its d+1
-// control coefficients (row r, column a), from the scaled table of bspline.h.
-void bernstein_matrix(int degree, float B[4][4]) {
-  for (int r = 0; r <= degree; ++r) {
-    float binom = 1;
-    for (int i = 1; i <= r; ++i) binom = binom * static_cast<float>(degree - r + i) / static_cast<float>(i);
-    for (int a = 0; a <= degree; ++a) B[r][a] = bspline_scaled_bernstein<float>(degree, a, r) / binom;
-  }
-}
-
 // The leaf blocks from the cells' Bernstein coefficients: each cell's (d+1)³ tensor Bernstein coefficients bound
 // its polynomial (convex hull) and are convex combinations of its control coefficients, so they are never looser.
 // For noisy scans they are much tighter (the interpolating prefilter amplifies noise in the control
@@ -39,7 +29,7 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
   const int ncx = level.ncells[0], ncy = level.ncells[1], ncz = level.ncells[2];
   constexpr int R = D + 1;
   float B[4][4] = {};
-  bernstein_matrix(D, B);
+  bspline_bernstein_matrix<float>(D, B);
   const std::size_t plane_cells = static_cast<std::size_t>(ncx) * ncy;
   const std::size_t plane_blocks = static_cast<std::size_t>(nb[0]) * nb[1];
   out_mn.resize(plane_blocks * nb[2]);

@@ -64,4 +64,16 @@ ISO_HD_INLINE T bspline_scaled_bernstein(int degree, int a, int r) {
   return tab[a][r];
 }
 
+/// The B-spline-to-Bernstein matrix of one axis: a cell's Bernstein coefficient r is Σ_a M[r][a] c_a over its
+/// d+1 control coefficients (entries beyond the degree are left as they are).
+template <class T>
+ISO_HD_INLINE void bspline_bernstein_matrix(int degree, T M[4][4]) {
+  for (int r = 0; r <= degree; ++r) {
+    // The table above holds binom(d, r)·b_r: divide the binomial back out.
+    T binom = T(1);
+    for (int i = 1; i <= r; ++i) binom = binom * T(degree - r + i) / T(i);
+    for (int a = 0; a <= degree; ++a) M[r][a] = bspline_scaled_bernstein<T>(degree, a, r) / binom;
+  }
+}
+
 }  // namespace iso

@@ -115,41 +115,35 @@ ISO_HD_INLINE T binomial(int n, int k) {
   return r;
 }
 
+/// Applies the same (D+1)×(D+1) matrix along each of the three axes of a (D+1)³ tensor, x fastest:
+/// out[..q..] = Σ_r M[q][r] in[..r..] per axis in turn (a separable basis change).
+template <class T, int D>
+ISO_HD_INLINE void transform_each_axis(const T M[4][4], const T* in, T* out) {
+  constexpr int R = D + 1, N = R * R * R;
+  T a[N], b[N];
+  for (int n = 0; n < N; ++n) a[n] = in[n];
+  int stride = 1;
+  for (int axis = 0; axis < 3; ++axis, stride *= R) {
+    for (int n = 0; n < N; ++n) {
+      const int q = (n / stride) % R;  // this entry's index along the axis
+      const int base = n - q * stride;
+      T sum = T(0);
+      for (int r = 0; r < R; ++r) sum += M[q][r] * a[base + r * stride];
+      b[n] = sum;
+    }
+    for (int n = 0; n < N; ++n) a[n] = b[n];
+  }
+  for (int n = 0; n < N; ++n) out[n] = a[n];
+}
+
 /// A cell's trivariate polynomial in Bernstein form over local [0,1]³: bern[r1 + (D+1)(r2 + (D+1) r3)] multiplies
 /// B_r1(u) B_r2(v) B_r3(w). Built on demand from the (D+1)³ gathered coefficients (the tree stores coefficients,
 /// not polynomials): one (D+1)×(D+1) B-spline-to-Bernstein transform per axis.
 template <class T, int D>
 ISO_HD_INLINE void cell_bernstein(const T* c, T* bern) {
-  constexpr int R = D + 1;
-  T M[R][R];  // M[r][a]: Bernstein coefficient r of basis function a
-  for (int r = 0; r < R; ++r)
-    for (int a = 0; a < R; ++a) M[r][a] = bspline_scaled_bernstein<T>(D, a, r);
-  // bspline_scaled_bernstein holds binom(D, r)·b_r: divide it back out.
-  for (int r = 0; r < R; ++r)
-    for (int a = 0; a < R; ++a) M[r][a] /= binomial<T>(D, r);
-  T tmp1[R * R * R], tmp2[R * R * R];
-  // x, then y, then z.
-  for (int z = 0; z < R; ++z)
-    for (int y = 0; y < R; ++y)
-      for (int r = 0; r < R; ++r) {
-        T s = T(0);
-        for (int a = 0; a < R; ++a) s += M[r][a] * c[a + R * (y + R * z)];
-        tmp1[r + R * (y + R * z)] = s;
-      }
-  for (int z = 0; z < R; ++z)
-    for (int r = 0; r < R; ++r)
-      for (int x = 0; x < R; ++x) {
-        T s = T(0);
-        for (int b = 0; b < R; ++b) s += M[r][b] * tmp1[x + R * (b + R * z)];
-        tmp2[x + R * (r + R * z)] = s;
-      }
-  for (int r = 0; r < R; ++r)
-    for (int y = 0; y < R; ++y)
-      for (int x = 0; x < R; ++x) {
-        T s = T(0);
-        for (int cz = 0; cz < R; ++cz) s += M[r][cz] * tmp2[x + R * (y + R * cz)];
-        bern[x + R * (y + R * r)] = s;
-      }
+  T M[4][4] = {};
+  bspline_bernstein_matrix<T>(D, M);
+  transform_each_axis<T, D>(M, c, bern);
 }
 
 /// The same cell polynomial in the power basis of local coordinates: power[i + (D+1)(j + (D+1)k)] multiplies
@@ -160,29 +154,10 @@ ISO_HD_INLINE void cell_power(const T* c, T* power) {
   T bern[R * R * R];
   cell_bernstein<T, D>(c, bern);
   // Per axis, Bernstein → power: a_i = binom(D,i) Σ_{r≤i} (−1)^(i−r) binom(i,r) b_r.
-  T P[R][R] = {};  // P[i][r]
+  T P[4][4] = {};
   for (int i = 0; i < R; ++i)
     for (int r = 0; r <= i; ++r) P[i][r] = binomial<T>(D, i) * binomial<T>(i, r) * (((i - r) & 1) ? T(-1) : T(1));
-  T tmp1[R * R * R], tmp2[R * R * R];
-  for (int idx = 0; idx < R * R; ++idx)
-    for (int i = 0; i < R; ++i) {
-      T s = T(0);
-      for (int r = 0; r < R; ++r) s += P[i][r] * bern[r + R * idx];
-      tmp1[i + R * idx] = s;
-    }
-  for (int z = 0; z < R; ++z)
-    for (int j = 0; j < R; ++j)
-      for (int x = 0; x < R; ++x) {
-        T s = T(0);
-        for (int r = 0; r < R; ++r) s += P[j][r] * tmp1[x + R * (r + R * z)];
-        tmp2[x + R * (j + R * z)] = s;
-      }
-  for (int k = 0; k < R; ++k)
-    for (int xy = 0; xy < R * R; ++xy) {
-      T s = T(0);
-      for (int r = 0; r < R; ++r) s += P[k][r] * tmp2[xy + R * R * r];
-      power[xy + R * R * k] = s;
-    }
+  transform_each_axis<T, D>(P, bern, power);
 }
 
 /// Scaled Bernstein coefficients (of (1−s)^(D−q) s^q) of each basis function w_a(u(s)) along a segment on which
