@@ -58,6 +58,18 @@ double sphere_hit(Vec3<double> o, Vec3<double> dir, Vec3<double> c, double r) {
   return kInf;
 }
 
+// A 24³ volume of zeros with a 12³ box of 50s at [6, 17]³: its approximating spline is exactly 50 where every
+// coefficient in reach is 50 (a plateau at the isovalue 50).
+Volume plateau_box() {
+  Volume v;
+  v.dims = {24, 24, 24};
+  v.samples.assign(v.voxel_count(), 0.0f);
+  for (int k = 6; k <= 17; ++k)
+    for (int j = 6; j <= 17; ++j)
+      for (int i = 6; i <= 17; ++i) v.at(i, j, k) = 50.0f;
+  return v;
+}
+
 // A perspective request looking at `target` from `eye`, z up.
 FrameRequest view_request(double iso, Vec3<double> eye, Vec3<double> target, int width, int height, double fovy) {
   FrameRequest req;
@@ -218,12 +230,7 @@ TEST(Raycast, CameraInsideTheVolumeAndInsideTheSurface) {
 // An isovalue equal to a flat plateau: the approximating spline of a box of 50s is exactly 50 where every
 // coefficient is 50. The hit is where the plateau starts, found on the plateau's first cell.
 TEST(Raycast, IsovalueOnAFlatPlateau) {
-  Volume v;
-  v.dims = {24, 24, 24};
-  v.samples.assign(v.voxel_count(), 0.0f);
-  for (int k = 6; k <= 17; ++k)
-    for (int j = 6; j <= 17; ++j)
-      for (int i = 6; i <= 17; ++i) v.at(i, j, k) = 50.0f;
+  const Volume v = plateau_box();
   for (int d = 1; d <= 3; ++d) {
     auto tree = test::build_tree(v, d, 0, SplineMode::approximate);
     const Vec3<double> dir{1, 0, 0};
@@ -495,13 +502,7 @@ TEST(RaycastRegression, ATransparentSurfaceCompositesOnce) {
     return dbl ? run(0.0) : run(0.0f);
   };
   auto ramp = test::build_tree(make_ramp(12, 12, 12, 1.0, 0.0, 0.0, 0.0), 3, 0);
-  Volume box;
-  box.dims = {24, 24, 24};
-  box.samples.assign(box.voxel_count(), 0.0f);
-  for (int k = 6; k <= 17; ++k)
-    for (int j = 6; j <= 17; ++j)
-      for (int i = 6; i <= 17; ++i) box.at(i, j, k) = 50.0f;
-  auto plateau = test::build_tree(box, 3, 0, SplineMode::approximate);
+  auto plateau = test::build_tree(plateau_box(), 3, 0, SplineMode::approximate);
   for (RootMethod m : {RootMethod::bernstein, RootMethod::sturm, RootMethod::march})
     for (bool dbl : {false, true}) {
       const char* name = dbl ? "double" : "float";

@@ -157,10 +157,7 @@ struct CellVisitor {
       for (int i = 0; i < p.isos.count; ++i) {
         T bi[3 * D + 1];
         for (int q = 0; q <= 3 * D; ++q) bi[q] = F[q] - p.isos.value[i];
-        if (s_start > T(0)) {
-          T left[3 * D + 1];
-          bernstein_split(bi, 3 * D, s_start, left, bi);
-        }
+        if (s_start > T(0)) bernstein_keep_right(bi, 3 * D, s_start);
         // Disarmed (just hit): until F − ℓ leaves a band well above rounding, it is the same plateau or touch.
         // Find where it leaves (a crossing of ±band, well defined) and search for the next surface from there.
         T s_from = T(0);
@@ -178,15 +175,12 @@ struct CellVisitor {
           s_out = (s_dn >= T(0) && s_dn < s_out) ? s_dn : s_out;
           if (!(s_out < T(1))) continue;  // still in the band at the end of the cell
           armed[i] = true;
-          if (s_out > T(0)) {
-            T left[3 * D + 1];
-            bernstein_split(bi, 3 * D, s_out, left, bi);
-          }
+          if (s_out > T(0)) bernstein_keep_right(bi, 3 * D, s_out);
           s_from = s_out;
         }
         T s;
         if (p.method == RootMethod::sturm) {
-          s = first_root_sturm<T>(bi, 3 * D, out.roots, T(0), zero_tol);
+          s = first_root_sturm<T>(bi, 3 * D, out.roots, zero_tol);
         } else {
           s = first_root_bernstein<T>(bi, 3 * D, out.roots, zero_tol);
         }

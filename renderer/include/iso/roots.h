@@ -5,7 +5,7 @@
 ///               Illinois polish (the robust default);
 ///   sturm     — the seed paper's Algorithm 1: a Sturm sequence in the power basis and bisection on its sign
 ///               changes (kept as the baseline; fragile in float for high degree).
-/// Both return the smallest root s ≥ s_min, or a negative value when there is none. A touching (double) root
+/// Both return the smallest root s in [0, 1], or a negative value when there is none. A touching (double) root
 /// counts as a hit (CONVENTIONS §5).
 
 #include <cmath>
@@ -49,6 +49,13 @@ ISO_HD_INLINE void bernstein_split(const T* b, int n, T s, T* left, T* right) {
     left[k] = tmp[0];
     right[n - k] = tmp[n - k];
   }
+}
+
+/// Replaces b by its restriction to [s, 1] (the right part of a split), reparametrised over [0, 1].
+template <class T>
+ISO_HD_INLINE void bernstein_keep_right(T* b, int n, T s) {
+  T left[kMaxBernsteinDegree + 1];
+  bernstein_split(b, n, s, left, b);
 }
 
 /// |x| without the <cmath> overload questions of device code.
@@ -254,18 +261,18 @@ ISO_HD_INLINE void build_sturm(const T* a, int n, SturmSequence<T>& s) {
   }
 }
 
-/// Algorithm 1 of the seed paper on [s_min, 1]: if the sign-change counts at both ends agree there is no root;
+/// Algorithm 1 of the seed paper on [0, 1]: if the sign-change counts at both ends agree there is no root;
 /// otherwise bisect, keeping the front half whenever it holds a root, down to the tolerance. A polynomial that
 /// is zero to `zero_tol` everywhere (an isovalue on a plateau) has no meaningful Sturm chain: it is a hit at
-/// s_min, as for the Bernstein finder.
+/// 0, as for the Bernstein finder.
 template <class T>
-ISO_HD_INLINE T first_root_sturm(const T* b, int n, RootCounters& counters, T s_min = T(0), T zero_tol = T(0)) {
+ISO_HD_INLINE T first_root_sturm(const T* b, int n, RootCounters& counters, T zero_tol = T(0)) {
   {
     bool flat = true;
     for (int i = 0; i <= n && flat; ++i) flat = abs_value(b[i]) <= zero_tol;
     if (flat) {
       ++counters.roots;
-      return s_min;
+      return T(0);
     }
   }
   T a[kMaxBernsteinDegree + 1] = {};
@@ -273,11 +280,11 @@ ISO_HD_INLINE T first_root_sturm(const T* b, int n, RootCounters& counters, T s_
   SturmSequence<T> seq;
   build_sturm(a, n, seq);
   // A root exactly at the start counts, and Sturm's count is for the half-open interval (lo, hi].
-  if (SturmSequence<T>::horner(a, n, s_min) == T(0)) {
+  if (a[0] == T(0)) {
     ++counters.roots;
-    return s_min;
+    return T(0);
   }
-  T lo = s_min, hi = T(1);
+  T lo = T(0), hi = T(1);
   int v_lo = seq.changes_at(lo), v_hi = seq.changes_at(hi);
   if (v_lo == v_hi) return T(-1);
   const T eps = sizeof(T) == 4 ? T(1e-6) : T(1e-12);
