@@ -51,14 +51,10 @@ void run_render(const RenderArgs& a) {
   // Everything that can be checked without the volume is checked before the (possibly long) load and build.
   if (!a.eye.empty() != !a.target.empty())
     throw CLI::ValidationError("--eye/--target", "give both --eye and --target, or neither for the default framing");
-  auto ends_with = [](const std::string& s, const char* e) {
-    const std::string ext(e);
-    return s.size() >= ext.size() && s.compare(s.size() - ext.size(), ext.size(), ext) == 0;
-  };
-  if (!ends_with(a.out, ".png") && !ends_with(a.out, ".jpg") && !ends_with(a.out, ".jpeg"))
+  if (!is_image_path(a.out))
     throw CLI::ValidationError("--out", "the image must end in .png, .jpg or .jpeg, not '" + a.out + "'");
   for (const std::string* npy : {&a.depth, &a.normals})
-    if (!npy->empty() && !ends_with(*npy, ".npy"))
+    if (!npy->empty() && !has_suffix(*npy, ".npy"))
       throw CLI::ValidationError("--depth/--normals", "'" + *npy + "' must end in .npy");
   check_writable(a.out, "--out");
   check_writable(a.depth, "--depth");

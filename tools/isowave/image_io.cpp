@@ -82,13 +82,17 @@ void write_jpeg(const std::string& path, int width, int height, const std::vecto
   write_bytes(path, bytes.data(), bytes.size());
 }
 
+bool has_suffix(const std::string& path, const std::string& suffix) {
+  return path.size() >= suffix.size() && path.compare(path.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+bool is_image_path(const std::string& path) {
+  return has_suffix(path, ".png") || has_suffix(path, ".jpg") || has_suffix(path, ".jpeg");
+}
+
 void write_image(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality) {
-  auto ends_with = [&](const char* ext) {
-    std::string e(ext);
-    return path.size() >= e.size() && path.compare(path.size() - e.size(), e.size(), e) == 0;
-  };
-  if (ends_with(".png")) write_png(path, width, height, rgb);
-  else if (ends_with(".jpg") || ends_with(".jpeg")) write_jpeg(path, width, height, rgb, quality);
+  if (has_suffix(path, ".png")) write_png(path, width, height, rgb);
+  else if (is_image_path(path)) write_jpeg(path, width, height, rgb, quality);
   else throw std::invalid_argument(path + ": the output image must end in .png, .jpg or .jpeg");
 }
 

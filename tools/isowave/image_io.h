@@ -13,6 +13,10 @@ void write_png(const std::string& path, int width, int height, const std::vector
 /// JPEG-encodes 8-bit RGB (quality 1..100).
 std::vector<std::uint8_t> encode_jpeg(int width, int height, const std::vector<std::uint8_t>& rgb, int quality);
 void write_jpeg(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality);
+/// `path` ends in `suffix`.
+bool has_suffix(const std::string& path, const std::string& suffix);
+/// The image formats write_image knows: .png, .jpg, .jpeg.
+bool is_image_path(const std::string& path);
 /// Writes by extension: .png, .jpg/.jpeg; throws std::invalid_argument for anything else.
 void write_image(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality = 92);
 /// A float32 C-order array of the given shape as a version-1 .npy file.
