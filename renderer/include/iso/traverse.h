@@ -133,28 +133,33 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     int n = 0;
     for (int ax = 0; ax < 3; ++ax)
       if (tm[ax] < t_enter) n |= 1 << ax;
-    int pushed[4];
+    Entry kids[4];  // the surviving child nodes, nearest first
     int count = 0;
     for (;;) {
       // n's bit a set: the far half along axis a in the ray's order; the child's index flips by the sign mask.
       const int c = n ^ mask;
-      const int ci = 2 * e.i + (c & 1), cj = 2 * e.j + ((c >> 1) & 1), ck = 2 * e.k + ((c >> 2) & 1);
-      if (ci < cd[0] && cj < cd[1] && ck < cd[2]) {
+      Entry child;
+      child.mip = child_mip;
+      child.i = 2 * e.i + (c & 1);
+      child.j = 2 * e.j + ((c >> 1) & 1);
+      child.k = 2 * e.k + ((c >> 2) & 1);
+      if (child.i < cd[0] && child.j < cd[1] && child.k < cd[2]) {
         T a0 = t_min, a1 = t_max;
         for (int ax = 0; ax < 3; ++ax) {
           const bool far_half = (n >> ax) & 1;
-          const T lo = far_half ? tm[ax] : e.t0[ax], hi = far_half ? e.t1[ax] : tm[ax];
-          a0 = lo > a0 ? lo : a0;
-          a1 = hi < a1 ? hi : a1;
+          child.t0[ax] = far_half ? tm[ax] : e.t0[ax];
+          child.t1[ax] = far_half ? e.t1[ax] : tm[ax];
+          a0 = child.t0[ax] > a0 ? child.t0[ax] : a0;
+          a1 = child.t1[ax] < a1 ? child.t1[ax] : a1;
         }
         if (a0 <= a1) {
           if (child_mip < 0) {
             ++counters.cells;
-            if (visit(ci, cj, ck, a0, a1)) return;
+            if (visit(child.i, child.j, child.k, a0, a1)) return;
           } else {
             ++counters.nodes;
-            const long idx = ci + static_cast<long>(cd[0]) * (cj + static_cast<long>(cd[1]) * ck);
-            if (!cull || isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) pushed[count++] = n;
+            const long idx = child.i + static_cast<long>(cd[0]) * (child.j + static_cast<long>(cd[1]) * child.k);
+            if (!cull || isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) kids[count++] = child;
           }
         }
       }
@@ -170,21 +175,7 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
       n |= 1 << next_axis;
     }
     // Push in reverse so that the nearest child is popped first.
-    for (int m = count - 1; m >= 0; --m) {
-      const int order = pushed[m];
-      const int c = order ^ mask;
-      Entry child;
-      child.mip = child_mip;
-      child.i = 2 * e.i + (c & 1);
-      child.j = 2 * e.j + ((c >> 1) & 1);
-      child.k = 2 * e.k + ((c >> 2) & 1);
-      for (int ax = 0; ax < 3; ++ax) {
-        const bool far_half = (order >> ax) & 1;
-        child.t0[ax] = far_half ? tm[ax] : e.t0[ax];
-        child.t1[ax] = far_half ? e.t1[ax] : tm[ax];
-      }
-      stack[top++] = child;
-    }
+    for (int m = count - 1; m >= 0; --m) stack[top++] = kids[m];
   }
 }
 
