@@ -72,26 +72,33 @@ void filter_lines(float* data, std::size_t lines, std::size_t stride, int n, dou
 
 }  // namespace
 
-void prefilter_inplace(Array3<float>& a, int degree) {
+void prefilter_inplace(float* base, std::array<int, 3> dims, std::size_t stride_y, std::size_t stride_z, int degree) {
   if (degree <= 1) return;
   const double z = spline_pole(degree);
-  const int nx = a.dims[0], ny = a.dims[1], nz = a.dims[2];
-  const std::size_t plane = static_cast<std::size_t>(nx) * ny;
-  float* base = a.data.data();
-  // x: one line per (j, k); copy to a contiguous scratch so that it runs as a 1-line "interleaved" filter.
+  const int nx = dims[0], ny = dims[1], nz = dims[2];
+  // x: one line per (j, k), contiguous.
   parallel_for(0, static_cast<std::size_t>(nz), 1, [&](std::size_t k) {
-    for (int j = 0; j < ny; ++j) filter_lines(base + k * plane + static_cast<std::size_t>(j) * nx, 1, 1, nx, z);
+    for (int j = 0; j < ny; ++j) filter_lines(base + k * stride_z + static_cast<std::size_t>(j) * stride_y, 1, 1, nx, z);
   });
-  // y: for each slab k, the nx lines along y interleave with stride nx.
+  // y: for each slab k, the nx lines along y interleave with stride stride_y.
   parallel_for(0, static_cast<std::size_t>(nz), 1,
-               [&](std::size_t k) { filter_lines(base + k * plane, static_cast<std::size_t>(nx), nx, ny, z); });
-  // z: split the plane into column blocks so that both threads work and each block stays in cache.
+               [&](std::size_t k) { filter_lines(base + k * stride_z, static_cast<std::size_t>(nx), stride_y, ny, z); });
+  // z: blocks of interleaved columns, so that both threads work and each block stays in cache. Dense planes
+  // split into 4096-column blocks; padded ones (rows not adjacent) into their rows.
+  const bool dense = stride_y == static_cast<std::size_t>(nx) && stride_z == stride_y * static_cast<std::size_t>(ny);
+  const std::size_t row_len = dense ? stride_z : static_cast<std::size_t>(nx);
+  const std::size_t rows = dense ? 1 : static_cast<std::size_t>(ny);
   const std::size_t block = 4096;
-  const std::size_t blocks = (plane + block - 1) / block;
-  parallel_for(0, blocks, 1, [&](std::size_t b) {
-    std::size_t start = b * block, count = std::min(block, plane - start);
-    filter_lines(base + start, count, plane, nz, z);
+  const std::size_t per_row = (row_len + block - 1) / block;
+  parallel_for(0, rows * per_row, 1, [&](std::size_t b) {
+    const std::size_t start = (b % per_row) * block, count = std::min(block, row_len - start);
+    filter_lines(base + (b / per_row) * stride_y + start, count, stride_z, nz, z);
   });
+}
+
+void prefilter_inplace(Array3<float>& a, int degree) {
+  const std::size_t sy = static_cast<std::size_t>(a.dims[0]);
+  prefilter_inplace(a.data.data(), a.dims, sy, sy * static_cast<std::size_t>(a.dims[1]), degree);
 }
 
 }  // namespace iso

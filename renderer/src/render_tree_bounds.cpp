@@ -24,6 +24,9 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 //
 // Separable and streamed: per coefficient plane z, the x then y transforms give (d+1)² planes of cell values;
 // a ring of d+1 such planes feeds the z transform of one cell layer, whose min/max folds into the blocks.
+// Each task covers a tile of cell layers × a strip of cell rows, so that its ring ((d+1)³ strip planes, ~1 MiB
+// at d = 3 and 512 cells per row) stays in cache: with whole planes the ring was 64 MiB at 512³, every z pass
+// went to memory, and the pass cost 13× more per doubling instead of 8×.
 template <int D>
 void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
   const int dx = level.dims[0], dy = level.dims[1];
@@ -31,26 +34,31 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
   constexpr int R = D + 1;
   float B[4][4] = {};
   bspline_bernstein_matrix<float>(D, B);
-  const std::size_t plane_cells = static_cast<std::size_t>(ncx) * ncy;
   const std::size_t plane_blocks = static_cast<std::size_t>(nb[0]) * nb[1];
   out_mn.resize(plane_blocks * nb[2]);
   out_mx.resize(plane_blocks * nb[2]);
-  // Chunks of cell layers (even-aligned, so that each block layer belongs to one chunk).
+  // Even-aligned tiles and strips, so that each block belongs to exactly one task.
   const int chunk = 16;
+  const int strip = 8;
   const int chunks = (ncz + chunk - 1) / chunk;
-  parallel_for(0, static_cast<std::size_t>(chunks), 1, [&](std::size_t ch) {
-    const int k0 = static_cast<int>(ch) * chunk, k1 = std::min(ncz, k0 + chunk);
-    // xy[slot][r1 * R + r2][cell] for the ring of R coefficient planes.
-    std::vector<float> xy(static_cast<std::size_t>(R) * R * R * plane_cells);
-    std::vector<float> xrow(static_cast<std::size_t>(R) * ncx * dy);
-    std::vector<float> cell_mn(plane_cells), cell_mx(plane_cells);
+  const int strips = (ncy + strip - 1) / strip;
+  parallel_for(0, static_cast<std::size_t>(chunks) * strips, 1, [&](std::size_t task) {
+    const int k0 = static_cast<int>(task / strips) * chunk, k1 = std::min(ncz, k0 + chunk);
+    const int j0 = static_cast<int>(task % strips) * strip, j1 = std::min(ncy, j0 + strip);
+    const int rows = j1 - j0, in_rows = rows + D;
+    const std::size_t strip_cells = static_cast<std::size_t>(ncx) * rows;
+    // Per-thread scratch, reused across tasks and builds: fresh pages cost more than the arithmetic here.
+    thread_local std::vector<float> xy, xrow, cell_mn, cell_mx;
+    xy.resize(static_cast<std::size_t>(R) * R * R * strip_cells);  // xy[slot][r1 * R + r2][row][i]
+    xrow.resize(static_cast<std::size_t>(R) * ncx * in_rows);      // xrow[r1][input row][i]
+    cell_mn.resize(strip_cells);
+    cell_mx.resize(strip_cells);
     auto plane_xy = [&](int z, int slot) {
       const float* plane = level.coef.data() + static_cast<std::size_t>(dx) * dy * z;
-      // x transform: xrow[r1][j][i]
       for (int r1 = 0; r1 < R; ++r1)
-        for (int j = 0; j < dy; ++j) {
-          float* out = &xrow[(static_cast<std::size_t>(r1) * dy + j) * ncx];
-          const float* in = plane + static_cast<std::size_t>(dx) * j;
+        for (int jr = 0; jr < in_rows; ++jr) {
+          float* out = &xrow[(static_cast<std::size_t>(r1) * in_rows + jr) * ncx];
+          const float* in = plane + static_cast<std::size_t>(dx) * (j0 + jr);
           for (int i = 0; i < ncx; ++i) out[i] = 0;
           for (int a = 0; a < R; ++a) {
             const float w = B[r1][a];
@@ -58,17 +66,16 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
             for (int i = 0; i < ncx; ++i) out[i] += w * in[i + a];
           }
         }
-      // y transform: xy[slot][r1][r2][j][i]
       for (int r1 = 0; r1 < R; ++r1)
         for (int r2 = 0; r2 < R; ++r2) {
-          float* out = &xy[((static_cast<std::size_t>(slot) * R + r1) * R + r2) * plane_cells];
-          for (int j = 0; j < ncy; ++j) {
-            float* o = out + static_cast<std::size_t>(j) * ncx;
+          float* out = &xy[((static_cast<std::size_t>(slot) * R + r1) * R + r2) * strip_cells];
+          for (int jr = 0; jr < rows; ++jr) {
+            float* o = out + static_cast<std::size_t>(jr) * ncx;
             for (int i = 0; i < ncx; ++i) o[i] = 0;
             for (int b = 0; b < R; ++b) {
               const float w = B[r2][b];
               if (w == 0) continue;
-              const float* in = &xrow[(static_cast<std::size_t>(r1) * dy + j + b) * ncx];
+              const float* in = &xrow[(static_cast<std::size_t>(r1) * in_rows + jr + b) * ncx];
               for (int i = 0; i < ncx; ++i) o[i] += w * in[i];
             }
           }
@@ -77,7 +84,7 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
     for (int z = k0; z < k0 + D; ++z) plane_xy(z, z % R);
     for (int k = k0; k < k1; ++k) {
       plane_xy(k + D, (k + D) % R);
-      for (std::size_t p = 0; p < plane_cells; ++p) {
+      for (std::size_t p = 0; p < strip_cells; ++p) {
         cell_mn[p] = kInf;
         cell_mx[p] = -kInf;
       }
@@ -87,12 +94,12 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
           const float* src[R];
           float w[R];
           for (int c = 0; c < R; ++c) {
-            src[c] = &xy[((static_cast<std::size_t>((k + c) % R) * R * R) + r12) * plane_cells];
+            src[c] = &xy[((static_cast<std::size_t>((k + c) % R) * R * R) + r12) * strip_cells];
             w[c] = B[r3][c];
           }
           float* __restrict mn = cell_mn.data();
           float* __restrict mx = cell_mx.data();
-          for (std::size_t p = 0; p < plane_cells; ++p) {
+          for (std::size_t p = 0; p < strip_cells; ++p) {
             float v = 0;
             for (int c = 0; c < R; ++c) v += w[c] * src[c][p];
             mn[p] = std::min(mn[p], v);
@@ -102,22 +109,24 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
       // Fold the layer into its block layer (cells 2b, 2b+1 per axis).
       float* om = out_mn.data() + plane_blocks * static_cast<std::size_t>(k / 2);
       float* ox = out_mx.data() + plane_blocks * static_cast<std::size_t>(k / 2);
+      const std::size_t q0 = static_cast<std::size_t>(j0 / 2) * nb[0];
+      const std::size_t q1 = static_cast<std::size_t>((j1 + 1) / 2) * nb[0];
       if (k % 2 == 0)
-        for (std::size_t q = 0; q < plane_blocks; ++q) {
+        for (std::size_t q = q0; q < q1; ++q) {
           om[q] = kInf;
           ox[q] = -kInf;
         }
-      for (int j = 0; j < ncy; ++j)
+      for (int jr = 0; jr < rows; ++jr)
         for (int i = 0; i < ncx; ++i) {
-          const std::size_t p = static_cast<std::size_t>(j) * ncx + i;
-          const std::size_t q = static_cast<std::size_t>(j / 2) * nb[0] + i / 2;
+          const std::size_t p = static_cast<std::size_t>(jr) * ncx + i;
+          const std::size_t q = static_cast<std::size_t>((j0 + jr) / 2) * nb[0] + i / 2;
           om[q] = std::min(om[q], cell_mn[p]);
           ox[q] = std::max(ox[q], cell_mx[p]);
         }
       // The transforms ran in float: widen by their rounding (a few ulps of the magnitude) so that the bounds
       // stay conservative, e.g. for a constant region whose Bernstein values rounded one ulp up.
       if (k % 2 == 1 || k + 1 == k1)
-        for (std::size_t q = 0; q < plane_blocks; ++q) {
+        for (std::size_t q = q0; q < q1; ++q) {
           const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
           om[q] -= slack;
           ox[q] += slack;

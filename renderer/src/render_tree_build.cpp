@@ -41,39 +41,98 @@ int automatic_levels(const std::array<int, 3>& dims) {
   return levels;
 }
 
-// Stores a raw level as the render grid that covers the domain [0, n−1] of every axis, extending the
-// coefficients beyond their own range by whole-sample mirroring (exact for level 0, a border rule for coarser).
-Level store_level(const RawLevel& raw, int j, int degree, const std::array<int, 3>& domain_dims) {
-  Level out;
-  out.level = j;
-  out.h = raw.h;
-  std::array<int, 3> s_lo{};
+// Where a raw level sits in its render grid, which covers the domain [0, n−1] of every axis: stored element e
+// is raw coefficient e + s_lo (per axis), extended beyond the raw range by whole-sample mirroring.
+struct StoredGeometry {
+  std::array<int, 3> dims{}, ncells{}, s_lo{};
+  std::array<double, 3> cell_lo{};
+};
+
+StoredGeometry stored_geometry(const std::array<double, 3>& origin, double h, int degree, const std::array<int, 3>& domain_dims) {
+  StoredGeometry g;
   for (int ax = 0; ax < 3; ++ax) {
-    const double hd = raw.h;
     const double half_lo = 0.5 * (degree - 1), half_hi = 0.5 * (degree + 1);
     // Cell with lowest coefficient s spans origin + (s + (d−1)/2 .. s + (d+1)/2)·h.
-    int lo = static_cast<int>(std::floor((0.0 - raw.origin[ax]) / hd - half_lo));
-    int hi = static_cast<int>(std::ceil((domain_dims[ax] - 1 - raw.origin[ax]) / hd - half_hi));
+    int lo = static_cast<int>(std::floor((0.0 - origin[ax]) / h - half_lo));
+    int hi = static_cast<int>(std::ceil((domain_dims[ax] - 1 - origin[ax]) / h - half_hi));
     hi = std::max(hi, lo);
-    s_lo[ax] = lo;
-    out.ncells[ax] = hi - lo + 1;
-    out.dims[ax] = out.ncells[ax] + degree;
-    out.cell_lo[ax] = raw.origin[ax] + (lo + half_lo) * hd;
+    g.s_lo[ax] = lo;
+    g.ncells[ax] = hi - lo + 1;
+    g.dims[ax] = g.ncells[ax] + degree;
+    g.cell_lo[ax] = origin[ax] + (lo + half_lo) * h;
   }
-  out.coef.resize(static_cast<std::size_t>(out.dims[0]) * out.dims[1] * out.dims[2]);
+  return g;
+}
+
+Level empty_level(const StoredGeometry& g, int j, double h) {
+  Level out;
+  out.level = j;
+  out.h = h;
+  out.ncells = g.ncells;
+  out.dims = g.dims;
+  out.cell_lo = g.cell_lo;
+  out.coef.resize(static_cast<std::size_t>(g.dims[0]) * g.dims[1] * g.dims[2]);
+  return out;
+}
+
+// Stores a raw level as its render grid (a copy with the mirrored border).
+Level store_level(const RawLevel& raw, int j, int degree, const std::array<int, 3>& domain_dims) {
+  const StoredGeometry g = stored_geometry(raw.origin, raw.h, degree, domain_dims);
+  Level out = empty_level(g, j, raw.h);
   const auto& src = raw.coef;
   std::vector<int> mx(static_cast<std::size_t>(out.dims[0]));
-  for (int e = 0; e < out.dims[0]; ++e) mx[static_cast<std::size_t>(e)] = mirror_index(e + s_lo[0], src.dims[0]);
+  for (int e = 0; e < out.dims[0]; ++e) mx[static_cast<std::size_t>(e)] = mirror_index(e + g.s_lo[0], src.dims[0]);
   parallel_for(0, static_cast<std::size_t>(out.dims[2]), 1, [&](std::size_t kz) {
-    const int sz = mirror_index(static_cast<int>(kz) + s_lo[2], src.dims[2]);
+    const int sz = mirror_index(static_cast<int>(kz) + g.s_lo[2], src.dims[2]);
     for (int ky = 0; ky < out.dims[1]; ++ky) {
-      const int sy = mirror_index(ky + s_lo[1], src.dims[1]);
+      const int sy = mirror_index(ky + g.s_lo[1], src.dims[1]);
       const float* row = &src.data[src.index(0, sy, sz)];
       float* dst = &out.coef[static_cast<std::size_t>(out.dims[0]) * (ky + static_cast<std::size_t>(out.dims[1]) * kz)];
       for (int e = 0; e < out.dims[0]; ++e) dst[e] = row[mx[static_cast<std::size_t>(e)]];
     }
   });
   return out;
+}
+
+// Level 0 built inside its own render grid: the samples go to the grid's interior, the prefilter runs there in
+// place and the border is mirrored from it, so the build never holds the level twice (raw and stored). Level 0
+// is the largest buffer of the tree: at 512³ this saves 512 MiB of peak memory and a copy. Returns false (and
+// leaves `out` alone) where the grid does not contain every sample, which level 0's geometry never gives.
+bool level0_in_place(const Volume& volume, const BuildOptions& opt, Level& out, ConstView3<float>& interior) {
+  const StoredGeometry g = stored_geometry({0.0, 0.0, 0.0}, 1.0, opt.degree, volume.dims);
+  for (int ax = 0; ax < 3; ++ax)
+    if (g.s_lo[ax] > 0 || g.s_lo[ax] + g.dims[ax] < volume.dims[ax]) return false;
+  out = empty_level(g, 0, 1.0);
+  const std::size_t sy = static_cast<std::size_t>(g.dims[0]), sz = sy * static_cast<std::size_t>(g.dims[1]);
+  // Stored index of sample (i, j, k) is (i, j, k) − s_lo.
+  float* base = out.coef.data() + static_cast<std::size_t>(-g.s_lo[0]) + sy * static_cast<std::size_t>(-g.s_lo[1]) +
+                sz * static_cast<std::size_t>(-g.s_lo[2]);
+  const int nx = volume.dims[0], ny = volume.dims[1], nz = volume.dims[2];
+  parallel_for(0, static_cast<std::size_t>(nz), 1, [&](std::size_t k) {
+    for (int j = 0; j < ny; ++j)
+      std::copy_n(&volume.samples[volume.index(0, j, static_cast<int>(k))], nx, base + k * sz + static_cast<std::size_t>(j) * sy);
+  });
+  if (opt.mode == SplineMode::interpolate) prefilter_inplace(base, volume.dims, sy, sz, opt.degree);
+  // The border, axis by axis: x in the sample rows, then whole y rows in the sample planes, then whole planes.
+  // Each pass reads only elements that earlier passes completed, so stored(e) = raw(mirror(e + s_lo)) per axis.
+  auto src = [&](int ax, int e) { return mirror_index(e + g.s_lo[ax], volume.dims[ax]) - g.s_lo[ax]; };
+  float* c = out.coef.data();
+  parallel_for(0, static_cast<std::size_t>(nz), 1, [&](std::size_t k) {
+    const std::size_t kz = k - static_cast<std::size_t>(g.s_lo[2]);
+    for (int j = -g.s_lo[1]; j < ny - g.s_lo[1]; ++j) {
+      float* row = c + kz * sz + static_cast<std::size_t>(j) * sy;
+      for (int e = 0; e < g.dims[0]; ++e)
+        if (e < -g.s_lo[0] || e >= nx - g.s_lo[0]) row[e] = row[src(0, e)];
+    }
+    for (int j = 0; j < g.dims[1]; ++j)
+      if (j < -g.s_lo[1] || j >= ny - g.s_lo[1])
+        std::copy_n(c + kz * sz + static_cast<std::size_t>(src(1, j)) * sy, sy, c + kz * sz + static_cast<std::size_t>(j) * sy);
+  });
+  for (int k = 0; k < g.dims[2]; ++k)
+    if (k < -g.s_lo[2] || k >= nz - g.s_lo[2])
+      std::copy_n(c + static_cast<std::size_t>(src(2, k)) * sz, sz, c + static_cast<std::size_t>(k) * sz);
+  interior = ConstView3<float>{base, volume.dims, sy, sz};
+  return true;
 }
 
 // Level-0 field at the integer sample points against the samples. A sample sits at the same local coordinate
@@ -88,41 +147,49 @@ FieldError sample_error(const Level& l0, int degree, const Volume& v, std::array
   int taps = degree + 1;
   while (taps > 1 && w[taps - 1] == 0.0f) --taps;  // odd degrees: the last weight vanishes at u = 0
   const int nx = v.dims[0], ny = v.dims[1], nz = v.dims[2];
-  const int dx = l0.dims[0], dy = l0.dims[1], dz = l0.dims[2];
+  const int dx = l0.dims[0], dy = l0.dims[1];
   auto filter = [&](const float* src, std::size_t stride) {
     float f = 0;
     for (int t = 0; t < taps; ++t) f += w[t] * src[static_cast<std::size_t>(t) * stride];
     return f;
   };
-  // x pass over every stored row, then y, then z with the comparison.
-  std::vector<float> ax(static_cast<std::size_t>(nx) * dy * dz), axy(static_cast<std::size_t>(nx) * ny * dz);
-  parallel_for(0, static_cast<std::size_t>(dz), 1, [&](std::size_t k) {
-    for (int j = 0; j < dy; ++j) {
-      const float* src = &l0.coef[static_cast<std::size_t>(dx) * (j + static_cast<std::size_t>(dy) * k) + first];
-      float* dst = &ax[static_cast<std::size_t>(nx) * (j + static_cast<std::size_t>(dy) * k)];
-      for (int i = 0; i < nx; ++i) dst[i] = filter(src + i, 1);
-    }
-    for (int j = 0; j < ny; ++j) {
-      float* dst = &axy[static_cast<std::size_t>(nx) * (j + static_cast<std::size_t>(ny) * k)];
-      const float* c = &ax[static_cast<std::size_t>(nx) * (j + first + static_cast<std::size_t>(dy) * k)];
-      for (int i = 0; i < nx; ++i) dst[i] = filter(c + i, static_cast<std::size_t>(nx));
-    }
-  });
+  // Streamed over chunks of sample planes: per stored plane the x then y pass into a ring of `taps` planes, then
+  // the z pass with the comparison. (Whole-volume x and xy buffers doubled the build's peak memory at 512³.)
   std::vector<double> sq(static_cast<std::size_t>(nz)), mx(static_cast<std::size_t>(nz));
   const std::size_t plane = static_cast<std::size_t>(nx) * ny;
-  parallel_for(0, static_cast<std::size_t>(nz), 1, [&](std::size_t k) {
-    const float* c = &axy[plane * (k + static_cast<std::size_t>(first))];
-    const float* s = &v.samples[plane * k];
-    double s2 = 0, m = 0;
-    for (std::size_t p = 0; p < plane; ++p) {
-      double f = 0;
-      for (int t = 0; t < taps; ++t) f += static_cast<double>(w[t]) * c[p + static_cast<std::size_t>(t) * plane];
-      double e = f - s[p];
-      s2 += e * e;
-      m = std::max(m, std::fabs(e));
+  const int chunk = 8;
+  parallel_for(0, static_cast<std::size_t>((nz + chunk - 1) / chunk), 1, [&](std::size_t task) {
+    const int k0 = static_cast<int>(task) * chunk, k1 = std::min(nz, k0 + chunk);
+    // Per-thread scratch, reused across tasks and builds (fresh pages cost more than the arithmetic).
+    thread_local std::vector<float> ax, ring;
+    ax.resize(static_cast<std::size_t>(nx) * dy);
+    ring.resize(static_cast<std::size_t>(taps) * plane);
+    auto slot = [&](int stored_z) { return ring.data() + plane * static_cast<std::size_t>(stored_z % taps); };
+    for (int zs = k0 + first; zs < k1 + first + taps - 1; ++zs) {
+      for (int j = 0; j < dy; ++j) {
+        const float* src = &l0.coef[static_cast<std::size_t>(dx) * (j + static_cast<std::size_t>(dy) * zs) + first];
+        float* dst = &ax[static_cast<std::size_t>(nx) * j];
+        for (int i = 0; i < nx; ++i) dst[i] = filter(src + i, 1);
+      }
+      float* xy = slot(zs);
+      for (int j = 0; j < ny; ++j) {
+        const float* c = &ax[static_cast<std::size_t>(nx) * (j + first)];
+        for (int i = 0; i < nx; ++i) xy[static_cast<std::size_t>(nx) * j + i] = filter(c + i, static_cast<std::size_t>(nx));
+      }
+      const int k = zs - first - (taps - 1);  // the sample plane whose last z tap this was
+      if (k < k0) continue;
+      const float* s = &v.samples[plane * static_cast<std::size_t>(k)];
+      double s2 = 0, m = 0;
+      for (std::size_t p = 0; p < plane; ++p) {
+        double f = 0;
+        for (int t = 0; t < taps; ++t) f += static_cast<double>(w[t]) * slot(k + first + t)[p];
+        double e = f - s[p];
+        s2 += e * e;
+        m = std::max(m, std::fabs(e));
+      }
+      sq[static_cast<std::size_t>(k)] = s2;
+      mx[static_cast<std::size_t>(k)] = m;
     }
-    sq[k] = s2;
-    mx[k] = m;
   });
   FieldError fe;
   double total = 0;
@@ -171,18 +238,24 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
     if (opt.progress) opt.progress(stage, f);
   };
 
-  // Level 0: the spline coefficients.
+  // Level 0: the spline coefficients. Without compression they are made in place in level 0's stored grid;
+  // compression rebuilds level 0 from the coarsest level and the kept details, so it keeps a raw copy.
+  const bool compress = opt.keep_fraction < 1.0 || opt.threshold > 0.0;
   auto t0 = Clock::now();
   report("prefilter", 0.0);
   std::vector<RawLevel> raw(1);
-  raw[0].coef = Array3<float>(volume.dims);
-  std::copy(volume.samples.begin(), volume.samples.end(), raw[0].coef.data.begin());
-  if (opt.mode == SplineMode::interpolate) prefilter_inplace(raw[0].coef, opt.degree);
+  Level level0;
+  ConstView3<float> level0_samples;
+  const bool in_place = !compress && level0_in_place(volume, opt, level0, level0_samples);
+  if (!in_place) {
+    raw[0].coef = Array3<float>(volume.dims);
+    std::copy(volume.samples.begin(), volume.samples.end(), raw[0].coef.data.begin());
+    if (opt.mode == SplineMode::interpolate) prefilter_inplace(raw[0].coef, opt.degree);
+  }
   st.prefilter_ms = ms_since(t0);
 
   // Coarser levels from the wavelet transform's approximation bands.
   const int levels = opt.levels < 0 ? automatic_levels(volume.dims) : opt.levels;
-  const bool compress = opt.keep_fraction < 1.0 || opt.threshold > 0.0;
   const WaveletPair& w = tree->wavelet_;
   t0 = Clock::now();
   std::vector<Dwt3D<float>> details;  // only with compression
@@ -195,6 +268,8 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
       details.push_back(analyze_3d(fine.coef, w, opt.border));
       first = details.back().first[0];
       coarse.coef = details.back().band[0];
+    } else if (j == 1 && in_place) {
+      coarse.coef = analyze_lowpass_3d(level0_samples, w, opt.border, first);
     } else {
       coarse.coef = analyze_lowpass_3d(fine.coef, w, opt.border, first);
     }
@@ -222,7 +297,7 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
   t0 = Clock::now();
   for (int j = 0; j <= levels; ++j) {
     report("bounds", static_cast<double>(j) / (levels + 1));
-    Level l = store_level(raw[static_cast<std::size_t>(j)], j, opt.degree, volume.dims);
+    Level l = j == 0 && in_place ? std::move(level0) : store_level(raw[static_cast<std::size_t>(j)], j, opt.degree, volume.dims);
     raw[static_cast<std::size_t>(j)].coef = Array3<float>();  // release as we go
     detail::build_bounds(l, opt.degree);
     tree->levels_.push_back(std::move(l));

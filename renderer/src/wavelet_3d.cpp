@@ -194,22 +194,26 @@ class LineSynthesizer {
   std::vector<double> coef_;
 };
 
-template <class T>
-void check_input(const Array3<T>& x, const char* fn) {
-  for (int d : x.dims)
+void check_dims(const Dims& dims, const char* fn) {
+  for (int d : dims)
     if (d < 1 || d > INT_MAX / 4)
       throw std::invalid_argument(std::string(fn) + ": every dimension must be in [1, INT_MAX/4]");
+}
+
+template <class T>
+void check_input(const Array3<T>& x, const char* fn) {
+  check_dims(x.dims, fn);
   if (x.data.size() != volume_of(x.dims)) throw std::invalid_argument(std::string(fn) + ": data size does not match dims");
 }
 
 /// Fused analysis into the bands b = cx + 2cy + 4cz with every channel c < channels (1: the approximation only;
 /// 2: all eight). out[b] must already have its dims.
 template <class T>
-void analyze_fused(const Array3<T>& x, const WaveletPair& w, Border border, std::size_t channels,
+void analyze_fused(const ConstView3<T>& x, const WaveletPair& w, Border border, std::size_t channels,
                    const std::array<Array3<T>*, 8>& out) {
   const Filter* h[2] = {&w.analysis_low, &w.analysis_high};
   const Filter* s[2] = {&w.synthesis_low, &w.synthesis_high};
-  const std::size_t nx = to_size(x.dims[0]), ny = to_size(x.dims[1]);
+  const std::size_t ny = to_size(x.dims[1]);
   std::vector<AnalysisPlan> px, py, pz;
   for (std::size_t c = 0; c < channels; ++c) {
     px.push_back(plan_analysis(*h[c], *s[c], x.dims[0], border));
@@ -256,10 +260,10 @@ void analyze_fused(const Array3<T>& x, const WaveletPair& w, Border border, std:
     std::vector<double> coef(max_taps);
 
     auto make_slice = [&](int z, double* slot) {
-      const T* in = x.data.data() + to_size(z) * nx * ny;
+      const T* in = x.data + to_size(z) * x.stride_z;
       for (std::size_t cx = 0; cx < channels; ++cx) {
         const std::size_t row = to_size(px[cx].count);
-        for (std::size_t j = 0; j < ny; ++j) line[cx].run(in + j * nx, after_x[cx].data() + j * row);
+        for (std::size_t j = 0; j < ny; ++j) line[cx].run(in + j * x.stride_y, after_x[cx].data() + j * row);
         for (std::size_t cy = 0; cy < channels; ++cy) {
           double* dst = slot + offset[cx + channels * cy];
           for (std::size_t e = 0; e < to_size(py[cy].count); ++e) {
@@ -330,13 +334,19 @@ Dwt3D<T> analyze_3d(const Array3<T>& x, const WaveletPair& w, Border border) {
     r.band[b] = Array3<T>(d);
     out[b] = &r.band[b];
   }
-  analyze_fused(x, w, border, 2, out);
+  analyze_fused(view_of(x), w, border, 2, out);
   return r;
 }
 
 template <class T>
 Array3<T> analyze_lowpass_3d(const Array3<T>& x, const WaveletPair& w, Border border, std::array<int, 3>& first) {
   check_input(x, "analyze_lowpass_3d");
+  return analyze_lowpass_3d(view_of(x), w, border, first);
+}
+
+template <class T>
+Array3<T> analyze_lowpass_3d(const ConstView3<T>& x, const WaveletPair& w, Border border, std::array<int, 3>& first) {
+  check_dims(x.dims, "analyze_lowpass_3d");
   Dims d{};
   for (std::size_t a = 0; a < 3; ++a) {
     const auto k = kept_range(w.synthesis_low, x.dims[a]);
@@ -412,6 +422,9 @@ Array3<T> synthesize_3d(const Dwt3D<T>& c, const WaveletPair& w) {
 template Dwt3D<float> analyze_3d<float>(const Array3<float>&, const WaveletPair&, Border);
 template Dwt3D<double> analyze_3d<double>(const Array3<double>&, const WaveletPair&, Border);
 template Array3<float> analyze_lowpass_3d<float>(const Array3<float>&, const WaveletPair&, Border, std::array<int, 3>&);
+template Array3<float> analyze_lowpass_3d<float>(const ConstView3<float>&, const WaveletPair&, Border, std::array<int, 3>&);
+template Array3<double> analyze_lowpass_3d<double>(const ConstView3<double>&, const WaveletPair&, Border,
+                                                   std::array<int, 3>&);
 template Array3<double> analyze_lowpass_3d<double>(const Array3<double>&, const WaveletPair&, Border,
                                                    std::array<int, 3>&);
 template Array3<float> synthesize_3d<float>(const Dwt3D<float>&, const WaveletPair&);

@@ -103,5 +103,7 @@ class RenderTree {
 /// whole-sample mirror extension, computed in place (scipy.ndimage.spline_filter, mode='mirror'). Degree 1 is
 /// the identity.
 void prefilter_inplace(Array3<float>& values, int degree);
+/// The same on a padded grid inside a larger array: element (i, j, k) is base[i + j·stride_y + k·stride_z].
+void prefilter_inplace(float* base, std::array<int, 3> dims, std::size_t stride_y, std::size_t stride_z, int degree);
 
 }  // namespace iso

@@ -92,6 +92,21 @@ struct Array3 {
   const T& at(int i, int j, int k) const { return data[index(i, j, k)]; }
 };
 
+/// A read-only view of a 3D array, x fastest, whose rows and planes may be padded: element (i, j, k) is
+/// data[i + j·stride_y + k·stride_z]. The build reads level 0 in place inside its border-extended grid.
+template <class T>
+struct ConstView3 {
+  const T* data = nullptr;
+  std::array<int, 3> dims{0, 0, 0};
+  std::size_t stride_y = 0, stride_z = 0;
+};
+/// The dense view of a whole Array3.
+template <class T>
+ConstView3<T> view_of(const Array3<T>& a) {
+  const std::size_t sy = static_cast<std::size_t>(a.dims[0]);
+  return {a.data.data(), a.dims, sy, sy * static_cast<std::size_t>(a.dims[1])};
+}
+
 /// One level of the separable 3D transform: band[b] with bit 0/1/2 of b set where the x/y/z filter was the
 /// high pass; band[0] is the approximation. first[b] is the coefficient index of element 0 per axis.
 template <class T>
@@ -108,6 +123,9 @@ Dwt3D<T> analyze_3d(const Array3<T>& x, const WaveletPair& w, Border border);
 /// coefficient index of element 0 per axis.
 template <class T>
 Array3<T> analyze_lowpass_3d(const Array3<T>& x, const WaveletPair& w, Border border, std::array<int, 3>& first);
+/// The same, reading a (possibly padded) view.
+template <class T>
+Array3<T> analyze_lowpass_3d(const ConstView3<T>& x, const WaveletPair& w, Border border, std::array<int, 3>& first);
 /// Exact inverse of analyze_3d.
 template <class T>
 Array3<T> synthesize_3d(const Dwt3D<T>& c, const WaveletPair& w);

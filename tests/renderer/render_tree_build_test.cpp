@@ -1,0 +1,124 @@
+// The build's streamed and in-place passes against direct computations: level 0 (prefiltered in place inside its
+// border-extended grid), the leaf bounds (computed per tile of layers × strip of rows) and the error report
+// (streamed over chunks of planes). Sizes are odd and span several tiles, strips and chunks, so that every
+// boundary between pieces of work is crossed.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "iso/bspline.h"
+#include "iso/cell_poly.h"
+#include "iso/dispatch_degree.h"
+#include "iso/render_tree.h"
+#include "support/test_support.h"
+
+namespace iso {
+namespace {
+
+Volume random_volume(std::array<int, 3> dims, unsigned seed) {
+  Volume v;
+  v.dims = dims;
+  v.samples.resize(v.voxel_count());
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.0f, 100.0f);
+  for (auto& s : v.samples) s = u(rng);
+  return v;
+}
+
+int mirror(int i, int n) {
+  const int period = 2 * (n - 1);
+  i %= period;
+  if (i < 0) i += period;
+  return i <= n - 1 ? i : period - i;
+}
+
+// Stored level 0 is exactly the dense prefilter's coefficients at the mirrored index, interior and border.
+TEST(RenderTreeBuild, LevelZeroIsThePrefilteredSamplesWithAMirroredBorder) {
+  const Volume v = random_volume({13, 10, 7}, 17);
+  for (SplineMode mode : {SplineMode::interpolate, SplineMode::approximate})
+    for (int d = 1; d <= 3; ++d) {
+      Array3<float> expect(v.dims);
+      std::copy(v.samples.begin(), v.samples.end(), expect.data.begin());
+      if (mode == SplineMode::interpolate) prefilter_inplace(expect, d);
+      auto tree = test::build_tree(v, d, 1, mode);
+      const Level& l = tree->level(0);
+      int mismatches = 0;
+      for (int k = 0; k < l.dims[2]; ++k)
+        for (int j = 0; j < l.dims[1]; ++j)
+          for (int i = 0; i < l.dims[0]; ++i) {
+            // Stored element e holds coefficient e + s_lo, with s_lo = cell_lo − (d − 1)/2 at level 0.
+            const int s[3] = {i, j, k};
+            int src[3];
+            for (int ax = 0; ax < 3; ++ax)
+              src[ax] = mirror(s[ax] + static_cast<int>(std::lround(l.cell_lo[ax] - 0.5 * (d - 1))), v.dims[ax]);
+            const float got = l.coef[static_cast<std::size_t>(i) + static_cast<std::size_t>(l.dims[0]) * (j + static_cast<std::size_t>(l.dims[1]) * k)];
+            if (got != expect.at(src[0], src[1], src[2])) ++mismatches;
+          }
+      EXPECT_EQ(mismatches, 0) << "degree " << d << (mode == SplineMode::interpolate ? " interpolate" : " approximate");
+    }
+}
+
+// Each leaf block's bounds are its cells' Bernstein range (computed here in double from the gathered cells),
+// widened by no more than the build's rounding slack.
+TEST(RenderTreeBuild, LeafBoundsAreEachBlocksBernsteinRange) {
+  const Volume v = random_volume({23, 37, 41}, 29);  // 2+ strips of 8 rows, 2+ tiles of 16 layers
+  for (int d = 1; d <= 3; ++d) {
+    auto tree = test::build_tree(v, d, 1);
+    for (int j = 0; j < tree->level_count(); ++j) {
+      const Level& l = tree->level(j);
+      const LevelView view = tree->view(j);
+      const auto& nb = l.mip_dims[0];
+      std::vector<double> mn(l.mip_min[0].size(), 1e300), mx(l.mip_min[0].size(), -1e300);
+      dispatch_degree(d, [&](auto deg) {
+        constexpr int D = decltype(deg)::value;
+        constexpr int N = (D + 1) * (D + 1) * (D + 1);
+        for (int k = 0; k < l.ncells[2]; ++k)
+          for (int jj = 0; jj < l.ncells[1]; ++jj)
+            for (int i = 0; i < l.ncells[0]; ++i) {
+              double c[N], b[N];
+              gather_cell<double, D>(view, i, jj, k, c);
+              cell_bernstein<double, D>(c, b);
+              const std::size_t q = static_cast<std::size_t>(i / 2) + static_cast<std::size_t>(nb[0]) * (jj / 2 + static_cast<std::size_t>(nb[1]) * (k / 2));
+              for (double x : b) {
+                mn[q] = std::min(mn[q], x);
+                mx[q] = std::max(mx[q], x);
+              }
+            }
+      });
+      int loose = 0, violated = 0;
+      for (std::size_t q = 0; q < mn.size(); ++q) {
+        const double tol = 1e-5 * std::max(std::fabs(mn[q]), std::fabs(mx[q]));  // float transforms + 8-ulp slack
+        if (l.mip_min[0][q] > mn[q] + tol || l.mip_max[0][q] < mx[q] - tol) ++violated;
+        if (l.mip_min[0][q] < mn[q] - tol || l.mip_max[0][q] > mx[q] + tol) ++loose;
+      }
+      EXPECT_EQ(violated, 0) << "degree " << d << " level " << j << ": bounds tighter than the cells' range";
+      EXPECT_EQ(loose, 0) << "degree " << d << " level " << j << ": bounds looser than the cells' range";
+    }
+  }
+}
+
+// The reported error is the field at the sample points against the samples, over every plane (approximating
+// splines do not interpolate, so the error is far from zero and every plane contributes).
+TEST(RenderTreeBuild, ReportedErrorIsTheFieldAtTheSamples) {
+  const Volume v = random_volume({11, 9, 29}, 5);  // several chunks of 8 planes
+  for (int d = 2; d <= 3; ++d) {
+    auto tree = test::build_tree(v, d, 0, SplineMode::approximate);
+    double sq = 0, worst = 0;
+    for (int k = 0; k < v.dims[2]; ++k)
+      for (int j = 0; j < v.dims[1]; ++j)
+        for (int i = 0; i < v.dims[0]; ++i) {
+          const double e = tree->evaluate(0, i, j, k) - v.at(i, j, k);
+          sq += e * e;
+          worst = std::max(worst, std::fabs(e));
+        }
+    const double rmse = std::sqrt(sq / static_cast<double>(v.voxel_count()));
+    ASSERT_GT(rmse, 1.0);
+    EXPECT_NEAR(tree->stats().error.rmse, rmse, 1e-5 * rmse) << "degree " << d;
+    EXPECT_NEAR(tree->stats().error.max_abs, worst, 1e-5 * worst) << "degree " << d;
+  }
+}
+
+}  // namespace
+}  // namespace iso
