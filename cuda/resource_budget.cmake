@@ -11,6 +11,10 @@
 #   the root finder's nodes lost their upper bound (dyadic, so lo + 2^-depth exactly):
 #                                 float  d1 96 / 3096 / 0,  d2 128 / 3096 / 0,  d3 255 / 3096 / 0
 #                                 double d1 156 / 6184 / 0, d2 226 / 6184 / 0,  d3 255 / 6824 / 732
+#   with the per-cell range test before the gather (issue 11; the CPU-only nearest-child shortcut in traverse.h
+#   is compiled out on the device, since with it double d3 spilled 1024 B):
+#                                 float  d1 96 / 3096 / 0,  d2 128 / 3096 / 0,  d3 255 / 3096 / 0
+#                                 double d1 156 / 6184 / 0, d2 222 / 6184 / 0,  d3 255 / 6808 / 708
 # The budgets add ~3% (and 64 B of spills) so that a compiler update's noise does not fail a build. Lower them when
 # the per-ray code gets leaner; raise them only with a measurement that says why.
 set(budget_regs 255)

@@ -24,6 +24,11 @@ PackedLevelLayout packed_layout(const Level& level) {
     p.mip_max[m] = at;
     at += padded(level.mip_max[static_cast<std::size_t>(m)].size());
   }
+  p.has_cell_range = !level.cell_range.empty();
+  if (p.has_cell_range) {
+    p.cell_range = at;
+    at += padded((level.cell_range.size() + sizeof(float) - 1) / sizeof(float));
+  }
   p.total_floats = at;
   return p;
 }
@@ -36,6 +41,7 @@ void pack_level(const Level& level, const PackedLevelLayout& p, float* dst) {
     std::memcpy(dst + p.mip_min[m], lo.data(), lo.size() * sizeof(float));
     std::memcpy(dst + p.mip_max[m], hi.data(), hi.size() * sizeof(float));
   }
+  if (p.has_cell_range) std::memcpy(dst + p.cell_range, level.cell_range.data(), level.cell_range.size());
 }
 
 LevelView packed_view(const LevelView& view, const PackedLevelLayout& p, const float* base) {
@@ -45,6 +51,7 @@ LevelView packed_view(const LevelView& view, const PackedLevelLayout& p, const f
     v.mip_min[m] = base + p.mip_min[m];
     v.mip_max[m] = base + p.mip_max[m];
   }
+  v.cell_range = p.has_cell_range ? reinterpret_cast<const std::uint8_t*>(base + p.cell_range) : nullptr;
   return v;
 }
 

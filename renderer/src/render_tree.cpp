@@ -13,7 +13,7 @@ namespace iso {
 std::size_t Level::bounds_bytes() const {
   std::size_t b = 0;
   for (std::size_t m = 0; m < mip_min.size(); ++m) b += (mip_min[m].size() + mip_max[m].size()) * sizeof(float);
-  return b;
+  return b + cell_range.size();
 }
 
 std::size_t RenderTree::resident_bytes() const {
@@ -41,6 +41,7 @@ LevelView RenderTree::view(int j) const {
     v.mip_min[m] = l.mip_min[static_cast<std::size_t>(m)].data();
     v.mip_max[m] = l.mip_max[static_cast<std::size_t>(m)].data();
   }
+  v.cell_range = l.cell_range.empty() ? nullptr : l.cell_range.data();
   return v;
 }
 

@@ -27,8 +27,18 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 // Each task covers a tile of cell layers × a strip of cell rows, so that its ring ((d+1)³ strip planes, ~1 MiB
 // at d = 3 and 512 cells per row) stays in cache: with whole planes the ring was 64 MiB at 512³, every z pass
 // went to memory, and the pass cost 13× more per doubling instead of 8×.
+// A cell's range [lo, hi] as nibbles of its block's [blo, bhi], rounded outwards (LevelView::cell_range).
+std::uint8_t quantize_cell_range(float lo, float hi, float blo, float bhi) {
+  const double width = static_cast<double>(bhi) - blo;
+  if (!(width > 0)) return static_cast<std::uint8_t>(kCellRangeSteps << 4);  // flat block: the whole block
+  const double steps = kCellRangeSteps;
+  const int qa = std::clamp(static_cast<int>(std::floor((lo - static_cast<double>(blo)) / width * steps)), 0, kCellRangeSteps);
+  const int qb = std::clamp(static_cast<int>(std::ceil((hi - static_cast<double>(blo)) / width * steps)), 0, kCellRangeSteps);
+  return static_cast<std::uint8_t>(qa | (std::max(qa, qb) << 4));
+}
+
 template <int D>
-void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
+void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
   const int dx = level.dims[0], dy = level.dims[1];
   const int ncx = level.ncells[0], ncy = level.ncells[1], ncz = level.ncells[2];
   constexpr int R = D + 1;
@@ -37,6 +47,10 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
   const std::size_t plane_blocks = static_cast<std::size_t>(nb[0]) * nb[1];
   out_mn.resize(plane_blocks * nb[2]);
   out_mx.resize(plane_blocks * nb[2]);
+  // Degree 1's coefficients are its Bernstein coefficients: the per-ray code's own cell test is as tight.
+  constexpr bool kCellRanges = D >= 2;
+  const std::size_t plane_cells = static_cast<std::size_t>(ncx) * ncy;
+  if (kCellRanges) level.cell_range.resize(plane_cells * ncz);
   // Even-aligned tiles and strips, so that each block belongs to exactly one task.
   const int chunk = 16;
   const int strip = 8;
@@ -48,11 +62,12 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
     const int rows = j1 - j0, in_rows = rows + D;
     const std::size_t strip_cells = static_cast<std::size_t>(ncx) * rows;
     // Per-thread scratch, reused across tasks and builds: fresh pages cost more than the arithmetic here.
-    thread_local std::vector<float> xy, xrow, cell_mn, cell_mx;
+    thread_local std::vector<float> xy, xrow, pair_mn, pair_mx;
     xy.resize(static_cast<std::size_t>(R) * R * R * strip_cells);  // xy[slot][r1 * R + r2][row][i]
     xrow.resize(static_cast<std::size_t>(R) * ncx * in_rows);      // xrow[r1][input row][i]
-    cell_mn.resize(strip_cells);
-    cell_mx.resize(strip_cells);
+    // The cells' ranges of the two layers of a block layer, kept until the blocks are final.
+    pair_mn.resize(2 * strip_cells);
+    pair_mx.resize(2 * strip_cells);
     auto plane_xy = [&](int z, int slot) {
       const float* plane = level.coef.data() + static_cast<std::size_t>(dx) * dy * z;
       for (int r1 = 0; r1 < R; ++r1)
@@ -84,6 +99,8 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
     for (int z = k0; z < k0 + D; ++z) plane_xy(z, z % R);
     for (int k = k0; k < k1; ++k) {
       plane_xy(k + D, (k + D) % R);
+      float* cell_mn = pair_mn.data() + static_cast<std::size_t>(k % 2) * strip_cells;
+      float* cell_mx = pair_mx.data() + static_cast<std::size_t>(k % 2) * strip_cells;
       for (std::size_t p = 0; p < strip_cells; ++p) {
         cell_mn[p] = kInf;
         cell_mx[p] = -kInf;
@@ -97,8 +114,8 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
             src[c] = &xy[((static_cast<std::size_t>((k + c) % R) * R * R) + r12) * strip_cells];
             w[c] = B[r3][c];
           }
-          float* __restrict mn = cell_mn.data();
-          float* __restrict mx = cell_mx.data();
+          float* __restrict mn = cell_mn;
+          float* __restrict mx = cell_mx;
           for (std::size_t p = 0; p < strip_cells; ++p) {
             float v = 0;
             for (int c = 0; c < R; ++c) v += w[c] * src[c][p];
@@ -125,12 +142,27 @@ void leaf_bounds(const Level& level, std::array<int, 3> nb, BigVector<float>& ou
         }
       // The transforms ran in float: widen by their rounding (a few ulps of the magnitude) so that the bounds
       // stay conservative, e.g. for a constant region whose Bernstein values rounded one ulp up.
-      if (k % 2 == 1 || k + 1 == k1)
+      if (k % 2 == 1 || k + 1 == k1) {
         for (std::size_t q = q0; q < q1; ++q) {
           const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
           om[q] -= slack;
           ox[q] += slack;
         }
+        // The block layer is final: each of its cells' ranges (with the same slack) in nibbles of its block's.
+        if (kCellRanges)
+          for (int kk = k - k % 2; kk <= k; ++kk) {
+            const float* cmn = pair_mn.data() + static_cast<std::size_t>(kk % 2) * strip_cells;
+            const float* cmx = pair_mx.data() + static_cast<std::size_t>(kk % 2) * strip_cells;
+            std::uint8_t* out = level.cell_range.data() + plane_cells * static_cast<std::size_t>(kk) + static_cast<std::size_t>(j0) * ncx;
+            for (int jr = 0; jr < rows; ++jr)
+              for (int i = 0; i < ncx; ++i) {
+                const std::size_t p = static_cast<std::size_t>(jr) * ncx + i;
+                const std::size_t q = static_cast<std::size_t>((j0 + jr) / 2) * nb[0] + i / 2;
+                const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
+                out[p] = quantize_cell_range(cmn[p] - slack, cmx[p] + slack, om[q], ox[q]);
+              }
+          }
+      }
     }
   });
 }

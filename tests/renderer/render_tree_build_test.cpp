@@ -99,6 +99,45 @@ TEST(RenderTreeBuild, LeafBoundsAreEachBlocksBernsteinRange) {
   }
 }
 
+// Each cell's stored range (nibbles of its block's) holds the cell's exact Bernstein range, and is much tighter
+// than its block's on a noisy field: most cells of a passing block drop out before the ray polynomial.
+TEST(RenderTreeBuild, CellRangesHoldEachCellsBernsteinRangeAndAreTighterThanTheBlock) {
+  const Volume v = random_volume({23, 37, 41}, 31);
+  EXPECT_EQ(test::build_tree(v, 1, 0)->level(0).cell_range.size(), 0u);  // degree 1: coefficients are Bernstein
+  for (int d = 2; d <= 3; ++d) {
+    auto tree = test::build_tree(v, d, 1);
+    for (int j = 0; j < tree->level_count(); ++j) {
+      const Level& l = tree->level(j);
+      const LevelView view = tree->view(j);
+      ASSERT_EQ(l.cell_range.size(), static_cast<std::size_t>(l.ncells[0]) * l.ncells[1] * l.ncells[2]);
+      const auto& nb = l.mip_dims[0];
+      long violated = 0, tighter = 0, cells = 0;
+      dispatch_degree(d, [&](auto deg) {
+        constexpr int D = decltype(deg)::value;
+        constexpr int N = (D + 1) * (D + 1) * (D + 1);
+        for (int k = 0; k < l.ncells[2]; ++k)
+          for (int jj = 0; jj < l.ncells[1]; ++jj)
+            for (int i = 0; i < l.ncells[0]; ++i) {
+              double c[N], b[N];
+              gather_cell<double, D>(view, i, jj, k, c);
+              cell_bernstein<double, D>(c, b);
+              const double lo = *std::min_element(b, b + N), hi = *std::max_element(b, b + N);
+              const std::size_t q = static_cast<std::size_t>(i / 2) + static_cast<std::size_t>(nb[0]) * (jj / 2 + static_cast<std::size_t>(nb[1]) * (k / 2));
+              const double blo = l.mip_min[0][q], bhi = l.mip_max[0][q], step = (bhi - blo) / kCellRangeSteps;
+              const int code = l.cell_range[static_cast<std::size_t>(i) + static_cast<std::size_t>(l.ncells[0]) * (jj + static_cast<std::size_t>(l.ncells[1]) * k)];
+              const double qlo = blo + (code & 15) * step, qhi = blo + (code >> 4) * step;
+              const double tol = 1e-5 * std::max(std::fabs(blo), std::fabs(bhi));  // float transforms
+              if (qlo > lo + tol || qhi < hi - tol) ++violated;
+              if (qhi - qlo < 0.75 * (bhi - blo)) ++tighter;
+              ++cells;
+            }
+      });
+      EXPECT_EQ(violated, 0) << "degree " << d << " level " << j;
+      EXPECT_GT(tighter, cells / 4) << "degree " << d << " level " << j;  // 0 if every code were the whole block
+    }
+  }
+}
+
 // The reported error is the field at the sample points against the samples, over every plane (approximating
 // splines do not interpolate, so the error is far from zero and every plane contributes).
 TEST(RenderTreeBuild, ReportedErrorIsTheFieldAtTheSamples) {

@@ -3,12 +3,17 @@
 /// The plain, pointer-only view of one resolution level that the per-ray code reads. The same struct is filled
 /// with host pointers (CPU backend) or device pointers (CUDA backend, later); it owns nothing.
 
+#include <cstdint>
+
 #include "iso/hd.h"
 
 namespace iso {
 
 /// Most min/max pyramid levels a view can carry: mip m covers 2^(m+1) cells, so 2^kMaxMips cells per axis.
 constexpr int kMaxMips = 14;
+
+/// Per-cell ranges are stored in steps of 1/kCellRangeSteps of their leaf block's range (one nibble each).
+constexpr int kCellRangeSteps = 15;
 
 /// One resolution level: a B-spline coefficient grid and a min/max pyramid of conservative bounds.
 ///
@@ -26,6 +31,11 @@ struct LevelView {
   int mip_dims[kMaxMips][3] = {};
   const float* mip_min[kMaxMips] = {};
   const float* mip_max[kMaxMips] = {};
+  /// Per cell (x fastest over ncells), the range of its Bernstein coefficients inside its leaf block's range:
+  /// low nibble qmin, high nibble qmax, the range being block_min + [qmin, qmax]·(block_max − block_min)/15,
+  /// rounded outwards. Tighter than the cell's B-spline coefficients (which the prefilter spreads): it rejects
+  /// cells before the ray polynomial is built. Null for degree 1, whose coefficients are the Bernstein ones.
+  const std::uint8_t* cell_range = nullptr;
 };
 
 }  // namespace iso

@@ -114,10 +114,18 @@ struct CellVisitor {
   }
 
   ISO_HD bool operator()(int ci, int cj, int ck, T t0, T t1) {
+    // The cell's own Bernstein range (stored in nibbles of its block's) bounds every ray polynomial in the cell
+    // (convex hull): a cell it rejects is one the ray polynomial's hull would reject, so it is skipped before
+    // its coefficients are even gathered.
+    if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(ci, cj, ck)) return false;
     T c[(D + 1) * (D + 1) * (D + 1)];
     T lo, hi;
     gather_cell_range<T, D>(v, ci, cj, ck, c, lo, hi);
     if (p.cull && !p.isos.any_within(lo, hi)) return false;
+    // Rounding level of the ray polynomial below: a few ulps of the largest coefficient (the contraction has
+    // non-negative weights).
+    const T cmax = abs_value(lo) > abs_value(hi) ? abs_value(lo) : abs_value(hi);
+    const T zero_tol = cmax * (sizeof(T) == 4 ? T(4e-7) : T(1e-15));
     // Widen the interval a little so that rounding at cell borders leaves no holes, but stay in the domain.
     const T dmax = max3(abs_value(ray.d.x), abs_value(ray.d.y), abs_value(ray.d.z));
     const T widen = (sizeof(T) == 4 ? T(2e-4) : T(1e-9)) / dmax;
@@ -135,9 +143,6 @@ struct CellVisitor {
     if (p.method == RootMethod::march) return march(c, u0, u1, a, b, start);
     T F[3 * D + 1];
     ray_bernstein<T, D>(c, u0, u1, F);
-    // Rounding level of F: a few ulps of the largest coefficient (the contraction has non-negative weights).
-    const T cmax = abs_value(lo) > abs_value(hi) ? abs_value(lo) : abs_value(hi);
-    const T zero_tol = cmax * (sizeof(T) == 4 ? T(4e-7) : T(1e-15));
     ++out.roots.polys;
     if (p.method == RootMethod::bernstein) {
       // The convex hull of F's Bernstein coefficients bounds F on the segment: most candidate cells end here,
@@ -200,6 +205,21 @@ struct CellVisitor {
       if (!(s_start < T(1))) break;
     }
     return false;
+  }
+
+  /// Whether cell (ci, cj, ck)'s stored range holds an isovalue. The margin, 1/1024 of the block's range and
+  /// 4e-6 of its magnitude, is well above the rounding of the stored ranges and of the ray polynomial's hull
+  /// test (whose tolerance, 4e-7 of the cell's largest coefficient, would otherwise need the gather).
+  ISO_HD_INLINE bool cell_range_may_hold(int ci, int cj, int ck) const {
+    const long cell = ci + static_cast<long>(v.ncells[0]) * (cj + static_cast<long>(v.ncells[1]) * ck);
+    const int q = v.cell_range[cell];
+    const int* bd = v.mip_dims[0];
+    const long block = ci / 2 + static_cast<long>(bd[0]) * (cj / 2 + static_cast<long>(bd[1]) * (ck / 2));
+    const T blo = T(v.mip_min[0][block]), bhi = T(v.mip_max[0][block]);
+    const T step = (bhi - blo) / T(kCellRangeSteps);
+    const T mag = abs_value(blo) > abs_value(bhi) ? abs_value(blo) : abs_value(bhi);
+    const T margin = (bhi - blo) * T(1.0 / 1024) + mag * T(4e-6);
+    return p.isos.any_within(blo + T(q & 15) * step - margin, blo + T(q >> 4) * step + margin);
   }
 
   /// Fixed-step marching: samples at the interval start and on the global grid t = k·step, bisection on a sign

@@ -51,6 +51,7 @@ struct Level {
   BigVector<float> coef;
   std::vector<std::array<int, 3>> mip_dims;
   std::vector<BigVector<float>> mip_min, mip_max;
+  BigVector<std::uint8_t> cell_range;  ///< per cell, its range in nibbles of its leaf block's (LevelView); d ≥ 2
   std::size_t coef_bytes() const { return coef.size() * sizeof(float); }
   std::size_t bounds_bytes() const;
 };

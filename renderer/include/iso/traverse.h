@@ -118,74 +118,91 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     stack[top++] = root;
   }
   const int mask = ray.sign_mask;
+  // The node to expand next. On the CPU the nearest surviving child is expanded straight away instead of going
+  // through the stack: a pop right after its push reads an entry still in the store buffer, a stall that cost
+  // ~15% of the traversal's time. A GPU thread keeps the plain stack: the extra entry in registers made double
+  // degree 3 spill 316 B more (cuda/resource_budget.cmake). Both visit the same nodes in the same order.
+  constexpr bool kExpandNearestInPlace = !ISO_IS_GPU_CODE;
   while (top > 0) {
-    // Entries on the stack have passed their bounds test already: culled children are never pushed.
-    const Entry e = stack[--top];
-    T tm[3];
-    for (int ax = 0; ax < 3; ++ax) tm[ax] = T(0.5) * (e.t0[ax] + e.t1[ax]);
-    const int child_mip = e.mip - 1;
-    const int* cd = child_mip >= 0 ? v.mip_dims[child_mip] : v.ncells;
-    // The children the ray crosses, in order (Revelles et al.): start with the half-spaces already behind the
-    // entry point, then cross the remaining mid-planes in increasing t while they come before the exit.
-    T t_enter = e.t0[0] > e.t0[1] ? e.t0[0] : e.t0[1];
-    t_enter = e.t0[2] > t_enter ? e.t0[2] : t_enter;
-    t_enter = t_min > t_enter ? t_min : t_enter;
-    T t_exit = e.t1[0] < e.t1[1] ? e.t1[0] : e.t1[1];
-    t_exit = e.t1[2] < t_exit ? e.t1[2] : t_exit;
-    t_exit = t_max < t_exit ? t_max : t_exit;
-    int n = 0;
-    for (int ax = 0; ax < 3; ++ax)
-      if (tm[ax] < t_enter) n |= 1 << ax;
-    // The surviving children are pushed nearest first, then reversed in place so the nearest is popped first.
-    const int base = top;
-    int count = 0;
+    Entry e = stack[--top];
     for (;;) {
-      // n's bit a set: the far half along axis a in the ray's order; the child's index flips by the sign mask.
-      const int c = n ^ mask;
-      Entry child;
-      child.mip = child_mip;
-      child.i = 2 * e.i + (c & 1);
-      child.j = 2 * e.j + ((c >> 1) & 1);
-      child.k = 2 * e.k + ((c >> 2) & 1);
-      if (child.i < cd[0] && child.j < cd[1] && child.k < cd[2]) {
-        T a0 = t_min, a1 = t_max;
-        for (int ax = 0; ax < 3; ++ax) {
-          const bool far_half = (n >> ax) & 1;
-          child.t0[ax] = far_half ? tm[ax] : e.t0[ax];
-          child.t1[ax] = far_half ? e.t1[ax] : tm[ax];
-          a0 = child.t0[ax] > a0 ? child.t0[ax] : a0;
-          a1 = child.t1[ax] < a1 ? child.t1[ax] : a1;
-        }
-        if (a0 <= a1) {
-          if (child_mip < 0) {
-            ++counters.cells;
-            if (visit(child.i, child.j, child.k, a0, a1)) return;
-          } else {
-            ++counters.nodes;
-            const long idx = child.i + static_cast<long>(cd[0]) * (child.j + static_cast<long>(cd[1]) * child.k);
-            if (!cull || isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) {
-              ISO_DCHECK(top < static_cast<int>(sizeof(stack) / sizeof(stack[0])));
-              stack[top++] = child;
-              ++count;
+      // Nodes expanded have passed their bounds test already: culled children are never kept.
+      T tm[3];
+      for (int ax = 0; ax < 3; ++ax) tm[ax] = T(0.5) * (e.t0[ax] + e.t1[ax]);
+      const int child_mip = e.mip - 1;
+      const int* cd = child_mip >= 0 ? v.mip_dims[child_mip] : v.ncells;
+      // The children the ray crosses, in order (Revelles et al.): start with the half-spaces already behind the
+      // entry point, then cross the remaining mid-planes in increasing t while they come before the exit.
+      T t_enter = e.t0[0] > e.t0[1] ? e.t0[0] : e.t0[1];
+      t_enter = e.t0[2] > t_enter ? e.t0[2] : t_enter;
+      t_enter = t_min > t_enter ? t_min : t_enter;
+      T t_exit = e.t1[0] < e.t1[1] ? e.t1[0] : e.t1[1];
+      t_exit = e.t1[2] < t_exit ? e.t1[2] : t_exit;
+      t_exit = t_max < t_exit ? t_max : t_exit;
+      int n = 0;
+      for (int ax = 0; ax < 3; ++ax)
+        if (tm[ax] < t_enter) n |= 1 << ax;
+      // The nearest surviving child goes to `next`; the others are pushed nearest first, then reversed in place so
+      // that the nearest of them is popped first.
+      const int base = top;
+      int count = 0;
+      bool have_next = false;
+      Entry next;
+      for (;;) {
+        // n's bit a set: the far half along axis a in the ray's order; the child's index flips by the sign mask.
+        const int c = n ^ mask;
+        Entry child;
+        child.mip = child_mip;
+        child.i = 2 * e.i + (c & 1);
+        child.j = 2 * e.j + ((c >> 1) & 1);
+        child.k = 2 * e.k + ((c >> 2) & 1);
+        if (child.i < cd[0] && child.j < cd[1] && child.k < cd[2]) {
+          T a0 = t_min, a1 = t_max;
+          for (int ax = 0; ax < 3; ++ax) {
+            const bool far_half = (n >> ax) & 1;
+            child.t0[ax] = far_half ? tm[ax] : e.t0[ax];
+            child.t1[ax] = far_half ? e.t1[ax] : tm[ax];
+            a0 = child.t0[ax] > a0 ? child.t0[ax] : a0;
+            a1 = child.t1[ax] < a1 ? child.t1[ax] : a1;
+          }
+          if (a0 <= a1) {
+            if (child_mip < 0) {
+              ++counters.cells;
+              if (visit(child.i, child.j, child.k, a0, a1)) return;
+            } else {
+              ++counters.nodes;
+              const long idx = child.i + static_cast<long>(cd[0]) * (child.j + static_cast<long>(cd[1]) * child.k);
+              if (!cull || isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) {
+                if (kExpandNearestInPlace && !have_next) {
+                  next = child;
+                  have_next = true;
+                } else {
+                  ISO_DCHECK(top < static_cast<int>(sizeof(stack) / sizeof(stack[0])));
+                  stack[top++] = child;
+                  ++count;
+                }
+              }
             }
           }
         }
+        // The next mid-plane the ray crosses inside this node.
+        int next_axis = -1;
+        T best = t_exit;
+        for (int ax = 0; ax < 3; ++ax)
+          if (!((n >> ax) & 1) && tm[ax] <= best) {
+            best = tm[ax];
+            next_axis = ax;
+          }
+        if (next_axis < 0) break;
+        n |= 1 << next_axis;
       }
-      // The next mid-plane the ray crosses inside this node.
-      int next_axis = -1;
-      T best = t_exit;
-      for (int ax = 0; ax < 3; ++ax)
-        if (!((n >> ax) & 1) && tm[ax] <= best) {
-          best = tm[ax];
-          next_axis = ax;
-        }
-      if (next_axis < 0) break;
-      n |= 1 << next_axis;
-    }
-    for (int a = base, b = base + count - 1; a < b; ++a, --b) {
-      const Entry tmp = stack[a];
-      stack[a] = stack[b];
-      stack[b] = tmp;
+      for (int a = base, b = base + count - 1; a < b; ++a, --b) {
+        const Entry tmp = stack[a];
+        stack[a] = stack[b];
+        stack[b] = tmp;
+      }
+      if (!(kExpandNearestInPlace && have_next)) break;
+      e = next;
     }
   }
 }
