@@ -49,8 +49,7 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
   out_mx.resize(plane_blocks * nb[2]);
   // Degree 1's coefficients are its Bernstein coefficients: the per-ray code's own cell test is as tight.
   constexpr bool kCellRanges = D >= 2;
-  const std::size_t plane_cells = static_cast<std::size_t>(ncx) * ncy;
-  if (kCellRanges) level.cell_range.resize(plane_cells * ncz);
+  if (kCellRanges) level.cell_range.assign(plane_blocks * nb[2] * 8, static_cast<std::uint8_t>(kCellRangeSteps << 4));
   // Even-aligned tiles and strips, so that each block belongs to exactly one task.
   const int chunk = 16;
   const int strip = 8;
@@ -153,13 +152,14 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
           for (int kk = k - k % 2; kk <= k; ++kk) {
             const float* cmn = pair_mn.data() + static_cast<std::size_t>(kk % 2) * strip_cells;
             const float* cmx = pair_mx.data() + static_cast<std::size_t>(kk % 2) * strip_cells;
-            std::uint8_t* out = level.cell_range.data() + plane_cells * static_cast<std::size_t>(kk) + static_cast<std::size_t>(j0) * ncx;
+            // Stored by block (cell_range_index): block q of this layer, then the cell's corner in it.
+            std::uint8_t* out = level.cell_range.data() + 8 * plane_blocks * static_cast<std::size_t>(kk / 2) + 4 * (kk & 1);
             for (int jr = 0; jr < rows; ++jr)
               for (int i = 0; i < ncx; ++i) {
                 const std::size_t p = static_cast<std::size_t>(jr) * ncx + i;
                 const std::size_t q = static_cast<std::size_t>((j0 + jr) / 2) * nb[0] + i / 2;
                 const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
-                out[p] = quantize_cell_range(cmn[p] - slack, cmx[p] + slack, om[q], ox[q]);
+                out[8 * q + (i & 1) + 2 * ((j0 + jr) & 1)] = quantize_cell_range(cmn[p] - slack, cmx[p] + slack, om[q], ox[q]);
               }
           }
       }

@@ -109,7 +109,7 @@ TEST(RenderTreeBuild, CellRangesHoldEachCellsBernsteinRangeAndAreTighterThanTheB
     for (int j = 0; j < tree->level_count(); ++j) {
       const Level& l = tree->level(j);
       const LevelView view = tree->view(j);
-      ASSERT_EQ(l.cell_range.size(), static_cast<std::size_t>(l.ncells[0]) * l.ncells[1] * l.ncells[2]);
+      ASSERT_EQ(l.cell_range.size(), 8 * l.mip_min[0].size());
       const auto& nb = l.mip_dims[0];
       long violated = 0, tighter = 0, cells = 0;
       dispatch_degree(d, [&](auto deg) {
@@ -124,7 +124,8 @@ TEST(RenderTreeBuild, CellRangesHoldEachCellsBernsteinRangeAndAreTighterThanTheB
               const double lo = *std::min_element(b, b + N), hi = *std::max_element(b, b + N);
               const std::size_t q = static_cast<std::size_t>(i / 2) + static_cast<std::size_t>(nb[0]) * (jj / 2 + static_cast<std::size_t>(nb[1]) * (k / 2));
               const double blo = l.mip_min[0][q], bhi = l.mip_max[0][q], step = (bhi - blo) / kCellRangeSteps;
-              const int code = l.cell_range[static_cast<std::size_t>(i) + static_cast<std::size_t>(l.ncells[0]) * (jj + static_cast<std::size_t>(l.ncells[1]) * k)];
+              // By block, x fastest inside (LevelView::cell_range), written out here rather than by cell_range_index.
+              const int code = l.cell_range[8 * q + static_cast<std::size_t>((i & 1) + 2 * (jj & 1) + 4 * (k & 1))];
               const double qlo = blo + (code & 15) * step, qhi = blo + (code >> 4) * step;
               const double tol = 1e-5 * std::max(std::fabs(blo), std::fabs(bhi));  // float transforms
               if (qlo > lo + tol || qhi < hi - tol) ++violated;

@@ -211,10 +211,9 @@ struct CellVisitor {
   /// 4e-6 of its magnitude, is well above the rounding of the stored ranges and of the ray polynomial's hull
   /// test (whose tolerance, 4e-7 of the cell's largest coefficient, would otherwise need the gather).
   ISO_HD_INLINE bool cell_range_may_hold(int ci, int cj, int ck) const {
-    const long cell = ci + static_cast<long>(v.ncells[0]) * (cj + static_cast<long>(v.ncells[1]) * ck);
-    const int q = v.cell_range[cell];
-    const int* bd = v.mip_dims[0];
-    const long block = ci / 2 + static_cast<long>(bd[0]) * (cj / 2 + static_cast<long>(bd[1]) * (ck / 2));
+    const long at = cell_range_index(v, ci, cj, ck);
+    const int q = v.cell_range[at];
+    const long block = at >> 3;
     const T blo = T(v.mip_min[0][block]), bhi = T(v.mip_max[0][block]);
     const T step = (bhi - blo) / T(kCellRangeSteps);
     const T mag = abs_value(blo) > abs_value(bhi) ? abs_value(blo) : abs_value(bhi);
