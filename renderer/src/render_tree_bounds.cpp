@@ -17,6 +17,40 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
+// A cell's range [lo, hi] as nibbles of its block's [blo, bhi], rounded outwards (LevelView::cell_range). In
+// float, one division, widened by 1/1000 of a step: far above the few-ulp rounding of the scaled offsets, so
+// the nibbles stay conservative. (In double with two divisions it was 5% of a 512³ build.)
+inline std::uint8_t quantize_cell_range(float lo, float hi, float blo, float bhi) {
+  const float width = bhi - blo;
+  const float scale = static_cast<float>(kCellRangeSteps) / width;
+  // A flat (or subnormally thin) block: the whole block, and no float-to-int conversion of inf or NaN.
+  if (!(width > 0) || !std::isfinite(scale)) return static_cast<std::uint8_t>(kCellRangeSteps << 4);
+  const int qa = std::clamp(static_cast<int>(std::floor((lo - blo) * scale - 1e-3f)), 0, kCellRangeSteps);
+  const int qb = std::clamp(static_cast<int>(std::ceil((hi - blo) * scale + 1e-3f)), 0, kCellRangeSteps);
+  return static_cast<std::uint8_t>(qa | (std::max(qa, qb) << 4));
+}
+
+// One output plane of the z transform folded into the cells' min/max: v = Σ w[c]·src[c][p] over the TAPS
+// non-zero weights of the row (the cubic B-spline-to-Bernstein matrix has 4 zeros in 16).
+template <int TAPS>
+void fold_z_row(const float* const* src, const float* w, std::size_t count, float* __restrict mn, float* __restrict mx) {
+  for (std::size_t p = 0; p < count; ++p) {
+    float v = 0;
+    for (int c = 0; c < TAPS; ++c) v += w[c] * src[c][p];
+    mn[p] = std::min(mn[p], v);
+    mx[p] = std::max(mx[p], v);
+  }
+}
+
+// fold_z_row with the row's tap count (1..R) as a template argument, so each inner loop is fully unrolled.
+template <int R>
+void fold_z(int taps, const float* const* src, const float* w, std::size_t count, float* mn, float* mx) {
+  if constexpr (R > 1) {
+    if (taps < R) return fold_z<R - 1>(taps, src, w, count, mn, mx);
+  }
+  fold_z_row<R>(src, w, count, mn, mx);
+}
+
 // The leaf blocks from the cells' Bernstein coefficients: each cell's (d+1)³ tensor Bernstein coefficients bound
 // its polynomial (convex hull) and are convex combinations of its control coefficients, so they are never looser.
 // For noisy scans they are much tighter (the interpolating prefilter amplifies noise in the control
@@ -27,16 +61,6 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 // Each task covers a tile of cell layers × a strip of cell rows, so that its ring ((d+1)³ strip planes, ~1 MiB
 // at d = 3 and 512 cells per row) stays in cache: with whole planes the ring was 64 MiB at 512³, every z pass
 // went to memory, and the pass cost 13× more per doubling instead of 8×.
-// A cell's range [lo, hi] as nibbles of its block's [blo, bhi], rounded outwards (LevelView::cell_range).
-std::uint8_t quantize_cell_range(float lo, float hi, float blo, float bhi) {
-  const double width = static_cast<double>(bhi) - blo;
-  if (!(width > 0)) return static_cast<std::uint8_t>(kCellRangeSteps << 4);  // flat block: the whole block
-  const double steps = kCellRangeSteps;
-  const int qa = std::clamp(static_cast<int>(std::floor((lo - static_cast<double>(blo)) / width * steps)), 0, kCellRangeSteps);
-  const int qb = std::clamp(static_cast<int>(std::ceil((hi - static_cast<double>(blo)) / width * steps)), 0, kCellRangeSteps);
-  return static_cast<std::uint8_t>(qa | (std::max(qa, qb) << 4));
-}
-
 template <int D>
 void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
   const int dx = level.dims[0], dy = level.dims[1];
@@ -109,18 +133,13 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
         for (int r3 = 0; r3 < R; ++r3) {
           const float* src[R];
           float w[R];
+          int taps = 0;
           for (int c = 0; c < R; ++c) {
-            src[c] = &xy[((static_cast<std::size_t>((k + c) % R) * R * R) + r12) * strip_cells];
-            w[c] = B[r3][c];
+            if (B[r3][c] == 0) continue;
+            src[taps] = &xy[((static_cast<std::size_t>((k + c) % R) * R * R) + r12) * strip_cells];
+            w[taps++] = B[r3][c];
           }
-          float* __restrict mn = cell_mn;
-          float* __restrict mx = cell_mx;
-          for (std::size_t p = 0; p < strip_cells; ++p) {
-            float v = 0;
-            for (int c = 0; c < R; ++c) v += w[c] * src[c][p];
-            mn[p] = std::min(mn[p], v);
-            mx[p] = std::max(mx[p], v);
-          }
+          fold_z<R>(taps, src, w, strip_cells, cell_mn, cell_mx);
         }
       // Fold the layer into its block layer (cells 2b, 2b+1 per axis).
       float* om = out_mn.data() + plane_blocks * static_cast<std::size_t>(k / 2);
