@@ -62,7 +62,8 @@ void fold_z(int taps, const float* const* src, const float* w, std::size_t count
 // at d = 3 and 512 cells per row) stays in cache: with whole planes the ring was 64 MiB at 512³, every z pass
 // went to memory, and the pass cost 13× more per doubling instead of 8×.
 template <int D>
-void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx) {
+void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx,
+                 bool cell_ranges) {
   const int dx = level.dims[0], dy = level.dims[1];
   const int ncx = level.ncells[0], ncy = level.ncells[1], ncz = level.ncells[2];
   constexpr int R = D + 1;
@@ -72,7 +73,8 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
   out_mn.resize(plane_blocks * nb[2]);
   out_mx.resize(plane_blocks * nb[2]);
   // Degree 1's coefficients are its Bernstein coefficients: the per-ray code's own cell test is as tight.
-  constexpr bool kCellRanges = D >= 2;
+  const bool kCellRanges = D >= 2 && cell_ranges;
+  level.cell_range.clear();
   if (kCellRanges) level.cell_range.assign(plane_blocks * nb[2] * 8, static_cast<std::uint8_t>(kCellRangeSteps << 4));
   // Even-aligned tiles and strips, so that each block belongs to exactly one task.
   const int chunk = 16;
@@ -212,14 +214,14 @@ void reduce_mip(const BigVector<float>& mn, const BigVector<float>& mx, std::arr
 
 }  // namespace
 
-void build_bounds(Level& level, int degree) {
+void build_bounds(Level& level, int degree, bool cell_ranges) {
   std::array<int, 3> dims{};
   for (int ax = 0; ax < 3; ++ax) dims[ax] = (level.ncells[ax] + 1) / 2;
   level.mip_dims.assign(1, dims);
   level.mip_min.resize(1);
   level.mip_max.resize(1);
   dispatch_degree(degree, [&](auto deg) {
-    leaf_bounds<decltype(deg)::value>(level, dims, level.mip_min[0], level.mip_max[0]);
+    leaf_bounds<decltype(deg)::value>(level, dims, level.mip_min[0], level.mip_max[0], cell_ranges);
   });
   while (dims[0] > 1 || dims[1] > 1 || dims[2] > 1) {
     std::array<int, 3> next{(dims[0] + 1) / 2, (dims[1] + 1) / 2, (dims[2] + 1) / 2};

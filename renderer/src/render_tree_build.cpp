@@ -299,7 +299,7 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
     report("bounds", static_cast<double>(j) / (levels + 1));
     Level l = j == 0 && in_place ? std::move(level0) : store_level(raw[static_cast<std::size_t>(j)], j, opt.degree, volume.dims);
     raw[static_cast<std::size_t>(j)].coef = Array3<float>();  // release as we go
-    detail::build_bounds(l, opt.degree);
+    detail::build_bounds(l, opt.degree, opt.cell_ranges);
     tree->levels_.push_back(std::move(l));
   }
   st.bounds_ms = ms_since(t0);

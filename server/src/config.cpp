@@ -75,6 +75,9 @@ void apply_option(DatasetSpec& spec, const std::string& key, const std::string& 
     spec.mode = parse_spline_mode(value);
   } else if (key == "levels") {
     spec.levels = parse_int(value, what);
+  } else if (key == "cell_ranges") {
+    if (value != "on" && value != "off") throw std::invalid_argument(what + ": use on or off");
+    spec.cell_ranges = value == "on";
   } else if (key == "preload") {
     std::stringstream ss(value);
     std::string part;
@@ -86,7 +89,7 @@ void apply_option(DatasetSpec& spec, const std::string& key, const std::string& 
     }
   } else {
     throw std::invalid_argument("dataset '" + spec.name + "': unknown option '" + key +
-                                "' (use spacing, dims, dtype, endian, downsample, mode, levels, preload)");
+                                "' (use spacing, dims, dtype, endian, downsample, mode, levels, cell_ranges, preload)");
   }
 }
 

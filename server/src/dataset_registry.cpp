@@ -208,6 +208,7 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
       std::lock_guard<std::mutex> lock(mutex_);
       opts.mode = entries_.at(name).spec.mode;
       opts.levels = entries_.at(name).spec.levels;
+      opts.cell_ranges = entries_.at(name).spec.cell_ranges;
     }
     std::string last_stage;
     int last_quarter = -1;

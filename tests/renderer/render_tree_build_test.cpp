@@ -6,12 +6,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "iso/bspline.h"
 #include "iso/cell_poly.h"
+#include "iso/cpu_renderer.h"
 #include "iso/dispatch_degree.h"
 #include "iso/render_tree.h"
+#include "iso/synthetic.h"
 #include "support/test_support.h"
 
 namespace iso {
@@ -136,6 +139,52 @@ TEST(RenderTreeBuild, CellRangesHoldEachCellsBernsteinRangeAndAreTighterThanTheB
       EXPECT_EQ(violated, 0) << "degree " << d << " level " << j;
       EXPECT_GT(tighter, cells / 4) << "degree " << d << " level " << j;  // 0 if every code were the whole block
     }
+  }
+}
+
+// The cell ranges only cull: frames with and without them are byte-identical (colour and depth, with
+// transparent surfaces behind each other), while fewer ray polynomials are built and the tree costs the ranges'
+// bytes more. On a noisy field, where control-coefficient bounds are loose and culling matters most.
+TEST(RenderTreeBuild, CellRangesChangeTheWorkButNotTheFrame) {
+  Volume v = make_marschner_lobb(48);
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(0.0f, 0.03f);
+  for (auto& s : v.samples) s += noise(rng);
+  for (int d = 2; d <= 3; ++d) {
+    BuildOptions opt;
+    opt.degree = d;
+    opt.levels = 1;
+    auto with = RenderTree::build(v, opt);
+    opt.cell_ranges = false;
+    auto without = RenderTree::build(v, opt);
+    std::size_t range_bytes = 0;
+    for (int j = 0; j < with->level_count(); ++j) {
+      EXPECT_TRUE(without->level(j).cell_range.empty());
+      range_bytes += with->level(j).cell_range.size();
+    }
+    EXPECT_GT(range_bytes, 0u);
+    EXPECT_EQ(with->resident_bytes(), without->resident_bytes() + range_bytes);
+    for (int level = 0; level < with->level_count(); ++level)
+      for (Precision precision : {Precision::f32, Precision::f64}) {
+        FrameRequest r;
+        r.camera.eye = {62, -20, 45};
+        r.camera.target = {23.5, 23.5, 23.5};
+        r.camera.width = 96;
+        r.camera.height = 72;
+        r.isos = {IsoSurface{0.35, {0.9, 0.5, 0.4}, 0.5}, IsoSurface{0.6, {0.4, 0.8, 0.9}, 1.0}};
+        r.level = level;
+        r.precision = precision;
+        Frame a, b;
+        CpuRenderer ra(with), rb(without);
+        const FrameStats sa = ra.render(r, a), sb = rb.render(r, b);
+        const std::string what = "degree " + std::to_string(d) + " level " + std::to_string(level) +
+                                 (precision == Precision::f32 ? " float" : " double");
+        EXPECT_GT(sa.hit_pixels, 1000u) << what;
+        EXPECT_EQ(a.rgb, b.rgb) << what;
+        ASSERT_EQ(a.depth.size(), b.depth.size());
+        EXPECT_EQ(std::memcmp(a.depth.data(), b.depth.data(), a.depth.size() * sizeof(float)), 0) << what;
+        EXPECT_LT(sa.polys, sb.polys) << what;
+      }
   }
 }
 

@@ -28,6 +28,9 @@ TEST(Config, DatasetSpecWithSpacingCommasAndPreload) {
   const DatasetSpec t = parse_dataset_spec("sphere=synth:sphere:48");
   EXPECT_EQ(t.path, "synth:sphere:48");
   EXPECT_FALSE(t.load.spacing);
+  EXPECT_TRUE(t.cell_ranges);
+  EXPECT_FALSE(parse_dataset_spec("sphere=synth:sphere:48,cell_ranges=off").cell_ranges);
+  EXPECT_TRUE(parse_dataset_spec("sphere=synth:sphere:48,cell_ranges=on").cell_ranges);
 }
 
 TEST(Config, DatasetSpecErrors) {
@@ -43,6 +46,7 @@ TEST(Config, DatasetSpecErrors) {
   EXPECT_THROW(parse_dataset_spec("noequals"), std::invalid_argument);
   EXPECT_THROW(parse_dataset_spec("foot=/x.raw,spacing=1,2"), std::invalid_argument);
   EXPECT_THROW(parse_dataset_spec("foot=/x.raw,preload=4"), std::invalid_argument);
+  EXPECT_THROW(parse_dataset_spec("foot=/x.raw,cell_ranges=maybe"), std::invalid_argument);
 }
 
 TEST(Config, ByteSizes) {

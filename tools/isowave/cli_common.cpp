@@ -76,6 +76,8 @@ void BuildArgs::add_to(CLI::App& app) {
   auto* t = app.add_option("--threshold", threshold, "Compression: drop detail coefficients below this magnitude")
                 ->check(CLI::NonNegativeNumber);
   k->excludes(t);
+  app.add_flag("--no-cell-ranges", no_cell_ranges,
+               "Build without the per-cell ranges: ~19% less memory, 15-25% slower frames, the same images");
 }
 
 BuildOptions BuildArgs::build_options() const {
@@ -87,6 +89,7 @@ BuildOptions BuildArgs::build_options() const {
   o.border = parse_border(border);
   if (keep) o.keep_fraction = *keep;
   if (threshold) o.threshold = *threshold;
+  o.cell_ranges = !no_cell_ranges;
   return o;
 }
 

@@ -31,6 +31,7 @@ struct BuildArgs {
   int dual = 0;
   std::string border = "mirror";
   std::optional<double> keep, threshold;
+  bool no_cell_ranges = false;
   void add_to(CLI::App& app);
   BuildOptions build_options() const;
 };

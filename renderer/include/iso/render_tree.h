@@ -33,6 +33,10 @@ struct BuildOptions {
   Border border = Border::mirror;    ///< DWT border rule
   double keep_fraction = 1.0;        ///< compression: keep this fraction of the largest detail coefficients
   double threshold = 0.0;            ///< compression: drop details with |d| < threshold (absolute)
+  /// Per-cell Bernstein ranges (LevelView::cell_range; degree ≥ 2): one byte per cell, about half the candidate
+  /// cells culled before their ray polynomial (15-25% off a frame), for ~19% more resident memory. Off: the
+  /// tree of issue 2's 1.6× budget, the same images.
+  bool cell_ranges = true;
   BuildProgressFn progress;
 };
 

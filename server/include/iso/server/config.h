@@ -23,6 +23,7 @@ struct DatasetSpec {
   int downsample = 1;
   SplineMode mode = SplineMode::interpolate;
   int levels = -1;
+  bool cell_ranges = true;            ///< `cell_ranges=off`: the smaller tree (BuildOptions::cell_ranges)
   std::vector<int> preload_degrees;  ///< trees built at start-up (the default dataset: degree 3)
 };
 
@@ -58,7 +59,7 @@ struct ServerConfig {
 };
 
 /// Parses `name=path[,key=value…]` (keys: spacing=sx,sy,sz dims=X,Y,Z dtype endian downsample mode levels
-/// preload=1,2,3). A value may contain commas: text up to the next `key=` belongs to the previous key.
+/// cell_ranges=on|off preload=1,2,3). A value may contain commas: text up to the next `key=` belongs to the previous key.
 /// Throws std::invalid_argument naming the problem.
 DatasetSpec parse_dataset_spec(const std::string& text);
 
