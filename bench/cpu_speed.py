@@ -1,6 +1,8 @@
 #!/usr/bin/python3
 """Old against new CPU build, side by side in one run: frame times, ray polynomials and depth maps (which must be
 bit-identical) for the issue-11 configurations, and tree build time and peak memory on the synthetic sphere.
+Frames also run the new build with --no-cell-ranges ("new, no ranges"), which splits the gain between the
+per-cell ranges and the rest.
 
 Usage: bench/cpu_speed.py OLD_ISOWAVE NEW_ISOWAVE [--rounds N] [--out bench/results]
 Each round runs every configuration with the old binary, then the new one (`render --repeat 9`: median of 9
@@ -31,7 +33,7 @@ BUILDS = [64, 128, 256, 512]
 
 def render(binary, args, tmp, tag):
     stats, depth = Path(tmp) / f"{tag}.json", Path(tmp) / f"{tag}.npy"
-    subprocess.run([binary, "render", FOOT, *args, "--out", str(Path(tmp) / f"{tag}.png"), "--depth", str(depth),
+    subprocess.run([*binary, "render", FOOT, *args, "--out", str(Path(tmp) / f"{tag}.png"), "--depth", str(depth),
                     "--stats", str(stats), "--repeat", "9"], check=True, capture_output=True, cwd=ROOT)
     s = json.loads(stats.read_text())
     return s["frame_ms"]["median"], s["polynomials_solved"], s["nodes_tested"], depth.read_bytes()
@@ -60,17 +62,20 @@ def main():
     rows, builds = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for name, args in FRAMES:
-            t = {"old": [], "new": []}
+            variants = {"old": [a.old], "new": [a.new], "noranges": [a.new]}
+            t = {k: [] for k in variants}
             seen = {}
             for r in range(a.rounds):
-                for which in ("old", "new"):
-                    ms, polys, nodes, depth = render(getattr(a, which), args, tmp, f"{which}{r}")
+                for which, binary in variants.items():
+                    extra = ["--no-cell-ranges"] if which == "noranges" else []
+                    ms, polys, nodes, depth = render(binary, args + extra, tmp, f"{which}{r}")
                     t[which].append(ms)
                     seen[which] = (polys, nodes, depth)
             rows.append({"config": name, "args": args, "old_ms": t["old"], "new_ms": t["new"],
+                         "new_no_ranges_ms": t["noranges"],
                          "old_polys": seen["old"][0], "new_polys": seen["new"][0],
                          "old_nodes": seen["old"][1], "new_nodes": seen["new"][1],
-                         "depth_identical": seen["old"][2] == seen["new"][2]})
+                         "depth_identical": seen["old"][2] == seen["new"][2] == seen["noranges"][2]})
             print(name, spread(t["old"]), "->", spread(t["new"]), "identical" if rows[-1]["depth_identical"] else "DIFFERENT", flush=True)
         for n in BUILDS:
             b = {"old": [], "new": []}
@@ -85,12 +90,12 @@ def main():
     md = ["# CPU speed: old against new, one run", "",
           f"`bench/cpu_speed.py {a.old} {a.new} --rounds {a.rounds}`; 800×600 unless said, bench's default camera,",
           "bernstein, float, level 0 unless said. ms: median over rounds of each round's median of 9 frames (range of",
-          "the rounds). Depth maps compared byte for byte.", "",
-          "| configuration | old ms | new ms | new/old | ray polynomials old → new | nodes old → new | depth maps |",
-          "|---|--:|--:|--:|--:|--:|---|"]
+          "the rounds). Depth maps compared byte for byte (old, new, and new with --no-cell-ranges).", "",
+          "| configuration | old ms | new ms | new/old | new, no ranges ms | ray polynomials old → new | nodes old → new | depth maps |",
+          "|---|--:|--:|--:|--:|--:|--:|---|"]
     for r in rows:
         ratio = statistics.median(r["new_ms"]) / statistics.median(r["old_ms"])
-        md.append(f"| {r['config']} | {spread(r['old_ms'])} | {spread(r['new_ms'])} | {ratio:.2f} | "
+        md.append(f"| {r['config']} | {spread(r['old_ms'])} | {spread(r['new_ms'])} | {ratio:.2f} | {spread(r['new_no_ranges_ms'])} | "
                   f"{r['old_polys']:,} → {r['new_polys']:,} | {r['old_nodes']:,} → {r['new_nodes']:,} | "
                   f"{'identical' if r['depth_identical'] else 'DIFFERENT'} |")
     md += ["", "Tree build, synthetic sphere, degree 3 (`isowave info --json`; peak RSS of the process, volume included):", "",
