@@ -17,6 +17,12 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
+// The transforms run in float: bounds are widened by their rounding, a few ulps of the magnitude, so that they
+// stay conservative (e.g. for a constant region whose Bernstein values rounded one ulp up).
+inline float rounding_slack(float lo, float hi) {
+  return 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(lo), std::fabs(hi));
+}
+
 // A cell's range [lo, hi] as nibbles of its block's [blo, bhi], rounded outwards (LevelView::cell_range). In
 // float, one division, widened by 1/1000 of a step: far above the few-ulp rounding of the scaled offsets, so
 // the nibbles stay conservative. (In double with two divisions it was 5% of a 512³ build.)
@@ -73,9 +79,9 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
   out_mn.resize(plane_blocks * nb[2]);
   out_mx.resize(plane_blocks * nb[2]);
   // Degree 1's coefficients are its Bernstein coefficients: the per-ray code's own cell test is as tight.
-  const bool kCellRanges = D >= 2 && cell_ranges;
+  const bool with_cell_ranges = D >= 2 && cell_ranges;
   level.cell_range.clear();
-  if (kCellRanges) level.cell_range.assign(plane_blocks * nb[2] * 8, static_cast<std::uint8_t>(kCellRangeSteps << 4));
+  if (with_cell_ranges) level.cell_range.assign(plane_blocks * nb[2] * 8, static_cast<std::uint8_t>(kCellRangeSteps << 4));
   // Even-aligned tiles and strips, so that each block belongs to exactly one task.
   const int chunk = 16;
   const int strip = 8;
@@ -160,27 +166,25 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
           om[q] = std::min(om[q], cell_mn[p]);
           ox[q] = std::max(ox[q], cell_mx[p]);
         }
-      // The transforms ran in float: widen by their rounding (a few ulps of the magnitude) so that the bounds
-      // stay conservative, e.g. for a constant region whose Bernstein values rounded one ulp up.
+      // The block layer is complete: widen it by the transforms' rounding.
       if (k % 2 == 1 || k + 1 == k1) {
         for (std::size_t q = q0; q < q1; ++q) {
-          const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
+          const float slack = rounding_slack(om[q], ox[q]);
           om[q] -= slack;
           ox[q] += slack;
         }
         // The block layer is final: each of its cells' ranges (with the same slack) in nibbles of its block's.
-        if (kCellRanges)
+        if (with_cell_ranges)
           for (int kk = k - k % 2; kk <= k; ++kk) {
             const float* cmn = pair_mn.data() + static_cast<std::size_t>(kk % 2) * strip_cells;
             const float* cmx = pair_mx.data() + static_cast<std::size_t>(kk % 2) * strip_cells;
-            // Stored by block (cell_range_index): block q of this layer, then the cell's corner in it.
-            std::uint8_t* out = level.cell_range.data() + 8 * plane_blocks * static_cast<std::size_t>(kk / 2) + 4 * (kk & 1);
             for (int jr = 0; jr < rows; ++jr)
               for (int i = 0; i < ncx; ++i) {
                 const std::size_t p = static_cast<std::size_t>(jr) * ncx + i;
                 const std::size_t q = static_cast<std::size_t>((j0 + jr) / 2) * nb[0] + i / 2;
-                const float slack = 8.0f * std::numeric_limits<float>::epsilon() * std::max(std::fabs(om[q]), std::fabs(ox[q]));
-                out[8 * q + (i & 1) + 2 * ((j0 + jr) & 1)] = quantize_cell_range(cmn[p] - slack, cmx[p] + slack, om[q], ox[q]);
+                const float slack = rounding_slack(om[q], ox[q]);
+                level.cell_range[static_cast<std::size_t>(cell_range_index(nb.data(), i, j0 + jr, kk))] =
+                    quantize_cell_range(cmn[p] - slack, cmx[p] + slack, om[q], ox[q]);
               }
           }
       }

@@ -33,15 +33,18 @@ struct LevelView {
   const float* mip_max[kMaxMips] = {};
   /// Per cell, the range of its Bernstein coefficients inside its leaf block's range: low nibble qmin, high nibble
   /// qmax, the range being block_min + [qmin, qmax]·(block_max − block_min)/15, rounded outwards. Stored by
-  /// block, 8 bytes per leaf block (cell_range_index): a block's cells share one cache line instead of four. Tighter than the cell's B-spline coefficients (which the prefilter spreads): it rejects
-  /// cells before the ray polynomial is built. Null for degree 1, whose coefficients are the Bernstein ones.
+  /// block, 8 bytes per leaf block (cell_range_index): a block's cells share one cache line instead of four.
+  /// Tighter than the cell's B-spline coefficients (which the prefilter spreads): it rejects cells before the
+  /// ray polynomial is built. Null for degree 1, whose coefficients are the Bernstein ones.
   const std::uint8_t* cell_range = nullptr;
 };
 
-/// Where cell (i, j, k)'s range byte is in LevelView::cell_range: its leaf block's 8 bytes, x fastest inside.
-ISO_HD_INLINE long cell_range_index(const LevelView& v, int i, int j, int k) {
-  const long block = i / 2 + static_cast<long>(v.mip_dims[0][0]) * (j / 2 + static_cast<long>(v.mip_dims[0][1]) * (k / 2));
+/// Where cell (i, j, k)'s range byte is in a level's cell ranges, for leaf blocks of `leaf_dims` (mip 0): its
+/// leaf block's 8 bytes, x fastest inside. The one definition of the layout, for the build and the per-ray code.
+ISO_HD_INLINE long cell_range_index(const int* leaf_dims, int i, int j, int k) {
+  const long block = i / 2 + static_cast<long>(leaf_dims[0]) * (j / 2 + static_cast<long>(leaf_dims[1]) * (k / 2));
   return block * 8 + (i & 1) + 2 * (j & 1) + 4 * (k & 1);
 }
+ISO_HD_INLINE long cell_range_index(const LevelView& v, int i, int j, int k) { return cell_range_index(v.mip_dims[0], i, j, k); }
 
 }  // namespace iso

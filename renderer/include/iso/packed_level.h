@@ -1,7 +1,8 @@
 #pragma once
 /// \file packed_level.h
 /// One resolution level as one offset-addressed buffer: the coefficients, then each mip's min and max arrays, then
-/// the per-cell ranges (bytes), at 256-byte aligned float offsets. A backend that copies levels elsewhere (the CUDA backend, to device memory)
+/// the per-cell ranges (bytes), at 256-byte aligned float offsets. A backend that copies levels elsewhere (the
+/// CUDA backend, to device memory)
 /// packs a level with one pass and one copy, and its view is the level's LevelView with each pointer replaced by
 /// base + offset. The CPU tests render through packed views to check the layout the GPU relies on.
 
