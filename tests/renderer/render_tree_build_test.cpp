@@ -20,16 +20,6 @@
 namespace iso {
 namespace {
 
-Volume random_volume(std::array<int, 3> dims, unsigned seed) {
-  Volume v;
-  v.dims = dims;
-  v.samples.resize(v.voxel_count());
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 100.0f);
-  for (auto& s : v.samples) s = u(rng);
-  return v;
-}
-
 int mirror(int i, int n) {
   const int period = 2 * (n - 1);
   i %= period;
@@ -37,9 +27,31 @@ int mirror(int i, int n) {
   return i <= n - 1 ? i : period - i;
 }
 
+// Calls fn(i, j, k, q, lo, hi) for every cell of level `j`: q its leaf block, [lo, hi] the range of its tensor
+// Bernstein coefficients computed here in double from the gathered cell (the reference the build is held to).
+template <class Fn>
+void for_each_cell_bernstein_range(const RenderTree& tree, int j, Fn&& fn) {
+  const Level& l = tree.level(j);
+  const LevelView view = tree.view(j);
+  const auto& nb = l.mip_dims[0];
+  dispatch_degree(tree.degree(), [&](auto deg) {
+    constexpr int D = decltype(deg)::value;
+    constexpr int N = (D + 1) * (D + 1) * (D + 1);
+    for (int k = 0; k < l.ncells[2]; ++k)
+      for (int jj = 0; jj < l.ncells[1]; ++jj)
+        for (int i = 0; i < l.ncells[0]; ++i) {
+          double c[N], b[N];
+          gather_cell<double, D>(view, i, jj, k, c);
+          cell_bernstein<double, D>(c, b);
+          const std::size_t q = static_cast<std::size_t>(i / 2) + static_cast<std::size_t>(nb[0]) * (jj / 2 + static_cast<std::size_t>(nb[1]) * (k / 2));
+          fn(i, jj, k, q, *std::min_element(b, b + N), *std::max_element(b, b + N));
+        }
+  });
+}
+
 // Stored level 0 is exactly the dense prefilter's coefficients at the mirrored index, interior and border.
 TEST(RenderTreeBuild, LevelZeroIsThePrefilteredSamplesWithAMirroredBorder) {
-  const Volume v = random_volume({13, 10, 7}, 17);
+  const Volume v = test::random_volume({13, 10, 7}, 17);
   for (SplineMode mode : {SplineMode::interpolate, SplineMode::approximate})
     for (int d = 1; d <= 3; ++d) {
       Array3<float> expect(v.dims);
@@ -66,29 +78,15 @@ TEST(RenderTreeBuild, LevelZeroIsThePrefilteredSamplesWithAMirroredBorder) {
 // Each leaf block's bounds are its cells' Bernstein range (computed here in double from the gathered cells),
 // widened by no more than the build's rounding slack.
 TEST(RenderTreeBuild, LeafBoundsAreEachBlocksBernsteinRange) {
-  const Volume v = random_volume({23, 37, 41}, 29);  // 2+ strips of 8 rows, 2+ tiles of 16 layers
+  const Volume v = test::random_volume({23, 37, 41}, 29);  // 2+ strips of 8 rows, 2+ tiles of 16 layers
   for (int d = 1; d <= 3; ++d) {
     auto tree = test::build_tree(v, d, 1);
     for (int j = 0; j < tree->level_count(); ++j) {
       const Level& l = tree->level(j);
-      const LevelView view = tree->view(j);
-      const auto& nb = l.mip_dims[0];
       std::vector<double> mn(l.mip_min[0].size(), 1e300), mx(l.mip_min[0].size(), -1e300);
-      dispatch_degree(d, [&](auto deg) {
-        constexpr int D = decltype(deg)::value;
-        constexpr int N = (D + 1) * (D + 1) * (D + 1);
-        for (int k = 0; k < l.ncells[2]; ++k)
-          for (int jj = 0; jj < l.ncells[1]; ++jj)
-            for (int i = 0; i < l.ncells[0]; ++i) {
-              double c[N], b[N];
-              gather_cell<double, D>(view, i, jj, k, c);
-              cell_bernstein<double, D>(c, b);
-              const std::size_t q = static_cast<std::size_t>(i / 2) + static_cast<std::size_t>(nb[0]) * (jj / 2 + static_cast<std::size_t>(nb[1]) * (k / 2));
-              for (double x : b) {
-                mn[q] = std::min(mn[q], x);
-                mx[q] = std::max(mx[q], x);
-              }
-            }
+      for_each_cell_bernstein_range(*tree, j, [&](int, int, int, std::size_t q, double lo, double hi) {
+        mn[q] = std::min(mn[q], lo);
+        mx[q] = std::max(mx[q], hi);
       });
       int loose = 0, violated = 0;
       for (std::size_t q = 0; q < mn.size(); ++q) {
@@ -105,36 +103,23 @@ TEST(RenderTreeBuild, LeafBoundsAreEachBlocksBernsteinRange) {
 // Each cell's stored range (nibbles of its block's) holds the cell's exact Bernstein range, and is much tighter
 // than its block's on a noisy field: most cells of a passing block drop out before the ray polynomial.
 TEST(RenderTreeBuild, CellRangesHoldEachCellsBernsteinRangeAndAreTighterThanTheBlock) {
-  const Volume v = random_volume({23, 37, 41}, 31);
+  const Volume v = test::random_volume({23, 37, 41}, 31);
   EXPECT_EQ(test::build_tree(v, 1, 0)->level(0).cell_range.size(), 0u);  // degree 1: coefficients are Bernstein
   for (int d = 2; d <= 3; ++d) {
     auto tree = test::build_tree(v, d, 1);
     for (int j = 0; j < tree->level_count(); ++j) {
       const Level& l = tree->level(j);
-      const LevelView view = tree->view(j);
       ASSERT_EQ(l.cell_range.size(), 8 * l.mip_min[0].size());
-      const auto& nb = l.mip_dims[0];
       long violated = 0, tighter = 0, cells = 0;
-      dispatch_degree(d, [&](auto deg) {
-        constexpr int D = decltype(deg)::value;
-        constexpr int N = (D + 1) * (D + 1) * (D + 1);
-        for (int k = 0; k < l.ncells[2]; ++k)
-          for (int jj = 0; jj < l.ncells[1]; ++jj)
-            for (int i = 0; i < l.ncells[0]; ++i) {
-              double c[N], b[N];
-              gather_cell<double, D>(view, i, jj, k, c);
-              cell_bernstein<double, D>(c, b);
-              const double lo = *std::min_element(b, b + N), hi = *std::max_element(b, b + N);
-              const std::size_t q = static_cast<std::size_t>(i / 2) + static_cast<std::size_t>(nb[0]) * (jj / 2 + static_cast<std::size_t>(nb[1]) * (k / 2));
-              const double blo = l.mip_min[0][q], bhi = l.mip_max[0][q], step = (bhi - blo) / kCellRangeSteps;
-              // By block, x fastest inside (LevelView::cell_range), written out here rather than by cell_range_index.
-              const int code = l.cell_range[8 * q + static_cast<std::size_t>((i & 1) + 2 * (jj & 1) + 4 * (k & 1))];
-              const double qlo = blo + (code & 15) * step, qhi = blo + (code >> 4) * step;
-              const double tol = 1e-5 * std::max(std::fabs(blo), std::fabs(bhi));  // float transforms
-              if (qlo > lo + tol || qhi < hi - tol) ++violated;
-              if (qhi - qlo < 0.75 * (bhi - blo)) ++tighter;
-              ++cells;
-            }
+      for_each_cell_bernstein_range(*tree, j, [&](int i, int jj, int k, std::size_t q, double lo, double hi) {
+        const double blo = l.mip_min[0][q], bhi = l.mip_max[0][q], step = (bhi - blo) / kCellRangeSteps;
+        // By block, x fastest inside (LevelView::cell_range), written out here rather than by cell_range_index.
+        const int code = l.cell_range[8 * q + static_cast<std::size_t>((i & 1) + 2 * (jj & 1) + 4 * (k & 1))];
+        const double qlo = blo + (code & 15) * step, qhi = blo + (code >> 4) * step;
+        const double tol = 1e-5 * std::max(std::fabs(blo), std::fabs(bhi));  // float transforms
+        if (qlo > lo + tol || qhi < hi - tol) ++violated;
+        if (qhi - qlo < 0.75 * (bhi - blo)) ++tighter;
+        ++cells;
       });
       EXPECT_EQ(violated, 0) << "degree " << d << " level " << j;
       EXPECT_GT(tighter, cells / 4) << "degree " << d << " level " << j;  // 0 if every code were the whole block
@@ -191,7 +176,7 @@ TEST(RenderTreeBuild, CellRangesChangeTheWorkButNotTheFrame) {
 // The reported error is the field at the sample points against the samples, over every plane (approximating
 // splines do not interpolate, so the error is far from zero and every plane contributes).
 TEST(RenderTreeBuild, ReportedErrorIsTheFieldAtTheSamples) {
-  const Volume v = random_volume({11, 9, 29}, 5);  // several chunks of 8 planes
+  const Volume v = test::random_volume({11, 9, 29}, 5);  // several chunks of 8 planes
   for (int d = 2; d <= 3; ++d) {
     auto tree = test::build_tree(v, d, 0, SplineMode::approximate);
     double sq = 0, worst = 0;

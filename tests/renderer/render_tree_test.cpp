@@ -14,18 +14,8 @@
 namespace iso {
 namespace {
 
-Volume random_volume(std::array<int, 3> dims, unsigned seed) {
-  Volume v;
-  v.dims = dims;
-  v.samples.resize(v.voxel_count());
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 100.0f);
-  for (auto& s : v.samples) s = u(rng);
-  return v;
-}
-
 TEST(RenderTree, InterpolatesTheSamplesAtEveryDegree) {
-  const Volume v = random_volume({13, 9, 11}, 7);
+  const Volume v = test::random_volume({13, 9, 11}, 7);
   for (int d = 1; d <= 3; ++d) {
     auto tree = test::build_tree(v, d, 0);
     double worst = 0;
@@ -38,7 +28,7 @@ TEST(RenderTree, InterpolatesTheSamplesAtEveryDegree) {
 }
 
 TEST(RenderTree, ApproximatingModeUsesTheSamplesAsCoefficients) {
-  const Volume v = random_volume({8, 8, 8}, 3);
+  const Volume v = test::random_volume({8, 8, 8}, 3);
   auto tree = test::build_tree(v, 3, 0, SplineMode::approximate);
   // At a sample the cubic B-spline gives (c[i−1] + 4c[i] + c[i+1]) / 6 per axis.
   const int i = 3, j = 4, k = 5;

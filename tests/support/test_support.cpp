@@ -4,6 +4,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <stdexcept>
 
 namespace iso::test {
@@ -14,6 +15,16 @@ std::shared_ptr<const RenderTree> build_tree(const Volume& v, int degree, int le
   opt.levels = levels;
   opt.mode = mode;
   return RenderTree::build(v, opt);
+}
+
+Volume random_volume(std::array<int, 3> dims, unsigned seed) {
+  Volume v;
+  v.dims = dims;
+  v.samples.resize(v.voxel_count());
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.0f, 100.0f);
+  for (auto& s : v.samples) s = u(rng);
+  return v;
 }
 
 std::string shared_path(const std::string& relative) {

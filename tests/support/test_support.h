@@ -14,6 +14,9 @@ namespace iso::test {
 std::shared_ptr<const RenderTree> build_tree(const Volume& v, int degree, int levels,
                                              SplineMode mode = SplineMode::interpolate);
 
+/// A volume of independent uniform samples in [0, 100) (seeded): noise, the hardest case for bounds.
+Volume random_volume(std::array<int, 3> dims, unsigned seed);
+
 /// Absolute path of `relative` inside the shared folder (ISO_SHARED_DIR, overridable with $ISO_SHARED_DIR).
 std::string shared_path(const std::string& relative);
 /// True when the shared folder holds data/ and golden/.
