@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "iso/dispatch_degree.h"
+#include "iso/packet_raycast.h"
 #include "iso/pixel_kernel_setup.h"
 #include "iso/thread_pool.h"
 
@@ -81,6 +82,37 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
   return st;
 }
 
+namespace {
+
+/// Packets are square blocks of kPacketSide² pixels: 16 lanes, one AVX-512 register of floats.
+constexpr int kPacketSide = 4;
+constexpr int kPacketLanes = kPacketSide * kPacketSide;
+static_assert(kPixelTile % kPacketSide == 0, "packets tile the level's tiles");
+
+/// The pixels of the block at (bx, by), clipped to [.., x1) × [.., y1), traced as one packet and written.
+template <class T, int D>
+void render_packet(const PixelKernel<T>& kernel, const LevelView& view, int bx, int by, int x1, int y1,
+                   PixelCounts& counts) {
+  Ray<T> rays[kPacketLanes];
+  int px[kPacketLanes], py[kPacketLanes];
+  int count = 0;
+  for (int y = by; y < by + kPacketSide && y < y1; ++y)
+    for (int x = bx; x < bx + kPacketSide && x < x1; ++x) {
+      rays[count] = pixel_ray(kernel.camera, T(x), T(y));
+      px[count] = x;
+      py[count] = y;
+      ++count;
+    }
+  TraceResult<T> res[kPacketLanes];
+  TraversalCounters traversal;
+  trace_packet<T, D, kPacketLanes>(view, kernel.params, rays, count, res, traversal);
+  for (int l = 0; l < count; ++l) kernel.write(px[l], py[l], res[l], counts);
+  counts.nodes += traversal.nodes;
+  counts.cells += traversal.cells;
+}
+
+}  // namespace
+
 template <class T, int D>
 void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Frame& out,
                                const RenderControl& control) {
@@ -100,8 +132,13 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     const int level = kernel.tile_level(x0, y0, x1, y1);
     const LevelView& view = views_[static_cast<std::size_t>(level)];
     TileStats ts;
-    for (int py = y0; py < y1; ++py)
-      for (int px = x0; px < x1; ++px) kernel.template shade<D>(view, px, py, ts.counts);
+    if (r.packets) {
+      for (int by = y0; by < y1; by += kPacketSide)
+        for (int bx = x0; bx < x1; bx += kPacketSide) render_packet<T, D>(kernel, view, bx, by, x1, y1, ts.counts);
+    } else {
+      for (int py = y0; py < y1; ++py)
+        for (int px = x0; px < x1; ++px) kernel.template shade<D>(view, px, py, ts.counts);
+    }
     ts.level = level;
     ts.done = true;
     tile_stats_[tile] = ts;

@@ -31,6 +31,7 @@ struct RenderArgs {
   double step = 0.25;
   std::string precision = "float";
   bool no_cull = false;
+  std::string packets = "on";
   std::string out, depth, normals, stats;
   int repeat = 0;
   int jpeg_quality = 92;
@@ -98,6 +99,7 @@ FrameRequest parse_request(const RenderArgs& a, ViewArgs& view) {
   req.march_step_voxels = a.step;
   req.precision = parse_precision(a.precision);
   req.culling = !a.no_cull;
+  req.packets = a.packets == "on";
   req.want_depth = true;
   req.want_normals = !a.normals.empty();
   if (req.roots == RootMethod::sturm && req.precision == Precision::f32)
@@ -180,7 +182,8 @@ void write_stats_json(const RenderArgs& a, const FrameRequest& req, const Loaded
   j["load_ms"] = l.load_ms;
   j["resident_bytes"] = l.tree->resident_bytes();
   j["settings"] = {{"degree", l.tree->degree()}, {"mode", to_string(l.tree->mode())}, {"roots", to_string(req.roots)},
-                   {"precision", to_string(req.precision)}, {"culling", req.culling}, {"level", a.level},
+                   {"precision", to_string(req.precision)}, {"culling", req.culling}, {"packets", req.packets},
+                   {"level", a.level},
                    {"isos", nlohmann::json::array()}};
   for (const auto& s : req.isos) j["settings"]["isos"].push_back({{"value", s.value}, {"color", s.color}, {"opacity", s.opacity}});
   j["camera"] = {{"eye", {req.camera.eye.x, req.camera.eye.y, req.camera.eye.z}},
@@ -232,6 +235,9 @@ void register_render(CLI::App& app) {
   sub->add_option("--step", a->step, "March step in voxels (--roots march)")->check(CLI::Range(1e-4, 16.0))->capture_default_str();
   sub->add_option("--precision", a->precision, "Per-ray arithmetic")->check(CLI::IsMember({"float", "double"}))->capture_default_str();
   sub->add_flag("--no-cull", a->no_cull, "Disable min/max culling (the 'no optimisation' baseline)");
+  sub->add_option("--packets", a->packets, "CPU: trace 4x4 pixel blocks as packets (off: one ray at a time; same image)")
+      ->check(CLI::IsMember({"on", "off"}))
+      ->capture_default_str();
   sub->add_option("--out", a->out, "Output image (.png, .jpg)")->required();
   sub->add_option("--depth", a->depth, "Depth as .npy: distance along each ray, float32 H x W, +inf = no hit");
   sub->add_option("--normals", a->normals, "Normals as .npy: -grad F/|grad F| of the first hit, float32 H x W x 3 (0 = no hit)");

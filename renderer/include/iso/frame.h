@@ -50,6 +50,9 @@ struct FrameRequest {
   double march_step_voxels = 0.25;  ///< samples per voxel of the finest spacing (march only)
   Precision precision = Precision::f32;
   bool culling = true;      ///< min/max culling; off = the "no optimisation" baseline
+  /// CPU backend: trace 4×4 blocks of pixels as packets through the pyramid (packet_raycast.h); off = one ray at
+  /// a time. Both give the same frame. Other backends ignore it.
+  bool packets = true;
   bool want_depth = true;
   bool want_normals = false;
 };

@@ -86,7 +86,11 @@ struct PixelKernel {
   template <int D>
   ISO_HD void shade(const LevelView& view, int px, int py, PixelCounts& counts) const {
     const Ray<T> ray = pixel_ray(camera, T(px), T(py));
-    const TraceResult<T> res = trace_ray<T, D>(view, params, ray);
+    write(px, py, trace_ray<T, D>(view, params, ray), counts);
+  }
+
+  /// Writes pixel (px, py)'s outputs from its ray's result and adds its counters.
+  ISO_HD void write(int px, int py, const TraceResult<T>& res, PixelCounts& counts) const {
     const std::size_t pix = static_cast<std::size_t>(py) * static_cast<std::size_t>(width) + static_cast<std::size_t>(px);
     for (int ch = 0; ch < 3; ++ch) {
       T v = res.rgb[ch] * T(255) + T(0.5);

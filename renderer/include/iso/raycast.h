@@ -113,15 +113,31 @@ struct CellVisitor {
     armed[iso] = false;
   }
 
+  static constexpr int kCoefs = (D + 1) * (D + 1) * (D + 1);
+
   ISO_HD bool operator()(int ci, int cj, int ck, T t0, T t1) {
+    T c[kCoefs];
+    T lo, hi;
+    if (!gather_candidate(v, p, ci, cj, ck, c, lo, hi)) return false;
+    return visit_gathered(c, lo, hi, ci, cj, ck, t0, t1);
+  }
+
+  /// The part of a cell's test that does not depend on the ray: its stored range, then its gathered
+  /// coefficients' range, against the isovalues. False: no ray polynomial in the cell can hold one. (The CPU's
+  /// packets run it once for all their rays in the cell, then visit_gathered per ray.)
+  ISO_HD_INLINE static bool gather_candidate(const LevelView& v, const TraceParams<T>& p, int ci, int cj, int ck,
+                                             T* c, T& lo, T& hi) {
     // The cell's own Bernstein range (stored in nibbles of its block's) bounds every ray polynomial in the cell
     // (convex hull): a cell it rejects is one the ray polynomial's hull would reject, so it is skipped before
     // its coefficients are even gathered.
-    if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(ci, cj, ck)) return false;
-    T c[(D + 1) * (D + 1) * (D + 1)];
-    T lo, hi;
+    if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(v, p, ci, cj, ck)) return false;
     gather_cell_range<T, D>(v, ci, cj, ck, c, lo, hi);
-    if (p.cull && !p.isos.any_within(lo, hi)) return false;
+    return !p.cull || p.isos.any_within(lo, hi);
+  }
+
+  /// The ray's part: its polynomial through the gathered cell (coefficients c, range [lo, hi]) on [t0, t1], and
+  /// the hits found there. True: the ray is opaque and done.
+  ISO_HD bool visit_gathered(const T* c, T lo, T hi, int ci, int cj, int ck, T t0, T t1) {
     // Rounding level of the ray polynomial below: a few ulps of the largest coefficient (the contraction has
     // non-negative weights).
     const T cmax = abs_value(lo) > abs_value(hi) ? abs_value(lo) : abs_value(hi);
@@ -210,7 +226,7 @@ struct CellVisitor {
   /// Whether cell (ci, cj, ck)'s stored range holds an isovalue. The margin, 1/1024 of the block's range and
   /// 4e-6 of its magnitude, is well above the rounding of the stored ranges and of the ray polynomial's hull
   /// test (whose tolerance, 4e-7 of the cell's largest coefficient, would otherwise need the gather).
-  ISO_HD_INLINE bool cell_range_may_hold(int ci, int cj, int ck) const {
+  ISO_HD_INLINE static bool cell_range_may_hold(const LevelView& v, const TraceParams<T>& p, int ci, int cj, int ck) {
     const long at = cell_range_index(v, ci, cj, ck);
     const int q = v.cell_range[at];
     const long block = at >> 3;
@@ -303,12 +319,17 @@ struct CellVisitor {
 
 }  // namespace detail
 
-/// Casts one world-space ray against level `v` of a degree-D field.
-template <class T, int D>
-ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray) {
-  ISO_DCHECK(v.degree == D);  // the level's coefficients are laid out for its own degree
-  TraceResult<T> out;
-  out.depth = infinity_value<T>();
+/// A world ray in a level's cell coordinates, re-originated at its entry into the domain box: the cell ray, the
+/// world distance of the entry (depth = t_origin + t) and the length of the inside, t ∈ [0, t_len].
+template <class T>
+struct LevelRay {
+  CellRay<T> cell;
+  T t_origin = T(0), t_len = T(0);
+};
+
+/// The world ray `ray` in level `v`'s cell coordinates, clipped to the domain box; false when it misses the box.
+template <class T>
+ISO_HD_INLINE bool level_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray, LevelRay<T>& out) {
   // World → level cell coordinates: q = (p / spacing − cell_lo) / h. The parameter s stays world distance.
   const T inv_h = T(1) / T(v.h);
   Vec3<T> o, d;
@@ -327,15 +348,35 @@ ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>&
   const Vec3<T> mid{T(0.5) * (lo.x + hi.x), T(0.5) * (lo.y + hi.y), T(0.5) * (lo.z + hi.z)};
   const CellRay<T> clip_ray = make_cell_ray(o, d, mid);
   T t_min, t_max;
-  if (slab(clip_ray, lo, hi, T(0), infinity_value<T>(), t_min, t_max)) {
-    // Re-origin at the domain entry: every cell computation then works with parameters of the size of the
-    // volume, not of the eye's distance (float keeps its digits for far cameras).
-    const Vec3<T> o_entry = o + d * t_min;
-    const CellRay<T> cr = make_cell_ray(o_entry, d, mid);
-    detail::CellVisitor<T, D> visitor{v, p, cr, ray.dir, T(0), t_max - t_min, out, -infinity_value<T>(), t_min};
-    traverse_level(v, cr, p.isos, T(0), t_max - t_min, p.cull, out.traversal, visitor);
-  }
+  const bool inside = slab(clip_ray, lo, hi, T(0), infinity_value<T>(), t_min, t_max);
+  // Re-origin at the domain entry: every cell computation then works with parameters of the size of the
+  // volume, not of the eye's distance (float keeps its digits for far cameras). Computed for a miss too, and
+  // unused then, so that every lane of a CPU packet holds defined values.
+  const Vec3<T> o_entry = o + d * t_min;
+  out.cell = make_cell_ray(o_entry, d, mid);
+  out.t_origin = t_min;
+  out.t_len = t_max - t_min;
+  return inside;
+}
+
+/// Composites the background under what a ray found.
+template <class T>
+ISO_HD_INLINE void finish_ray(const TraceParams<T>& p, TraceResult<T>& out) {
   for (int ch = 0; ch < 3; ++ch) out.rgb[ch] += (T(1) - out.alpha) * p.shading.background[ch];
+}
+
+/// Casts one world-space ray against level `v` of a degree-D field.
+template <class T, int D>
+ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray) {
+  ISO_DCHECK(v.degree == D);  // the level's coefficients are laid out for its own degree
+  TraceResult<T> out;
+  out.depth = infinity_value<T>();
+  LevelRay<T> lr;
+  if (level_ray(v, p, ray, lr)) {
+    detail::CellVisitor<T, D> visitor{v, p, lr.cell, ray.dir, T(0), lr.t_len, out, -infinity_value<T>(), lr.t_origin};
+    traverse_level(v, lr.cell, p.isos, T(0), lr.t_len, p.cull, out.traversal, visitor);
+  }
+  finish_ray(p, out);
   return out;
 }
 
