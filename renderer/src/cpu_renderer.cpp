@@ -93,16 +93,22 @@ static_assert(kPixelTile % kPacketSide == 0, "packets tile the level's tiles");
 template <class T, int D>
 void render_packet(const PixelKernel<T>& kernel, const LevelView& view, int bx, int by, int x1, int y1,
                    PixelCounts& counts) {
-  Ray<T> rays[kPacketLanes];
+  T pxs[kPacketLanes], pys[kPacketLanes];
   int px[kPacketLanes], py[kPacketLanes];
   int count = 0;
   for (int y = by; y < by + kPacketSide && y < y1; ++y)
     for (int x = bx; x < bx + kPacketSide && x < x1; ++x) {
-      rays[count] = pixel_ray(kernel.camera, T(x), T(y));
       px[count] = x;
       py[count] = y;
       ++count;
     }
+  // Lanes past the image's edge repeat its last pixel (traced, never written).
+  for (int l = 0; l < kPacketLanes; ++l) {
+    pxs[l] = T(px[l < count ? l : count - 1]);
+    pys[l] = T(py[l < count ? l : count - 1]);
+  }
+  PacketRays<T, kPacketLanes> rays;
+  rays.set_pixels(kernel.camera, pxs, pys);
   TraceResult<T> res[kPacketLanes];
   TraversalCounters traversal;
   trace_packet<T, D, kPacketLanes>(view, kernel.params, rays, count, res, traversal);

@@ -11,6 +11,16 @@
 #define ISO_HD_INLINE inline
 #endif
 
+/// ISO_HD_INLINE, and inlined on the host whatever the compiler's size heuristics say: for the per-ray steps
+/// that the CPU's packets call in loops over their lanes, which compile to SIMD only once the body is inlined.
+#if defined(__CUDACC__)
+#define ISO_HD_FORCE_INLINE __host__ __device__ __forceinline__
+#elif defined(__GNUC__) || defined(__clang__)
+#define ISO_HD_FORCE_INLINE inline __attribute__((always_inline))
+#else
+#define ISO_HD_FORCE_INLINE inline
+#endif
+
 #if defined(__CUDA_ARCH__)
 #define ISO_IS_GPU_CODE 1
 #else

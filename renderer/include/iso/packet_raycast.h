@@ -161,30 +161,82 @@ inline void traverse_packet(const LevelView& v, const CellRay<T>* rays, const T*
   }
 }
 
-/// Traces rays[0..count) through level `v` as one packet where they can go together, and writes each ray's
+/// The world rays of a packet, one array per component: the set-up loops over the lanes then compile to SIMD
+/// (an array of Ray structs, or a loop that reads the camera through a reference a store might alias, does not).
+template <class T, int N>
+struct PacketRays {
+  T origin[3][N], dir[3][N];
+
+  /// Lane l: pixel_ray through pixel (px[l], py[l]) of `camera`.
+  void set_pixels(const CameraFrame<T>& camera, const T* px, const T* py) {
+    auto fill = [&](const CameraFrame<T>& c) {
+      for (int l = 0; l < N; ++l) {
+        const Ray<T> r = pixel_ray(c, px[l], py[l]);
+        for (int ax = 0; ax < 3; ++ax) {
+          origin[ax][l] = r.origin[ax];
+          dir[ax][l] = r.dir[ax];
+        }
+      }
+    };
+    // Local copies whose projection is a known constant: pixel_ray's branch folds away inside the loop.
+    CameraFrame<T> c = camera;
+    if (c.orthographic) {
+      c.orthographic = true;
+      fill(c);
+    } else {
+      c.orthographic = false;
+      fill(c);
+    }
+  }
+  Ray<T> ray(int l) const {
+    Ray<T> r;
+    r.origin = Vec3<T>{origin[0][l], origin[1][l], origin[2][l]};
+    r.dir = Vec3<T>{dir[0][l], dir[1][l], dir[2][l]};
+    return r;
+  }
+};
+
+/// Traces lanes [0, count) of `rays` through level `v` as one packet where they can go together, and writes each ray's
 /// result to out[l], exactly as trace_ray would (with the traversal counters summed into `traversal` instead of
 /// per ray). Lanes whose direction signs differ from the first inside lane's (a block straddling an axis plane
 /// through the eye) are traced alone.
 template <class T, int D, int N>
-inline void trace_packet(const LevelView& v, const TraceParams<T>& p, const Ray<T>* rays, int count,
+inline void trace_packet(const LevelView& v, const TraceParams<T>& p, const PacketRays<T, N>& rays, int count,
                          TraceResult<T>* out, TraversalCounters& traversal) {
   static_assert(N >= 1 && N <= 32, "lane masks are 32 bits");
   ISO_DCHECK(v.degree == D && count >= 1 && count <= N);
   using Visitor = detail::CellVisitor<T, D>;
   static_assert(std::is_trivially_destructible_v<Visitor>, "visitors are built in place and never destroyed");
-  // Every lane's level ray; lanes past `count` repeat the last ray and stay out of every mask.
-  LevelRay<T> lr[N];
-  bool inside[N];
-  for (int l = 0; l < N; ++l) inside[l] = level_ray(v, p, rays[l < count ? l : count - 1], lr[l]);
+  // Every lane's level ray (lanes past `count` hold copies and stay out of every mask), one array per component
+  // again, so that the loop is SIMD; then the cell rays the traversal and the visitors read.
+  T o[3][N], d[3][N], inv[3][N], t_origin[N], t_len[N];
+  int sign[N], inside[N];
+  for (int l = 0; l < N; ++l) {
+    LevelRay<T> lr;
+    inside[l] = level_ray(v, p, rays.ray(l), lr) ? 1 : 0;
+    for (int ax = 0; ax < 3; ++ax) {
+      o[ax][l] = lr.cell.o[ax];
+      d[ax][l] = lr.cell.d[ax];
+      inv[ax][l] = lr.cell.inv[ax];
+    }
+    sign[l] = lr.cell.sign_mask;
+    t_origin[l] = lr.t_origin;
+    t_len[l] = lr.t_len;
+  }
   CellRay<T> cell[N];
-  T t_len[N];
+  for (int l = 0; l < N; ++l) {
+    for (int ax = 0; ax < 3; ++ax) {
+      cell[l].o[ax] = o[ax][l];
+      cell[l].d[ax] = d[ax][l];
+      cell[l].inv[ax] = inv[ax][l];
+    }
+    cell[l].sign_mask = sign[l];
+  }
   alignas(Visitor) unsigned char storage[N][sizeof(Visitor)];
   Visitor* visitor[N];
   std::uint32_t lanes = 0;
   int mask = -1;
   for (int l = 0; l < N; ++l) {
-    cell[l] = lr[l].cell;
-    t_len[l] = lr[l].t_len;
     if (l < count) {
       out[l] = TraceResult<T>{};
       out[l].depth = infinity_value<T>();
@@ -193,8 +245,8 @@ inline void trace_packet(const LevelView& v, const TraceParams<T>& p, const Ray<
       visitor[l] = nullptr;
       continue;
     }
-    visitor[l] = new (storage[l]) Visitor{v, p, cell[l], rays[l].dir, T(0), t_len[l], out[l], -infinity_value<T>(),
-                                          lr[l].t_origin};
+    visitor[l] = new (storage[l]) Visitor{v, p, cell[l], rays.ray(l).dir, T(0), t_len[l], out[l],
+                                          -infinity_value<T>(), t_origin[l]};
     if (mask < 0) mask = cell[l].sign_mask;
     if (cell[l].sign_mask == mask) {
       lanes |= 1u << l;

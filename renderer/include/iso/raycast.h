@@ -329,7 +329,7 @@ struct LevelRay {
 
 /// The world ray `ray` in level `v`'s cell coordinates, clipped to the domain box; false when it misses the box.
 template <class T>
-ISO_HD_INLINE bool level_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray, LevelRay<T>& out) {
+ISO_HD_FORCE_INLINE bool level_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray, LevelRay<T>& out) {
   // World → level cell coordinates: q = (p / spacing − cell_lo) / h. The parameter s stays world distance.
   const T inv_h = T(1) / T(v.h);
   Vec3<T> o, d;
