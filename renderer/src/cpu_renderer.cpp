@@ -112,9 +112,15 @@ void render_packet(const PixelKernel<T>& kernel, const LevelView& view, int bx, 
   TraceResult<T> res[kPacketLanes];
   TraversalCounters traversal;
   trace_packet<T, D, kPacketLanes>(view, kernel.params, rays, count, res, traversal);
-  for (int l = 0; l < count; ++l) kernel.write(px[l], py[l], res[l], counts);
-  counts.nodes += traversal.nodes;
-  counts.cells += traversal.cells;
+  // Counted in a local first: the pixel writes go through pointers that the compiler must assume may alias
+  // `counts`, which would then make every pixel's five additions a load and a store.
+  PixelCounts local;
+  for (int l = 0; l < count; ++l) kernel.write(px[l], py[l], res[l], local);
+  counts.hits += local.hits;
+  counts.nodes += local.nodes + traversal.nodes;
+  counts.cells += local.cells + traversal.cells;
+  counts.polys += local.polys;
+  counts.roots += local.roots;
 }
 
 }  // namespace
