@@ -1,13 +1,13 @@
 #!/usr/bin/python3
 """Old against new CPU build, side by side in one run: frame times, ray polynomials and depth maps (which must be
 bit-identical) for the issue-11 configurations, and tree build time and peak memory on the synthetic sphere.
-Frames also run the new build with --no-cell-ranges ("new, no ranges"), which splits the gain between the
-per-cell ranges and the rest.
+Frames run the new build twice, with its ray packets (the default) and with `--packets off` (one ray at a time),
+and, with --prev, an intermediate build too.
 
-Usage: bench/cpu_speed.py OLD_ISOWAVE NEW_ISOWAVE [--rounds N] [--out bench/results]
-Each round runs every configuration with the old binary, then the new one (`render --repeat 9`: median of 9
-frames after a warm-up); the figure per binary is the median over rounds of those medians, with the spread of the
-rounds. Builds: `info --json` under /usr/bin/time, peak RSS of the whole process (volume included).
+Usage: bench/cpu_speed.py OLD_ISOWAVE NEW_ISOWAVE [--prev PREV_ISOWAVE] [--rounds N] [--out bench/results]
+Each round runs every configuration with each binary in turn (`render --repeat 9`: median of 9 frames after a
+warm-up); the figure per binary is the median over rounds of those medians, with the spread of the rounds.
+Builds: `info --json` under /usr/bin/time, peak RSS of the whole process (volume included).
 """
 import argparse
 import json
@@ -56,27 +56,28 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("old")
     ap.add_argument("new")
+    ap.add_argument("--prev", help="an intermediate build, shown between old and new")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "bench/results"))
     a = ap.parse_args()
     rows, builds = [], []
     with tempfile.TemporaryDirectory() as tmp:
+        variants = {"old": ([a.old], []), **({"prev": ([a.prev], [])} if a.prev else {}),
+                    "scalar": ([a.new], ["--packets", "off"]), "new": ([a.new], [])}
         for name, args in FRAMES:
-            variants = {"old": [a.old], "new": [a.new], "noranges": [a.new]}
             t = {k: [] for k in variants}
             seen = {}
             for r in range(a.rounds):
-                for which, binary in variants.items():
-                    extra = ["--no-cell-ranges"] if which == "noranges" else []
+                for which, (binary, extra) in variants.items():
                     ms, polys, nodes, depth = render(binary, args + extra, tmp, f"{which}{r}")
                     t[which].append(ms)
                     seen[which] = (polys, nodes, depth)
-            rows.append({"config": name, "args": args, "old_ms": t["old"], "new_ms": t["new"],
-                         "new_no_ranges_ms": t["noranges"],
+            rows.append({"config": name, "args": args, **{f"{k}_ms": v for k, v in t.items()},
                          "old_polys": seen["old"][0], "new_polys": seen["new"][0],
                          "old_nodes": seen["old"][1], "new_nodes": seen["new"][1],
-                         "depth_identical": seen["old"][2] == seen["new"][2] == seen["noranges"][2]})
-            print(name, spread(t["old"]), "->", spread(t["new"]), "identical" if rows[-1]["depth_identical"] else "DIFFERENT", flush=True)
+                         "depth_identical": all(x[2] == seen["old"][2] for x in seen.values())})
+            print(name, spread(t["old"]), "->", spread(t["scalar"]), "->", spread(t["new"]),
+                  "identical" if rows[-1]["depth_identical"] else "DIFFERENT", flush=True)
         for n in BUILDS:
             b = {"old": [], "new": []}
             for r in range(a.rounds):
@@ -87,15 +88,20 @@ def main():
             print(f"sphere {n}³", spread([x[0] for x in b["old"]]), "->", spread([x[0] for x in b["new"]]), flush=True)
     out = Path(a.out)
     (out / "cpu_speed.json").write_text(json.dumps({"frames": rows, "builds": builds}, indent=1) + "\n")
+    prev_arg = f" --prev {a.prev}" if a.prev else ""
     md = ["# CPU speed: old against new, one run", "",
-          f"`bench/cpu_speed.py {a.old} {a.new} --rounds {a.rounds}`; 800×600 unless said, bench's default camera,",
-          "bernstein, float, level 0 unless said. ms: median over rounds of each round's median of 9 frames (range of",
-          "the rounds). Depth maps compared byte for byte (old, new, and new with --no-cell-ranges).", "",
-          "| configuration | old ms | new ms | new/old | new, no ranges ms | ray polynomials old → new | nodes old → new | depth maps |",
-          "|---|--:|--:|--:|--:|--:|--:|---|"]
+          f"`bench/cpu_speed.py {a.old} {a.new}{prev_arg} --rounds {a.rounds}`; 800×600 unless said, bench's default",
+          "camera, bernstein, float, level 0 unless said. ms: median over rounds of each round's median of 9 frames",
+          "(range of the rounds). \"one ray\": the new build with `--packets off`; \"packets\": its default. Depth",
+          "maps compared byte for byte across every column.", "",
+          "| configuration | old ms |" + (" prev ms |" if a.prev else "") + " one ray ms | packets ms | packets/old |"
+          " packets/one ray | ray polynomials old → new | nodes old → new | depth maps |",
+          "|---|--:|" + ("--:|" if a.prev else "") + "--:|--:|--:|--:|--:|--:|---|"]
     for r in rows:
-        ratio = statistics.median(r["new_ms"]) / statistics.median(r["old_ms"])
-        md.append(f"| {r['config']} | {spread(r['old_ms'])} | {spread(r['new_ms'])} | {ratio:.2f} | {spread(r['new_no_ranges_ms'])} | "
+        med = {k: statistics.median(r[f"{k}_ms"]) for k in variants}
+        prev_cell = f" {spread(r['prev_ms'])} |" if a.prev else ""
+        md.append(f"| {r['config']} | {spread(r['old_ms'])} |{prev_cell} {spread(r['scalar_ms'])} | {spread(r['new_ms'])} | "
+                  f"{med['new'] / med['old']:.2f} | {med['new'] / med['scalar']:.2f} | "
                   f"{r['old_polys']:,} → {r['new_polys']:,} | {r['old_nodes']:,} → {r['new_nodes']:,} | "
                   f"{'identical' if r['depth_identical'] else 'DIFFERENT'} |")
     md += ["", "Tree build, synthetic sphere, degree 3 (`isowave info --json`; peak RSS of the process, volume included):", "",
