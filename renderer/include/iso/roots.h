@@ -45,8 +45,8 @@ ISO_HD_INLINE void bernstein_split(const T* b, int n, T s, T* left, T* right) {
   T tmp[kMaxBernsteinDegree + 1];
   for (int i = 0; i <= n; ++i) tmp[i] = b[i];
   const T r = T(1) - s;
-  left[0] = tmp[0];
-  right[n] = tmp[n];
+  left[0] = b[0];  // = tmp[0] and tmp[n]; read from b, so that no compiler sees a read it cannot prove written
+  right[n] = b[n];
   for (int k = 1; k <= n; ++k) {
     for (int i = 0; i <= n - k; ++i) tmp[i] = r * tmp[i] + s * tmp[i + 1];
     left[k] = tmp[0];
