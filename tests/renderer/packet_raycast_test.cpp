@@ -173,15 +173,16 @@ std::vector<FrameCase> hard_cases(Vec3<double> mid, double extent, double iso_a,
   std::vector<FrameCase> cases;
   cases.push_back({"oblique", view({IsoSurface{iso_a}}, mid + Vec3<double>{2.1, -2.6, 1.4} * extent, mid, 61, 47)});
   FrameCase two{"two surfaces, the front one transparent",
-                view({IsoSurface{iso_a, {0.9, 0.6, 0.3}, 0.45}, IsoSurface{iso_b}}, mid + Vec3<double>{-2.3, 1.7, 0.9} * extent,
-                     mid, 45, 38)};
+                view({IsoSurface{iso_a, {0.9, 0.6, 0.3}, 0.45}, IsoSurface{iso_b}},
+                     mid + Vec3<double>{-2.3, 1.7, 0.9} * extent, mid, 45, 38)};
   cases.push_back(two);
   // The eye inside the volume: rays in every direction, packets straddling the axis planes through the eye.
   cases.push_back({"eye inside", view({IsoSurface{iso_a}}, mid + Vec3<double>{0.13, 0.07, -0.05} * extent,
                                       mid + Vec3<double>{1, 0.2, 0.1} * extent, 50, 42)});
   cases.back().request.camera.fovy_deg = 100;
   // Axis-aligned and orthographic: direction components exactly zero, rays along cell faces.
-  FrameCase ortho{"orthographic along y", view({IsoSurface{iso_a}}, mid + Vec3<double>{0, -3, 0} * extent, mid, 40, 36)};
+  FrameCase ortho{"orthographic along y",
+                  view({IsoSurface{iso_a}}, mid + Vec3<double>{0, -3, 0} * extent, mid, 40, 36)};
   ortho.request.camera.orthographic = true;
   ortho.request.camera.ortho_height = 1.6 * extent;
   cases.push_back(ortho);
