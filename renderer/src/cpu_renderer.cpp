@@ -84,7 +84,7 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
 
 namespace {
 
-/// Packets are square blocks of kPacketSide² pixels: 16 lanes, one AVX-512 register of floats.
+/// Packets are square blocks of kPacketSide² pixels: 16 lanes, two AVX2 registers of floats (one AVX-512).
 constexpr int kPacketSide = 4;
 constexpr int kPacketLanes = kPacketSide * kPacketSide;
 static_assert(kPixelTile % kPacketSide == 0, "packets tile the level's tiles");

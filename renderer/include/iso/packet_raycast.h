@@ -47,13 +47,8 @@ inline void traverse_packet(const LevelView& v, const CellRay<T>* rays, const T*
     root.mip = v.mip_count - 1;
     root.i = root.j = root.k = 0;
     root.lanes = lanes;
-    const T size = T(2 << root.mip);
     for (int ax = 0; ax < 3; ++ax)
-      for (int l = 0; l < N; ++l) {
-        const T a = (T(0) - rays[l].o[ax]) * rays[l].inv[ax], b = (size - rays[l].o[ax]) * rays[l].inv[ax];
-        root.t0[ax][l] = a < b ? a : b;
-        root.t1[ax][l] = a < b ? b : a;
-      }
+      for (int l = 0; l < N; ++l) root_slab(v, rays[l], ax, root.t0[ax][l], root.t1[ax][l]);
     counters.nodes += static_cast<unsigned>(__builtin_popcount(lanes));
     if (cull && !isos.any_within(T(v.mip_min[root.mip][0]), T(v.mip_max[root.mip][0]))) return;
     ++top;
@@ -99,7 +94,7 @@ inline void traverse_packet(const LevelView& v, const CellRay<T>* rays, const T*
     }
     // Children in increasing n: every lane's own front-to-back order. Surviving nodes are pushed afterwards in
     // reverse, so the smallest n is popped first.
-    int kept_n[8];
+    int kept_n[8], kept_index[8][3];
     std::uint32_t kept_lanes[8];
     int kept = 0;
     // Transposed: the lanes crossing each child (one vector of 8 masks, built lane by lane).
@@ -138,17 +133,20 @@ inline void traverse_packet(const LevelView& v, const CellRay<T>* rays, const T*
       const long idx = ci + static_cast<long>(cd[0]) * (cj + static_cast<long>(cd[1]) * ck);
       if (cull && !isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) continue;
       kept_n[kept] = n;
+      kept_index[kept][0] = ci;
+      kept_index[kept][1] = cj;
+      kept_index[kept][2] = ck;
       kept_lanes[kept] = in;
       ++kept;
     }
     for (int q = kept - 1; q >= 0; --q) {
       ISO_DCHECK(top < static_cast<int>(sizeof(stack) / sizeof(stack[0])));
       Entry& child = stack[top++];
-      const int n = kept_n[q], c = n ^ mask;
+      const int n = kept_n[q];
       child.mip = child_mip;
-      child.i = 2 * e.i + (c & 1);
-      child.j = 2 * e.j + ((c >> 1) & 1);
-      child.k = 2 * e.k + ((c >> 2) & 1);
+      child.i = kept_index[q][0];
+      child.j = kept_index[q][1];
+      child.k = kept_index[q][2];
       child.lanes = kept_lanes[q];
       for (int ax = 0; ax < 3; ++ax) {
         const bool far_half = (n >> ax) & 1;

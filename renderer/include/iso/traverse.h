@@ -78,6 +78,16 @@ ISO_HD_INLINE bool slab(const CellRay<T>& r, Vec3<T> lo, Vec3<T> hi, T t_min, T 
   return t0 <= t1;
 }
 
+/// Where `ray` enters (t0) and leaves (t1) the root node's slab along axis `ax`: the root spans
+/// 2^mip_count cells per axis, from 0.
+template <class T>
+ISO_HD_INLINE void root_slab(const LevelView& v, const CellRay<T>& ray, int ax, T& t0, T& t1) {
+  const T size = T(2 << (v.mip_count - 1));
+  const T a = (T(0) - ray.o[ax]) * ray.inv[ax], b = (size - ray.o[ax]) * ray.inv[ax];
+  t0 = a < b ? a : b;
+  t1 = a < b ? b : a;
+}
+
 /// Traversal counters for frame statistics.
 struct TraversalCounters {
   unsigned nodes = 0;  ///< pyramid nodes tested
@@ -107,12 +117,7 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     Entry root;
     root.mip = v.mip_count - 1;
     root.i = root.j = root.k = 0;
-    const T size = T(2 << root.mip);  // cells per axis under the root
-    for (int ax = 0; ax < 3; ++ax) {
-      const T a = (T(0) - ray.o[ax]) * ray.inv[ax], b = (size - ray.o[ax]) * ray.inv[ax];
-      root.t0[ax] = a < b ? a : b;
-      root.t1[ax] = a < b ? b : a;
-    }
+    for (int ax = 0; ax < 3; ++ax) root_slab(v, ray, ax, root.t0[ax], root.t1[ax]);
     ++counters.nodes;
     if (cull && !isos.any_within(T(v.mip_min[root.mip][0]), T(v.mip_max[root.mip][0]))) return;
     stack[top++] = root;
