@@ -35,7 +35,7 @@ echo "sanitize: built in $(( $(date +%s) - started )) s"
 
 export ASAN_OPTIONS="abort_on_error=1:detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=1"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
-ctest --test-dir "$build" -L "unit|data|server" -LE "gpu|browser|reliability" --output-on-failure -j "$(nproc)"
+deploy/ctest-strict.sh --test-dir "$build" -L "unit|data|server" -LE "gpu|browser|reliability" --output-on-failure -j "$(nproc)"
 
 if [[ -n $fuzz_seconds ]]; then
   ISO_FUZZ_BUILD_DIR="$build" "$repo/tests/fuzz/run.sh" "$fuzz_seconds"

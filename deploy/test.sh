@@ -6,4 +6,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/install-deps.sh --test
 deploy/build.sh
-ctest --test-dir build -LE gpu --output-on-failure -j "$(nproc)"
+deploy/ctest-strict.sh --test-dir build -LE gpu --output-on-failure -j "$(nproc)"

@@ -18,7 +18,9 @@ iso_set_warnings(iso_renderer_tests)
 iso_enable_sanitizers(iso_renderer_tests)
 # Skipped, not passed: a test that called GTEST_SKIP, and one that no longer exists when it runs (a golden case
 # listed at build time whose ../shared is missing at run time runs 0 tests, which gtest reports as a pass).
-set(ISO_GTEST_SKIPPED "\\[  SKIPPED \\]|\\[  PASSED  \\] 0 tests\\.")
+# ctest lets this expression override the exit code, so it must never match a failed run: a failing test also
+# prints "[  PASSED  ] 0 tests.", which is why the empty run is matched by its "0 tests from 0 test suites ran".
+set(ISO_GTEST_SKIPPED "\\[  SKIPPED \\] 1 test|\\[==========\\] 0 tests from 0 test suites ran")
 # Suites named Data* or Golden* (also as parameterised "Prefix/Golden*") read ../shared; the rest are unit tests.
 gtest_discover_tests(iso_renderer_tests
   TEST_FILTER "-Data*:Golden*:*/Golden*"
