@@ -63,6 +63,28 @@ __global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_r
   }
 }
 
+/// Device memory the runtime sets aside for the kernels' local memory (spilled registers, the traversal and
+/// root-finder stacks): the largest per-thread frame of any instantiation, for every thread the device holds at
+/// once. At 6.8 KB per thread (double, degree 3) that is about 1.8 GB on an H100; trees get the rest.
+std::size_t kernel_local_reserve(int device) {
+  cudaDeviceProp prop{};
+  check(cudaGetDeviceProperties(&prop, device), "cudaGetDeviceProperties");
+  std::size_t per_thread = 0;
+  auto take = [&](const void* kernel) {
+    cudaFuncAttributes a{};
+    check(cudaFuncGetAttributes(&a, kernel), "cudaFuncGetAttributes");
+    per_thread = std::max(per_thread, a.localSizeBytes);
+  };
+  take(reinterpret_cast<const void*>(&render_band<float, 1>));
+  take(reinterpret_cast<const void*>(&render_band<float, 2>));
+  take(reinterpret_cast<const void*>(&render_band<float, 3>));
+  take(reinterpret_cast<const void*>(&render_band<double, 1>));
+  take(reinterpret_cast<const void*>(&render_band<double, 2>));
+  take(reinterpret_cast<const void*>(&render_band<double, 3>));
+  return per_thread * static_cast<std::size_t>(prop.maxThreadsPerMultiProcessor) *
+         static_cast<std::size_t>(prop.multiProcessorCount);
+}
+
 /// Tile rows per launch: a cancel waits for at most one band (~1/8 of a 1080p frame).
 constexpr int kBandTileRows = 8;
 
@@ -94,7 +116,13 @@ class CudaBackend final : public Backend {
     info_ = info;
     check(cudaSetDevice(device_), "cudaSetDevice");
     check(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking), "cudaStreamCreate");
-    budget_ = o.memory_budget ? o.memory_budget : info.free_bytes / 10 * 8;
+    local_reserve_ = kernel_local_reserve(device_);
+    const std::size_t usable = info.free_bytes > local_reserve_ ? info.free_bytes - local_reserve_ : 0;
+    if (o.memory_budget > usable)
+      throw std::runtime_error("GPU memory budget of " + std::to_string(o.memory_budget >> 20) + " MiB does not fit: " +
+                               info.name + " has " + std::to_string(info.free_bytes >> 20) + " MiB free, of which " +
+                               std::to_string(local_reserve_ >> 20) + " MiB go to the kernels' local memory");
+    budget_ = o.memory_budget ? o.memory_budget : usable / 10 * 8;
     counters_.allocate(sizeof(DeviceCounters));
     host_counters_.reserve(sizeof(DeviceCounters));
   }
@@ -106,7 +134,8 @@ class CudaBackend final : public Backend {
   std::string name() const override { return "cuda"; }
   std::string device() const override {
     return "cuda: " + info_.name + " (sm_" + std::to_string(info_.sm) + ", " +
-           std::to_string(info_.total_bytes >> 20) + " MiB)";
+           std::to_string(info_.total_bytes >> 20) + " MiB; trees up to " + std::to_string(budget_ >> 20) +
+           " MiB, kernels' local memory " + std::to_string(local_reserve_ >> 20) + " MiB)";
   }
   std::size_t resident_bytes() const override {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -236,16 +265,15 @@ class CudaBackend final : public Backend {
 
   void upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j) {
     const Level& L = tree.level(j);
-    const PackedLevelLayout layout = packed_layout(L);
-    make_room(key, layout.bytes());
-    // One pass into pinned staging, one copy to the device (packed_level.h; the CPU tests render through it).
-    staging_.reserve(layout.bytes());
-    pack_level(L, layout, static_cast<float*>(staging_.get()));
+    make_room(key, L.stored_bytes());
+    // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
+    // host side is pageable, so the runtime stages it through its own pinned buffers; an upload happens once per
+    // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
     DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
-    dl.buffer.allocate(layout.bytes());
-    check(cudaMemcpyAsync(dl.buffer.get(), staging_.get(), layout.bytes(), cudaMemcpyHostToDevice, stream_),
+    dl.buffer.allocate(L.stored_bytes());
+    check(cudaMemcpyAsync(dl.buffer.get(), L.storage.data(), L.stored_bytes(), cudaMemcpyHostToDevice, stream_),
           "tree upload");
-    dl.view = packed_view(tree.view(j), layout, static_cast<const float*>(dl.buffer.get()));
+    dl.view = packed_view(tree.view(j), L.layout, static_cast<const float*>(dl.buffer.get()));
     check(cudaMemcpyAsync(static_cast<LevelView*>(dt.views.get()) + j, &dl.view, sizeof(LevelView),
                           cudaMemcpyHostToDevice, stream_),
           "view upload");
@@ -278,11 +306,12 @@ class CudaBackend final : public Backend {
   DeviceInfo info_;
   cudaStream_t stream_ = nullptr;
   std::size_t budget_ = 0;
+  std::size_t local_reserve_ = 0;
   mutable std::mutex mutex_;
   std::map<const RenderTree*, DeviceTree> trees_;
   std::uint64_t use_clock_ = 0;
   DeviceBuffer rgb_, depth_, normals_, counters_;
-  PinnedBuffer host_rgb_, host_depth_, host_normals_, host_counters_, staging_;
+  PinnedBuffer host_rgb_, host_depth_, host_normals_, host_counters_;
 };
 
 }  // namespace

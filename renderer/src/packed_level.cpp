@@ -1,47 +1,57 @@
 // A level's arrays in one buffer (packed_level.h).
 #include "iso/packed_level.h"
 
-#include <cstring>
 #include <stdexcept>
+#include <string>
 
 namespace iso {
 namespace {
 /// 64 floats: every array starts on a 256-byte boundary (aligned, coalesced loads on a GPU).
 std::size_t padded(std::size_t floats) { return (floats + 63) / 64 * 64; }
+std::size_t count(const std::array<int, 3>& d) {
+  return static_cast<std::size_t>(d[0]) * static_cast<std::size_t>(d[1]) * static_cast<std::size_t>(d[2]);
+}
 }  // namespace
 
-PackedLevelLayout packed_layout(const Level& level) {
-  if (level.mip_min.size() > static_cast<std::size_t>(kMaxMips) || level.mip_min.size() != level.mip_max.size())
-    throw std::invalid_argument("level has " + std::to_string(level.mip_min.size()) + " mips; at most " +
-                                std::to_string(kMaxMips) + " fit a view");
-  PackedLevelLayout p;
-  p.mip_count = static_cast<int>(level.mip_min.size());
-  p.coef = 0;
-  std::size_t at = padded(level.coef.size());
-  for (int m = 0; m < p.mip_count; ++m) {
-    p.mip_min[m] = at;
-    at += padded(level.mip_min[static_cast<std::size_t>(m)].size());
-    p.mip_max[m] = at;
-    at += padded(level.mip_max[static_cast<std::size_t>(m)].size());
+std::vector<std::array<int, 3>> mip_pyramid(const std::array<int, 3>& ncells) {
+  std::array<int, 3> dims{};
+  for (int ax = 0; ax < 3; ++ax) dims[ax] = (ncells[ax] + 1) / 2;
+  std::vector<std::array<int, 3>> mips{dims};
+  while (dims[0] > 1 || dims[1] > 1 || dims[2] > 1) {
+    dims = {(dims[0] + 1) / 2, (dims[1] + 1) / 2, (dims[2] + 1) / 2};
+    mips.push_back(dims);
   }
-  p.has_cell_range = !level.cell_range.empty();
-  if (p.has_cell_range) {
+  if (mips.size() > static_cast<std::size_t>(kMaxMips))
+    throw std::length_error("volume too large for the bounds pyramid (" + std::to_string(mips.size()) +
+                            " mips; at most " + std::to_string(kMaxMips) + ", 2^14 cells per axis)");
+  return mips;
+}
+
+PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vector<std::array<int, 3>>& mips,
+                                bool cell_ranges) {
+  if (mips.empty() || mips.size() > static_cast<std::size_t>(kMaxMips))
+    throw std::length_error("a level needs 1 to " + std::to_string(kMaxMips) + " mips, not " +
+                            std::to_string(mips.size()));
+  PackedLevelLayout p;
+  p.mip_count = static_cast<int>(mips.size());
+  p.coef = 0;
+  p.coef_count = count(dims);
+  std::size_t at = padded(p.coef_count);
+  for (int m = 0; m < p.mip_count; ++m) {
+    p.mip_count_of[m] = count(mips[static_cast<std::size_t>(m)]);
+    p.mip_min[m] = at;
+    at += padded(p.mip_count_of[m]);
+    p.mip_max[m] = at;
+    at += padded(p.mip_count_of[m]);
+  }
+  p.has_cell_range = cell_ranges;
+  if (cell_ranges) {
     p.cell_range = at;
-    at += padded((level.cell_range.size() + sizeof(float) - 1) / sizeof(float));
+    p.cell_range_bytes = 8 * p.mip_count_of[0];
+    at += padded((p.cell_range_bytes + sizeof(float) - 1) / sizeof(float));
   }
   p.total_floats = at;
   return p;
-}
-
-void pack_level(const Level& level, const PackedLevelLayout& p, float* dst) {
-  std::memcpy(dst + p.coef, level.coef.data(), level.coef.size() * sizeof(float));
-  for (int m = 0; m < p.mip_count; ++m) {
-    const auto& lo = level.mip_min[static_cast<std::size_t>(m)];
-    const auto& hi = level.mip_max[static_cast<std::size_t>(m)];
-    std::memcpy(dst + p.mip_min[m], lo.data(), lo.size() * sizeof(float));
-    std::memcpy(dst + p.mip_max[m], hi.data(), hi.size() * sizeof(float));
-  }
-  if (p.has_cell_range) std::memcpy(dst + p.cell_range, level.cell_range.data(), level.cell_range.size());
 }
 
 LevelView packed_view(const LevelView& view, const PackedLevelLayout& p, const float* base) {

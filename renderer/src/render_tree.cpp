@@ -10,6 +10,38 @@
 
 namespace iso {
 
+void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& cells, bool cell_ranges) {
+  dims = grid;
+  ncells = cells;
+  mip_dims = mip_pyramid(cells);
+  layout = packed_layout(grid, mip_dims, cell_ranges);
+  // Not zeroed (BigAllocator): the build writes every array in full, so only the padding is touched here.
+  storage = BigVector<float>(layout.total_floats);
+  float* base = storage.data();
+  auto zero_to = [&](std::size_t from, std::size_t to) { std::fill(base + from, base + to, 0.0f); };
+  coef = {base + layout.coef, layout.coef_count};
+  std::size_t end = layout.coef + layout.coef_count;
+  mip_min.assign(static_cast<std::size_t>(layout.mip_count), {});
+  mip_max.assign(static_cast<std::size_t>(layout.mip_count), {});
+  for (int m = 0; m < layout.mip_count; ++m) {
+    zero_to(end, layout.mip_min[m]);
+    mip_min[static_cast<std::size_t>(m)] = {base + layout.mip_min[m], layout.mip_count_of[m]};
+    zero_to(layout.mip_min[m] + layout.mip_count_of[m], layout.mip_max[m]);
+    mip_max[static_cast<std::size_t>(m)] = {base + layout.mip_max[m], layout.mip_count_of[m]};
+    end = layout.mip_max[m] + layout.mip_count_of[m];
+  }
+  if (layout.has_cell_range) {
+    zero_to(end, layout.cell_range);
+    auto* bytes = reinterpret_cast<std::uint8_t*>(base + layout.cell_range);
+    cell_range = {bytes, layout.cell_range_bytes};
+    std::fill(bytes + layout.cell_range_bytes, reinterpret_cast<std::uint8_t*>(base + layout.total_floats),
+              std::uint8_t{0});
+  } else {
+    zero_to(end, layout.total_floats);
+    cell_range = {};
+  }
+}
+
 std::size_t Level::bounds_bytes() const {
   std::size_t b = 0;
   for (std::size_t m = 0; m < mip_min.size(); ++m) b += (mip_min[m].size() + mip_max[m].size()) * sizeof(float);
@@ -18,16 +50,13 @@ std::size_t Level::bounds_bytes() const {
 
 std::size_t RenderTree::resident_bytes() const {
   std::size_t b = 0;
-  for (const auto& l : levels_) b += l.coef_bytes() + l.bounds_bytes();
+  for (const auto& l : levels_) b += l.stored_bytes();
   return b;
 }
 
 LevelView RenderTree::view(int j) const {
   const Level& l = level(j);
-  if (static_cast<int>(l.mip_min.size()) > kMaxMips)
-    throw std::length_error("volume too large for the bounds pyramid (more than 2^14 cells per axis)");
   LevelView v;
-  v.coef = l.coef.data();
   for (int ax = 0; ax < 3; ++ax) {
     v.dims[ax] = l.dims[ax];
     v.ncells[ax] = l.ncells[ax];
@@ -35,14 +64,11 @@ LevelView RenderTree::view(int j) const {
   }
   v.h = l.h;
   v.degree = degree_;
-  v.mip_count = static_cast<int>(l.mip_min.size());
-  for (int m = 0; m < v.mip_count; ++m) {
+  v.mip_count = l.layout.mip_count;
+  for (int m = 0; m < v.mip_count; ++m)
     for (int ax = 0; ax < 3; ++ax) v.mip_dims[m][ax] = l.mip_dims[static_cast<std::size_t>(m)][ax];
-    v.mip_min[m] = l.mip_min[static_cast<std::size_t>(m)].data();
-    v.mip_max[m] = l.mip_max[static_cast<std::size_t>(m)].data();
-  }
-  v.cell_range = l.cell_range.empty() ? nullptr : l.cell_range.data();
-  return v;
+  // The pointers by the same rule a device copy's view uses: base + the layout's offsets.
+  return packed_view(v, l.layout, l.storage.data());
 }
 
 double RenderTree::evaluate(int j, double x, double y, double z) const {

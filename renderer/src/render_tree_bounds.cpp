@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "iso/bspline.h"
 #include "iso/dispatch_degree.h"
@@ -68,20 +69,19 @@ void fold_z(int taps, const float* const* src, const float* w, std::size_t count
 // at d = 3 and 512 cells per row) stays in cache: with whole planes the ring was 64 MiB at 512³, every z pass
 // went to memory, and the pass cost 13× more per doubling instead of 8×.
 template <int D>
-void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, BigVector<float>& out_mx,
-                 bool cell_ranges) {
+void leaf_bounds(Level& level, std::array<int, 3> nb, StoredArray<float> out_mn, StoredArray<float> out_mx) {
   const int dx = level.dims[0], dy = level.dims[1];
   const int ncx = level.ncells[0], ncy = level.ncells[1], ncz = level.ncells[2];
   constexpr int R = D + 1;
   float B[4][4] = {};
   bspline_bernstein_matrix<float>(D, B);
   const std::size_t plane_blocks = static_cast<std::size_t>(nb[0]) * nb[1];
-  out_mn.resize(plane_blocks * nb[2]);
-  out_mx.resize(plane_blocks * nb[2]);
-  // Degree 1's coefficients are its Bernstein coefficients: the per-ray code's own cell test is as tight.
-  const bool with_cell_ranges = D >= 2 && cell_ranges;
-  level.cell_range.clear();
-  if (with_cell_ranges) level.cell_range.assign(plane_blocks * nb[2] * 8, static_cast<std::uint8_t>(kCellRangeSteps << 4));
+  if (out_mn.size() != plane_blocks * nb[2] || out_mx.size() != out_mn.size())
+    throw std::logic_error("leaf bounds: the level was allocated for other dims");
+  // Laid out for degree ≥ 2 only (Level::allocate): degree 1's coefficients are its Bernstein coefficients.
+  const bool with_cell_ranges = D >= 2 && !level.cell_range.empty();
+  // Cells outside the grid (odd cell counts) keep the whole block's range.
+  if (with_cell_ranges) std::fill(level.cell_range.begin(), level.cell_range.end(), static_cast<std::uint8_t>(kCellRangeSteps << 4));
   // Even-aligned tiles and strips, so that each block belongs to exactly one task.
   const int chunk = 16;
   const int strip = 8;
@@ -193,10 +193,8 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, BigVector<float>& out_mn, 
 }
 
 // One pyramid step: 2×2×2 reduction (clamped at odd sizes).
-void reduce_mip(const BigVector<float>& mn, const BigVector<float>& mx, std::array<int, 3> d, std::array<int, 3> o,
-                BigVector<float>& out_mn, BigVector<float>& out_mx) {
-  out_mn.resize(static_cast<std::size_t>(o[0]) * o[1] * o[2]);
-  out_mx.resize(out_mn.size());
+void reduce_mip(StoredArray<const float> mn, StoredArray<const float> mx, std::array<int, 3> d, std::array<int, 3> o,
+                StoredArray<float> out_mn, StoredArray<float> out_mx) {
   parallel_for(0, static_cast<std::size_t>(o[2]), 1, [&](std::size_t kk) {
     const int k = static_cast<int>(kk);
     for (int j = 0; j < o[1]; ++j)
@@ -218,23 +216,15 @@ void reduce_mip(const BigVector<float>& mn, const BigVector<float>& mx, std::arr
 
 }  // namespace
 
-void build_bounds(Level& level, int degree, bool cell_ranges) {
-  std::array<int, 3> dims{};
-  for (int ax = 0; ax < 3; ++ax) dims[ax] = (level.ncells[ax] + 1) / 2;
-  level.mip_dims.assign(1, dims);
-  level.mip_min.resize(1);
-  level.mip_max.resize(1);
+void build_bounds(Level& level, int degree) {
   dispatch_degree(degree, [&](auto deg) {
-    leaf_bounds<decltype(deg)::value>(level, dims, level.mip_min[0], level.mip_max[0], cell_ranges);
+    leaf_bounds<decltype(deg)::value>(level, level.mip_dims[0], level.mip_min[0], level.mip_max[0]);
   });
-  while (dims[0] > 1 || dims[1] > 1 || dims[2] > 1) {
-    std::array<int, 3> next{(dims[0] + 1) / 2, (dims[1] + 1) / 2, (dims[2] + 1) / 2};
-    BigVector<float> mn, mx;
-    reduce_mip(level.mip_min.back(), level.mip_max.back(), dims, next, mn, mx);
-    level.mip_dims.push_back(next);
-    level.mip_min.push_back(std::move(mn));
-    level.mip_max.push_back(std::move(mx));
-    dims = next;
+  for (std::size_t m = 1; m < level.mip_dims.size(); ++m) {
+    const auto& fine_min = level.mip_min[m - 1];
+    const auto& fine_max = level.mip_max[m - 1];
+    reduce_mip({fine_min.data(), fine_min.size()}, {fine_max.data(), fine_max.size()}, level.mip_dims[m - 1],
+               level.mip_dims[m], level.mip_min[m], level.mip_max[m]);
   }
 }
 

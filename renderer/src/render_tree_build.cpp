@@ -64,21 +64,21 @@ StoredGeometry stored_geometry(const std::array<double, 3>& origin, double h, in
   return g;
 }
 
-Level empty_level(const StoredGeometry& g, int j, double h) {
+// A level's one buffer, sized for its coefficients, bounds and (degree ≥ 2, when asked for) cell ranges. Degree
+// 1's coefficients are its Bernstein coefficients: the per-ray code's own cell test is as tight as a range.
+Level empty_level(const StoredGeometry& g, int j, double h, int degree, bool cell_ranges) {
   Level out;
   out.level = j;
   out.h = h;
-  out.ncells = g.ncells;
-  out.dims = g.dims;
   out.cell_lo = g.cell_lo;
-  out.coef.resize(static_cast<std::size_t>(g.dims[0]) * g.dims[1] * g.dims[2]);
+  out.allocate(g.dims, g.ncells, cell_ranges && degree >= 2);
   return out;
 }
 
 // Stores a raw level as its render grid (a copy with the mirrored border).
-Level store_level(const RawLevel& raw, int j, int degree, const std::array<int, 3>& domain_dims) {
+Level store_level(const RawLevel& raw, int j, int degree, bool cell_ranges, const std::array<int, 3>& domain_dims) {
   const StoredGeometry g = stored_geometry(raw.origin, raw.h, degree, domain_dims);
-  Level out = empty_level(g, j, raw.h);
+  Level out = empty_level(g, j, raw.h, degree, cell_ranges);
   const auto& src = raw.coef;
   std::vector<int> mx(static_cast<std::size_t>(out.dims[0]));
   for (int e = 0; e < out.dims[0]; ++e) mx[static_cast<std::size_t>(e)] = mirror_index(e + g.s_lo[0], src.dims[0]);
@@ -102,7 +102,7 @@ bool level0_in_place(const Volume& volume, const BuildOptions& opt, Level& out, 
   const StoredGeometry g = stored_geometry({0.0, 0.0, 0.0}, 1.0, opt.degree, volume.dims);
   for (int ax = 0; ax < 3; ++ax)
     if (g.s_lo[ax] > 0 || g.s_lo[ax] + g.dims[ax] < volume.dims[ax]) return false;
-  out = empty_level(g, 0, 1.0);
+  out = empty_level(g, 0, 1.0, opt.degree, opt.cell_ranges);
   const std::size_t sy = static_cast<std::size_t>(g.dims[0]), sz = sy * static_cast<std::size_t>(g.dims[1]);
   // Stored index of sample (i, j, k) is (i, j, k) − s_lo.
   float* base = out.coef.data() + static_cast<std::size_t>(-g.s_lo[0]) + sy * static_cast<std::size_t>(-g.s_lo[1]) +
@@ -297,9 +297,10 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
   t0 = Clock::now();
   for (int j = 0; j <= levels; ++j) {
     report("bounds", static_cast<double>(j) / (levels + 1));
-    Level l = j == 0 && in_place ? std::move(level0) : store_level(raw[static_cast<std::size_t>(j)], j, opt.degree, volume.dims);
+    Level l = j == 0 && in_place ? std::move(level0)
+                                 : store_level(raw[static_cast<std::size_t>(j)], j, opt.degree, opt.cell_ranges, volume.dims);
     raw[static_cast<std::size_t>(j)].coef = Array3<float>();  // release as we go
-    detail::build_bounds(l, opt.degree, opt.cell_ranges);
+    detail::build_bounds(l, opt.degree);
     tree->levels_.push_back(std::move(l));
   }
   st.bounds_ms = ms_since(t0);

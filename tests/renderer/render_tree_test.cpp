@@ -128,7 +128,11 @@ TEST(RenderTree, LevelsHalveAndMemoryIsAccounted) {
       EXPECT_LE(l.cell_lo[ax], 0.0);
       EXPECT_GE(l.cell_lo[ax] + l.ncells[ax] * l.h, 63.0);
     }
-    sum += l.coef.size() * 4 + l.bounds_bytes();
+    // One buffer per level: its arrays, each padded to a 256-byte boundary, and nothing else.
+    const std::size_t arrays = l.coef.size() * 4 + l.bounds_bytes();
+    EXPECT_GE(l.stored_bytes(), arrays);
+    EXPECT_LT(l.stored_bytes() - arrays, 256 * (2 + 2 * l.mip_min.size())) << "level " << j;
+    sum += l.stored_bytes();
   }
   EXPECT_EQ(tree->resident_bytes(), sum);
 }

@@ -1,15 +1,15 @@
 #pragma once
 /// \file packed_level.h
-/// One resolution level as one offset-addressed buffer: the coefficients, then each mip's min and max arrays, then
-/// the per-cell ranges (bytes), at 256-byte aligned float offsets. A backend that copies levels elsewhere (the
-/// CUDA backend, to device memory)
-/// packs a level with one pass and one copy, and its view is the level's LevelView with each pointer replaced by
-/// base + offset. The CPU tests render through packed views to check the layout the GPU relies on.
+/// How one resolution level lies in its one buffer: the coefficients, then each mip's min and max arrays, then
+/// the per-cell ranges (bytes), each at a 256-byte aligned offset. The render tree stores every level this way
+/// (Level::storage), so a backend that keeps levels elsewhere (the CUDA backend, in device memory) copies a level
+/// with one copy, and its view there is the level's LevelView with each pointer replaced by base + offset.
 
+#include <array>
 #include <cstddef>
+#include <vector>
 
 #include "iso/level_view.h"
-#include "iso/render_tree.h"
 
 namespace iso {
 
@@ -20,14 +20,23 @@ struct PackedLevelLayout {
   std::size_t cell_range = 0;           ///< float offset of the per-cell nibbles (bytes), when the level has them
   bool has_cell_range = false;
   int mip_count = 0;
+  std::size_t coef_count = 0;           ///< floats in each array (the offsets' padding excluded)
+  std::size_t mip_count_of[kMaxMips] = {};
+  std::size_t cell_range_bytes = 0;
   std::size_t total_floats = 0;
   std::size_t bytes() const { return total_floats * sizeof(float); }
 };
 
-PackedLevelLayout packed_layout(const Level& level);
-/// Copies `level` into `dst` (at least layout.total_floats floats) at the layout's offsets.
-void pack_level(const Level& level, const PackedLevelLayout& layout, float* dst);
-/// `view` (the level's own) with its arrays at `base` + the layout's offsets; `base` may be a device pointer.
+/// The mip pyramid of a level with `ncells` cells: mip 0 holds the leaf blocks of 2×2×2 cells, each next mip
+/// halves every axis (rounding up) down to one block. Throws std::length_error past kMaxMips.
+std::vector<std::array<int, 3>> mip_pyramid(const std::array<int, 3>& ncells);
+
+/// The layout of a level with coefficient grid `dims` and the given mips; `cell_ranges` adds 8 bytes per leaf
+/// block (LevelView::cell_range).
+PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vector<std::array<int, 3>>& mips,
+                                bool cell_ranges);
+
+/// `view` (a level's own) with its arrays at `base` + the layout's offsets; `base` may be a device pointer.
 LevelView packed_view(const LevelView& view, const PackedLevelLayout& layout, const float* base);
 
 }  // namespace iso

@@ -13,6 +13,7 @@
 
 #include "iso/big_buffer.h"
 #include "iso/level_view.h"
+#include "iso/packed_level.h"
 #include "iso/volume.h"
 #include "iso/wavelet.h"
 
@@ -45,19 +46,48 @@ struct FieldError {
   double rmse = 0, max_abs = 0, psnr_db = 0;
 };
 
-/// One resolution level as stored.
+/// A stretch of a level's buffer: a pointer and a count (std::span is C++20, and nvcc compiles this header as
+/// C++17 in the CUDA backend).
+template <class T>
+struct StoredArray {
+  T* ptr = nullptr;
+  std::size_t count = 0;
+  T* data() const { return ptr; }
+  std::size_t size() const { return count; }
+  bool empty() const { return count == 0; }
+  T& operator[](std::size_t i) const { return ptr[i]; }
+  T* begin() const { return ptr; }
+  T* end() const { return ptr + count; }
+};
+
+/// One resolution level as stored: one buffer, `storage`, holds its coefficients, min/max pyramid and cell
+/// ranges at `layout`'s offsets (packed_level.h), so a backend copies a level to a device in one copy. The arrays
+/// below point into it; a Level is move-only, so they always point into its own buffer.
 struct Level {
   int level = 0;
   std::array<int, 3> dims{};        ///< coefficient grid
   std::array<int, 3> ncells{};
-  std::array<double, 3> cell_lo{};  ///< lower corner of cell 0 in level-0 index space
+  std::array<double, 3> cell_lo{};
   double h = 1.0;
-  BigVector<float> coef;
   std::vector<std::array<int, 3>> mip_dims;
-  std::vector<BigVector<float>> mip_min, mip_max;
-  BigVector<std::uint8_t> cell_range;  ///< per cell, its range in nibbles of its leaf block's (LevelView); d ≥ 2
+  PackedLevelLayout layout;
+  BigVector<float> storage;
+  StoredArray<float> coef;
+  std::vector<StoredArray<float>> mip_min, mip_max;
+  StoredArray<std::uint8_t> cell_range;  ///< per cell, its range in nibbles of its leaf block's (LevelView); d ≥ 2
+
+  Level() = default;
+  Level(Level&&) = default;
+  Level& operator=(Level&&) = default;
+  Level(const Level&) = delete;
+  Level& operator=(const Level&) = delete;
+
+  /// Sizes the level for coefficient grid `dims` with `ncells` cells: its mips, layout and one buffer for them
+  /// all, written by the build (only the padding between arrays is zeroed here).
+  void allocate(const std::array<int, 3>& dims, const std::array<int, 3>& ncells, bool cell_ranges);
   std::size_t coef_bytes() const { return coef.size() * sizeof(float); }
   std::size_t bounds_bytes() const;
+  std::size_t stored_bytes() const { return storage.size() * sizeof(float); }  ///< with the alignment padding
 };
 
 struct BuildStats {
@@ -83,7 +113,7 @@ class RenderTree {
   std::array<double, 3> spacing() const { return spacing_; }
   std::array<float, 2> value_range() const { return value_range_; }
   const BuildStats& stats() const { return stats_; }
-  std::size_t resident_bytes() const;
+  std::size_t resident_bytes() const;  ///< the levels' buffers, alignment padding included
   const std::string& source() const { return source_; }
 
   /// The pointer view of level j for the per-ray code (valid while the tree lives).

@@ -5,8 +5,8 @@
 /// the CPU backend (iso/pixel_kernel.h) runs with one thread per pixel and one 16×16 block per tile.
 ///
 /// Render trees are uploaded once per device and stay resident, shared by every session: each level is one
-/// device buffer (coefficients, then its min/max pyramid, at offsets) filled by one copy from a pinned staging
-/// buffer. A fixed-level frame uploads only its level; auto-LOD uploads the tree's other levels on first use. A
+/// device buffer (coefficients, then its min/max pyramid and cell ranges, at offsets) filled by one copy of the
+/// level's host buffer (Level::storage). A fixed-level frame uploads only its level; auto-LOD uploads the tree's other levels on first use. A
 /// device memory budget evicts the least recently used trees. Frames are rendered one at a time per device, in
 /// bands of tile rows so a cancel takes effect between bands, and read back through pinned host buffers.
 
@@ -33,7 +33,9 @@ bool compiled_in();
 
 struct CudaOptions {
   int device = 0;
-  std::size_t memory_budget = 0;  ///< device bytes for resident trees; 0: 80% of the device's free memory
+  /// Device bytes for resident trees; 0: 80% of the device's free memory less the kernels' local memory. A budget
+  /// that does not fit next to the kernels' local memory makes make_cuda_backend throw.
+  std::size_t memory_budget = 0;
 };
 
 /// The CUDA backend on `options.device`. Throws std::runtime_error saying why when there is no usable device.
