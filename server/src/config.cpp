@@ -147,6 +147,14 @@ std::size_t parse_byte_size(const std::string& text) {
   return static_cast<std::size_t>(v * mult);
 }
 
+std::size_t parse_gpu_budget(const std::string& text) {
+  if (text == "auto") return 0;
+  const std::size_t bytes = parse_byte_size(text);
+  if (bytes < (std::size_t(1) << 20))
+    throw std::invalid_argument("GPU memory budget '" + text + "' is below 1 MiB (use auto for the default)");
+  return bytes;
+}
+
 void load_config_file(const std::string& path, ServerConfig& c) {
   std::ifstream in(path);
   if (!in) throw std::invalid_argument("config file '" + path + "' cannot be read");
@@ -188,6 +196,8 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       else if (k == "backend") c.backend = v.get<std::string>();
       else if (k == "threads") c.threads = v.get<int>();
       else if (k == "memory_budget") c.memory_budget = v.is_string() ? parse_byte_size(v.get<std::string>()) : v.get<std::size_t>();
+      else if (k == "gpu_memory_budget")
+        c.gpu_memory_budget = v.is_string() ? parse_gpu_budget(v.get<std::string>()) : v.get<std::size_t>();
       else if (k == "max_sessions") c.max_sessions = v.get<int>();
       else if (k == "log_level") c.log_level = v.get<std::string>();
       else if (k == "web_root") c.web_root = v.get<std::string>();

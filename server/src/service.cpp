@@ -67,7 +67,9 @@ std::unique_ptr<Backend> make_backend(const ServerConfig& c, ThreadPool* pool) {
   std::string why = gpu.why;
   if (gpu.available) {
     try {
-      return cuda::make_cuda_backend({});
+      cuda::CudaOptions o;
+      o.memory_budget = c.gpu_memory_budget;
+      return cuda::make_cuda_backend(o);
     } catch (const std::exception& e) {  // a device that is there but cannot be set up (memory, a broken driver)
       why = e.what();
     }

@@ -17,6 +17,7 @@ struct ServeArgs {
   std::string config_file;
   std::vector<std::string> datasets;
   std::string data_dir, token, token_file, backend = "auto", memory_budget = "8GiB", log_level = "info";
+  std::string gpu_memory_budget = "auto";
   std::string port_file, web_root;
   std::vector<std::string> allow_origin;
   int threads = 0, max_sessions = 64, io_threads = 2, encoder_threads = 1;
@@ -62,6 +63,7 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--backend")) c.backend = a.backend;
   if (given("--threads")) c.threads = a.threads;
   if (given("--memory-budget")) c.memory_budget = server::parse_byte_size(a.memory_budget);
+  if (given("--gpu-memory-budget")) c.gpu_memory_budget = server::parse_gpu_budget(a.gpu_memory_budget);
   if (given("--max-sessions")) c.max_sessions = a.max_sessions;
   if (given("--log-level")) c.log_level = a.log_level;
   if (given("--port-file")) c.port_file = a.port_file;
@@ -100,6 +102,9 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--io-threads", a->io_threads, "Socket threads (they never render or encode)")->check(CLI::Range(1, 64))->capture_default_str();
   cmd->add_option("--encoder-threads", a->encoder_threads, "JPEG encoder threads")->check(CLI::Range(1, 64))->capture_default_str();
   cmd->add_option("--memory-budget", a->memory_budget, "Volumes and trees kept resident; the least recently used go first")->capture_default_str();
+  cmd->add_option("--gpu-memory-budget", a->gpu_memory_budget,
+                  "Device memory for render trees on the GPU (auto: 80% of its free memory, less the kernels' "
+                  "local memory); the least recently used trees go first")->capture_default_str();
   cmd->add_option("--max-sessions", a->max_sessions, "Concurrent WebSocket sessions")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--log-level", a->log_level, "trace, debug, info, warn, error or off")->capture_default_str();
   cmd->add_option("--port-file", a->port_file, "Write the bound port to this file once listening");

@@ -39,6 +39,9 @@ struct ServerConfig {
   int io_threads = 1;
   int encoder_threads = 1;
   std::size_t memory_budget = std::size_t(8) << 30;
+  /// Device bytes for render trees resident on the GPU (cuda backend); 0: 80% of the device's free memory, less
+  /// what the kernels' local memory takes.
+  std::size_t gpu_memory_budget = 0;
   int max_sessions = 64;
   std::string log_level = "info";
   std::string web_root;              ///< static files (default: web/ next to the binary's source tree)
@@ -69,6 +72,8 @@ void load_config_file(const std::string& path, ServerConfig& config);
 
 /// "8GiB", "512MiB", "1.5G", "1000000" → bytes; throws std::invalid_argument.
 std::size_t parse_byte_size(const std::string& text);
+/// "auto" → 0 (the backend's default), else a size of at least 1 MiB; throws std::invalid_argument.
+std::size_t parse_gpu_budget(const std::string& text);
 
 /// The datasets in `dir` that load_volume can read (raw with dims in the name, NRRD, NIfTI), named by their file
 /// name without extensions (characters outside [A-Za-z0-9_.-] become '_'); sorted by name.
