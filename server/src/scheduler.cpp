@@ -1,4 +1,5 @@
-// The render scheduler: one render thread per device (round robin over sessions, latest wins), encoder threads
+// The render scheduler: a render thread per frame in flight on the device (round robin over sessions, latest
+// wins; a session is on at most one of them), encoder threads
 // with a TurboJPEG handle each, a pool of frame buffers reused across frames and sessions.
 #include "iso/server/scheduler.h"
 
@@ -18,8 +19,9 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
 }  // namespace
 
 RenderScheduler::RenderScheduler(Backend& backend, Metrics& metrics, SchedulerOptions options)
-    : backend_(backend), metrics_(metrics), options_(options) {
-  render_thread_ = std::thread([this] { render_loop(); });
+    : backend_(backend), metrics_(metrics), options_(options), frames_in_flight_(std::max(1, backend.frames_in_flight())) {
+  for (int i = 0; i < frames_in_flight_; ++i)
+    render_threads_.emplace_back([this] { render_loop(); });
   for (int i = 0; i < std::max(1, options_.encoder_threads); ++i)
     encoder_threads_.emplace_back([this] { encode_loop(); });
 }
@@ -29,7 +31,7 @@ RenderScheduler::~RenderScheduler() { stop(); }
 void RenderScheduler::stop() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (stop_ && !render_thread_.joinable()) return;
+    if (stop_ && render_threads_.empty()) return;
     stop_ = true;
     for (auto& [key, s] : sessions_) {
       s.pending.reset();
@@ -37,8 +39,10 @@ void RenderScheduler::stop() {
     }
   }
   wake_.notify_all();
-  if (render_thread_.joinable()) render_thread_.join();
-  // Encoders stop after the render thread, so they finish whatever it handed them last.
+  for (auto& t : render_threads_)
+    if (t.joinable()) t.join();
+  render_threads_.clear();
+  // Encoders stop after the render threads, so they finish whatever those handed them last.
   {
     std::lock_guard<std::mutex> lock(encode_mutex_);
     encoders_stop_ = true;
@@ -405,7 +409,8 @@ std::unique_ptr<Frame> RenderScheduler::take_frame() {
 void RenderScheduler::give_frame(std::unique_ptr<Frame> frame) {
   std::lock_guard<std::mutex> lock(frames_mutex_);
   // A few buffers cover one frame on the device and one per encoder; more would only hold memory.
-  if (free_frames_.size() < 4 + encoder_threads_.size()) free_frames_.push_back(std::move(frame));
+  if (free_frames_.size() < static_cast<std::size_t>(3 + frames_in_flight_ + options_.encoder_threads))
+    free_frames_.push_back(std::move(frame));
 }
 
 }  // namespace iso::server

@@ -25,7 +25,8 @@ using namespace std::chrono_literals;
 
 class FakeBackend final : public Backend {
  public:
-  explicit FakeBackend(std::chrono::milliseconds per_frame) : per_frame_(per_frame) {}
+  explicit FakeBackend(std::chrono::milliseconds per_frame, int frames_in_flight = 1)
+      : per_frame_(per_frame), in_flight_(frames_in_flight) {}
 
   struct Call {
     std::int64_t id;
@@ -39,6 +40,10 @@ class FakeBackend final : public Backend {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       started_.push_back(id);
+      ++rendering_now_;
+      max_rendering_ = std::max(max_rendering_, rendering_now_);
+      const auto width = request.camera.width;
+      if (++rendering_of_width_[width] > max_of_one_width_) max_of_one_width_ = rendering_of_width_[width];
     }
     cv_.notify_all();
     FrameStats stats;
@@ -58,6 +63,8 @@ class FakeBackend final : public Backend {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       calls_.push_back({id, request.camera.width, request.camera.height, stats.cancelled});
+      --rendering_now_;
+      --rendering_of_width_[request.camera.width];
     }
     cv_.notify_all();
     return stats;
@@ -65,6 +72,17 @@ class FakeBackend final : public Backend {
   std::string name() const override { return "fake"; }
   std::string device() const override { return "fake: 1 thread"; }
   std::size_t resident_bytes() const override { return 0; }
+  int frames_in_flight() const override { return in_flight_; }
+
+  /// The most renders that ran at once, overall and of one frame width (the tests give each session its own).
+  int max_concurrent() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return max_rendering_;
+  }
+  int max_concurrent_of_one_width() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return max_of_one_width_;
+  }
 
   std::vector<Call> calls() const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -89,6 +107,9 @@ class FakeBackend final : public Backend {
 
  private:
   std::chrono::milliseconds per_frame_;
+  int in_flight_ = 1;
+  int rendering_now_ = 0, max_rendering_ = 0, max_of_one_width_ = 0;
+  std::map<int, int> rendering_of_width_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   std::vector<std::int64_t> started_;
@@ -208,6 +229,30 @@ TEST(Scheduler, RoundRobinSharesTheDeviceEvenly) {
   ASSERT_GT(mean, 20) << "the fake backend should have rendered ~70 frames per session";
   for (int i = 0; i < kSessions; ++i)
     EXPECT_NEAR(counts[i], mean, 0.25 * mean) << "session " << i << " got " << counts[i] << " frames, mean " << mean;
+}
+
+TEST(Scheduler, FramesInFlightComeFromDifferentSessionsAndOneSessionNeverHasTwo) {
+  for (const int in_flight : {1, 3}) {
+    FakeBackend backend(60ms, in_flight);
+    Metrics metrics;
+    RenderScheduler sched(backend, metrics, options());
+    // Four sessions, each flooding with its own frame width, so the fake can tell their renders apart.
+    std::vector<std::unique_ptr<Inbox>> inboxes;
+    std::vector<std::uint64_t> keys;
+    for (int i = 0; i < 4; ++i) {
+      inboxes.push_back(std::make_unique<Inbox>());
+      keys.push_back(sched.open_session(inboxes.back()->deliver()));
+    }
+    std::int64_t id = 1;
+    for (int round = 0; round < 10; ++round, ++id) {
+      for (std::size_t i = 0; i < keys.size(); ++i) sched.submit(keys[i], job(id, 64 + static_cast<int>(i)));
+      std::this_thread::sleep_for(20ms);  // pacing of the flood, not synchronisation
+    }
+    for (auto& in : inboxes) ASSERT_TRUE(in->wait_for(id - 1, 5s)) << "a session's last job was never delivered";
+    sched.stop();
+    EXPECT_EQ(backend.max_concurrent(), in_flight) << "the backend asked for " << in_flight << " frames at once";
+    EXPECT_EQ(backend.max_concurrent_of_one_width(), 1) << "one session had two frames on the device at once";
+  }
 }
 
 TEST(Scheduler, InteractiveIsSmallerThenAStillOfTheSameIdFollows) {

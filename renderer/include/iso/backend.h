@@ -42,6 +42,10 @@ class Backend {
   virtual std::string name() const = 0;
   /// The device in words, for logs and the `hello` answer: "cpu: 2 threads", "cuda: NVIDIA H100 (sm_90)".
   virtual std::string device() const = 0;
+  /// How many frames a caller should keep on this backend at once. 1 (the CPU) where one frame already fills the
+  /// device; more where a lone frame leaves it idle part of the time (a GPU between launches, synchronisations and
+  /// readbacks), so frames of different sessions overlap there. render() is safe from that many threads at once.
+  virtual int frames_in_flight() const { return 1; }
   /// Bytes this backend holds itself: device copies of trees and frame scratch (the CPU backend reads trees in
   /// place, so only its scratch).
   virtual std::size_t resident_bytes() const = 0;

@@ -1,8 +1,9 @@
 #pragma once
 /// \file scheduler.h
-/// The render scheduler of one device. Sessions submit render jobs; the scheduler renders them one at a time
-/// over the whole device, taking sessions in round-robin order, and hands each frame to an encoder thread
-/// (TurboJPEG), so encoding overlaps the next render.
+/// The render scheduler of one device. Sessions submit render jobs; the scheduler renders them, taking sessions in
+/// round-robin order, and hands each frame to an encoder thread (TurboJPEG), so encoding overlaps the next render.
+/// It keeps the backend's frames_in_flight() frames on the device at once (one render thread each; 1 on the CPU,
+/// whose frames use every core), never two of one session.
 ///
 /// Latest wins: a session has at most one job on the device and one pending; a newer job replaces the pending
 /// one, which is dropped unanswered. Interactive jobs render at a reduced resolution (the session's ratio,
@@ -87,7 +88,7 @@ class RenderScheduler {
   void cancel(std::uint64_t session);
   /// Runs `task` on an encoder thread (short CPU work that must not run on IO threads, e.g. a pick).
   void post_cpu_task(std::function<void()> task);
-  /// Wakes the render thread (a tree became ready).
+  /// Wakes the render threads (a tree became ready).
   void notify();
 
   std::size_t queue_depth() const;
@@ -144,6 +145,7 @@ class RenderScheduler {
   Backend& backend_;
   Metrics& metrics_;
   SchedulerOptions options_;
+  const int frames_in_flight_;  ///< render threads: the backend's frames_in_flight()
 
   mutable std::mutex mutex_;
   std::condition_variable wake_;
@@ -156,12 +158,12 @@ class RenderScheduler {
   std::condition_variable encode_wake_;
   std::deque<EncodeTask> encode_queue_;
   std::deque<std::function<void()>> cpu_tasks_;
-  bool encoders_stop_ = false;  ///< set once the render thread has ended (encode_mutex_)
+  bool encoders_stop_ = false;  ///< set once the render threads have ended (encode_mutex_)
 
   std::mutex frames_mutex_;
   std::vector<std::unique_ptr<Frame>> free_frames_;
 
-  std::thread render_thread_;
+  std::vector<std::thread> render_threads_;
   std::vector<std::thread> encoder_threads_;
 };
 
