@@ -60,12 +60,21 @@ TEST(Config, ByteSizes) {
   EXPECT_THROW(parse_byte_size("-5MiB"), std::invalid_argument);
 }
 
+TEST(Config, GpuBudgetIsAutoOrASizeOfAtLeastOneMebibyte) {
+  EXPECT_EQ(parse_gpu_budget("auto"), 0u);
+  EXPECT_EQ(parse_gpu_budget("12GiB"), std::size_t(12) << 30);
+  EXPECT_THROW(parse_gpu_budget("0"), std::invalid_argument);  // not "no budget": auto says that
+  EXPECT_THROW(parse_gpu_budget("100KiB"), std::invalid_argument);
+  EXPECT_THROW(parse_gpu_budget("lots"), std::invalid_argument);
+}
+
 TEST(Config, ConfigFileWithABadKeyNamesFileAndKey) {
   char tmpl[] = "/tmp/isowave-cfg-XXXXXX";
   ASSERT_NE(mkdtemp(tmpl), nullptr);
   const std::string good = std::string(tmpl) + "/good.json", bad = std::string(tmpl) + "/bad.json";
   std::ofstream(good) << R"({"listen": "127.0.0.1:0", "token": "abc", "datasets": [{"name": "s", "path": "synth:sphere:16"}],
-                            "request_timeout": 12, "max_auth_failures": 4, "private_static": true})";
+                            "request_timeout": 12, "max_auth_failures": 4, "private_static": true,
+                            "gpu_memory_budget": "2GiB"})";
   std::ofstream(bad) << R"({"listen": "127.0.0.1:0", "no_such_key": 1})";
   ServerConfig c;
   ASSERT_NO_THROW(load_config_file(good, c));
@@ -73,6 +82,7 @@ TEST(Config, ConfigFileWithABadKeyNamesFileAndKey) {
   EXPECT_EQ(c.request_timeout_s, 12);
   EXPECT_EQ(c.max_auth_failures, 4);
   EXPECT_TRUE(c.private_static);
+  EXPECT_EQ(c.gpu_memory_budget, std::size_t(2) << 30);
   ASSERT_EQ(c.datasets.size(), 1u);
   EXPECT_EQ(c.datasets[0].name, "s");
   ServerConfig d;

@@ -212,5 +212,16 @@ class BackendChoiceTest(unittest.TestCase):
             return json.loads(await asyncio.wait_for(ws.recv(), 10))
 
 
+class GpuBudgetFlagTest(unittest.TestCase):
+    """A GPU memory budget that is no size is refused before anything starts, naming the flag."""
+
+    def test_a_bad_budget_names_the_flag(self):
+        for bad in ("0", "lots"):
+            r = subprocess.run([BIN, "serve", "--listen", "127.0.0.1:0", "--backend", "cpu", "--gpu-memory-budget",
+                                bad, "--dataset", SPHERE], capture_output=True, text=True, timeout=30)
+            self.assertNotEqual(r.returncode, 0, bad)
+            self.assertIn("--gpu-memory-budget", r.stderr, bad)
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -63,7 +63,13 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--backend")) c.backend = a.backend;
   if (given("--threads")) c.threads = a.threads;
   if (given("--memory-budget")) c.memory_budget = server::parse_byte_size(a.memory_budget);
-  if (given("--gpu-memory-budget")) c.gpu_memory_budget = server::parse_gpu_budget(a.gpu_memory_budget);
+  if (given("--gpu-memory-budget")) {
+    try {
+      c.gpu_memory_budget = server::parse_gpu_budget(a.gpu_memory_budget);
+    } catch (const std::invalid_argument& e) {
+      throw CLI::ValidationError("--gpu-memory-budget", e.what());
+    }
+  }
   if (given("--max-sessions")) c.max_sessions = a.max_sessions;
   if (given("--log-level")) c.log_level = a.log_level;
   if (given("--port-file")) c.port_file = a.port_file;
