@@ -1,8 +1,12 @@
 // The CUDA backend: resident render trees (one device buffer per level), the shared pixel body launched one
-// thread per pixel and one block per 16×16 tile, bands of tile rows between cancel checks, pinned readback.
+// thread per pixel and one block per 16×16 tile, bands of tile rows between cancel checks, pinned readback, and
+// kFramesInFlight frames at once, each on its own stream.
 #include <cuda_runtime.h>
 
 #include <algorithm>
+#include <atomic>
+#include <condition_variable>
+#include <memory>
 #include <chrono>
 #include <climits>
 #include <cstring>
@@ -88,6 +92,11 @@ std::size_t kernel_local_reserve(int device) {
 /// Tile rows per launch: a cancel waits for at most one band (~1/8 of a 1080p frame).
 constexpr int kBandTileRows = 8;
 
+/// Frames on the device at once, each on its own stream from its own slot: a lone frame leaves the GPU idle at
+/// every band's synchronisation, at the tail of each band's last wave of blocks and during its readback, so the
+/// scheduler keeps this many frames (of different sessions) in flight.
+constexpr int kFramesInFlight = 4;
+
 /// One level as uploaded: its device buffer and the view whose pointers point into it.
 struct DeviceLevel {
   DeviceBuffer buffer;
@@ -101,11 +110,21 @@ struct DeviceTree {
   std::vector<DeviceLevel> levels;
   DeviceBuffer views;  ///< LevelView[level_count]
   std::uint64_t last_use = 0;
+  int frames_using = 0;  ///< frames in flight on it: never evicted while > 0
   std::size_t bytes() const {
     std::size_t n = views.size();
     for (const auto& l : levels) n += l.buffer.size();
     return n;
   }
+};
+
+/// What one frame in flight owns: its stream, its device outputs and its pinned readback buffers (grow-only,
+/// reused by the frames that take the slot after it).
+struct FrameSlot {
+  cudaStream_t stream = nullptr;
+  DeviceBuffer rgb, depth, normals, counters;
+  PinnedBuffer host_rgb, host_depth, host_normals, host_counters;
+  std::atomic<std::size_t> device_bytes{0};  ///< read by resident_bytes() while the frame runs
 };
 
 class CudaBackend final : public Backend {
@@ -115,7 +134,6 @@ class CudaBackend final : public Backend {
     if (!info.available) throw std::runtime_error(info.why);
     info_ = info;
     check(cudaSetDevice(device_), "cudaSetDevice");
-    check(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking), "cudaStreamCreate");
     local_reserve_ = kernel_local_reserve(device_);
     const std::size_t usable = info.free_bytes > local_reserve_ ? info.free_bytes - local_reserve_ : 0;
     if (o.memory_budget > usable)
@@ -123,12 +141,21 @@ class CudaBackend final : public Backend {
                                info.name + " has " + std::to_string(info.free_bytes >> 20) + " MiB free, of which " +
                                std::to_string(local_reserve_ >> 20) + " MiB go to the kernels' local memory");
     budget_ = o.memory_budget ? o.memory_budget : usable / 10 * 8;
-    counters_.allocate(sizeof(DeviceCounters));
-    host_counters_.reserve(sizeof(DeviceCounters));
+    for (int i = 0; i < kFramesInFlight; ++i) {
+      auto slot = std::make_unique<FrameSlot>();
+      check(cudaStreamCreateWithFlags(&slot->stream, cudaStreamNonBlocking), "cudaStreamCreate");
+      slot->counters.allocate(sizeof(DeviceCounters));
+      slot->host_counters.reserve(sizeof(DeviceCounters));
+      slot->device_bytes = slot->counters.size();
+      free_slots_.push_back(slot.get());
+      slots_.push_back(std::move(slot));
+    }
   }
   ~CudaBackend() override {
+    cudaDeviceSynchronize();
     trees_.clear();
-    if (stream_) cudaStreamDestroy(stream_);
+    for (auto& slot : slots_)
+      if (slot->stream) cudaStreamDestroy(slot->stream);
   }
 
   std::string name() const override { return "cuda"; }
@@ -137,9 +164,15 @@ class CudaBackend final : public Backend {
            std::to_string(info_.total_bytes >> 20) + " MiB; trees up to " + std::to_string(budget_ >> 20) +
            " MiB, kernels' local memory " + std::to_string(local_reserve_ >> 20) + " MiB)";
   }
+  int frames_in_flight() const override { return kFramesInFlight; }
   std::size_t resident_bytes() const override {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return resident_locked() + frame_bytes();
+    std::size_t n = 0;
+    {
+      std::lock_guard<std::mutex> lock(trees_mutex_);
+      n = resident_locked();
+    }
+    for (const auto& slot : slots_) n += slot->device_bytes.load(std::memory_order_relaxed);
+    return n;
   }
 
   FrameStats render(const std::shared_ptr<const RenderTree>& tree_ptr, const FrameRequest& r, Frame& out,
@@ -147,52 +180,56 @@ class CudaBackend final : public Backend {
     if (!tree_ptr) throw std::invalid_argument("no render tree given");
     const RenderTree& tree = *tree_ptr;
     validate_request(r, tree);
-    std::lock_guard<std::mutex> lock(mutex_);
     const auto t0 = std::chrono::steady_clock::now();
-    check(cudaSetDevice(device_), "cudaSetDevice");
+    check(cudaSetDevice(device_), "cudaSetDevice");  // per host thread
+    SlotLease lease(*this);
+    FrameSlot& fs = lease.slot;
+    TreeUse use(*this, tree_ptr, r.level, fs.stream);
     prepare_frame(r, out);
-    DeviceTree& dt = resident(tree_ptr, r.level);
     const std::size_t pixels = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
-    rgb_.reserve(pixels * 3);
-    host_rgb_.reserve(pixels * 3);
+    fs.rgb.reserve(pixels * 3);
+    fs.host_rgb.reserve(pixels * 3);
     if (r.want_depth) {
-      depth_.reserve(pixels * sizeof(float));
-      host_depth_.reserve(pixels * sizeof(float));
+      fs.depth.reserve(pixels * sizeof(float));
+      fs.host_depth.reserve(pixels * sizeof(float));
     }
     if (r.want_normals) {
-      normals_.reserve(pixels * 3 * sizeof(float));
-      host_normals_.reserve(pixels * 3 * sizeof(float));
+      fs.normals.reserve(pixels * 3 * sizeof(float));
+      fs.host_normals.reserve(pixels * 3 * sizeof(float));
     }
+    fs.device_bytes = fs.rgb.size() + fs.depth.size() + fs.normals.size() + fs.counters.size();
     // Counters start from pinned memory (the readback below reuses it, in stream order).
-    auto* counters = reinterpret_cast<DeviceCounters*>(host_counters_.get());
+    auto* counters = reinterpret_cast<DeviceCounters*>(fs.host_counters.get());
     *counters = DeviceCounters{};
     counters->level_min = INT_MAX;
-    check(cudaMemcpyAsync(counters_.get(), counters, sizeof(DeviceCounters), cudaMemcpyHostToDevice, stream_),
+    check(cudaMemcpyAsync(fs.counters.get(), counters, sizeof(DeviceCounters), cudaMemcpyHostToDevice, fs.stream),
           "counters");
     const int tiles_x = (r.camera.width + kPixelTile - 1) / kPixelTile;
     const int tiles_y = (r.camera.height + kPixelTile - 1) / kPixelTile;
     const int rows_done = dispatch_degree(tree.degree(), [&](auto deg) {
       constexpr int D = decltype(deg)::value;
-      if (r.precision == Precision::f64) return launch<double, D>(tree, r, dt, tiles_x, tiles_y, control);
-      return launch<float, D>(tree, r, dt, tiles_x, tiles_y, control);
+      if (r.precision == Precision::f64) return launch<double, D>(tree, r, use.views, fs, tiles_x, tiles_y, control);
+      return launch<float, D>(tree, r, use.views, fs, tiles_x, tiles_y, control);
     });
     // Readback through pinned buffers, then into the caller's frame: only the tile rows rendered (a cancelled
     // frame's other rows hold whatever the device buffer held, and the scheduler drops cancelled frames anyway).
     const std::size_t done = std::min(pixels, static_cast<std::size_t>(rows_done) * kPixelTile *
                                                   static_cast<std::size_t>(r.camera.width));
-    check(cudaMemcpyAsync(counters, counters_.get(), sizeof(DeviceCounters), cudaMemcpyDeviceToHost, stream_), "counters");
-    check(cudaMemcpyAsync(host_rgb_.get(), rgb_.get(), done * 3, cudaMemcpyDeviceToHost, stream_), "rgb readback");
+    check(cudaMemcpyAsync(counters, fs.counters.get(), sizeof(DeviceCounters), cudaMemcpyDeviceToHost, fs.stream),
+          "counters");
+    check(cudaMemcpyAsync(fs.host_rgb.get(), fs.rgb.get(), done * 3, cudaMemcpyDeviceToHost, fs.stream), "rgb readback");
     if (r.want_depth)
-      check(cudaMemcpyAsync(host_depth_.get(), depth_.get(), done * sizeof(float), cudaMemcpyDeviceToHost, stream_),
+      check(cudaMemcpyAsync(fs.host_depth.get(), fs.depth.get(), done * sizeof(float), cudaMemcpyDeviceToHost,
+                            fs.stream),
             "depth readback");
     if (r.want_normals)
-      check(cudaMemcpyAsync(host_normals_.get(), normals_.get(), done * 3 * sizeof(float), cudaMemcpyDeviceToHost,
-                            stream_),
+      check(cudaMemcpyAsync(fs.host_normals.get(), fs.normals.get(), done * 3 * sizeof(float), cudaMemcpyDeviceToHost,
+                            fs.stream),
             "normals readback");
-    check(cudaStreamSynchronize(stream_), "frame");
-    std::memcpy(out.rgb.data(), host_rgb_.get(), done * 3);
-    if (r.want_depth) std::memcpy(out.depth.data(), host_depth_.get(), done * sizeof(float));
-    if (r.want_normals) std::memcpy(out.normals.data(), host_normals_.get(), done * 3 * sizeof(float));
+    check(cudaStreamSynchronize(fs.stream), "frame");
+    std::memcpy(out.rgb.data(), fs.host_rgb.get(), done * 3);
+    if (r.want_depth) std::memcpy(out.depth.data(), fs.host_depth.get(), done * sizeof(float));
+    if (r.want_normals) std::memcpy(out.normals.data(), fs.host_normals.get(), done * 3 * sizeof(float));
 
     FrameStats st;
     st.rays = pixels;
@@ -211,15 +248,58 @@ class CudaBackend final : public Backend {
   }
 
  private:
-  /// Renders band after band; returns the tile rows finished (all of them unless stopped).
+  /// A free frame slot for the length of one render (waits for one when all are in flight).
+  struct SlotLease {
+    explicit SlotLease(CudaBackend& b) : backend(b), slot(b.take_slot()) {}
+    ~SlotLease() { backend.give_slot(&slot); }
+    SlotLease(const SlotLease&) = delete;
+    SlotLease& operator=(const SlotLease&) = delete;
+    CudaBackend& backend;
+    FrameSlot& slot;
+  };
+
+  /// The tree resident with the levels a frame needs, held against eviction until the frame ends.
+  struct TreeUse {
+    TreeUse(CudaBackend& b, const std::shared_ptr<const RenderTree>& tree, int level, cudaStream_t stream) : backend(b) {
+      std::lock_guard<std::mutex> lock(b.trees_mutex_);
+      dt = &b.resident(tree, level, stream);
+      ++dt->frames_using;
+      views = static_cast<const LevelView*>(dt->views.get());
+    }
+    ~TreeUse() {
+      std::lock_guard<std::mutex> lock(backend.trees_mutex_);
+      --dt->frames_using;
+    }
+    TreeUse(const TreeUse&) = delete;
+    TreeUse& operator=(const TreeUse&) = delete;
+    CudaBackend& backend;
+    DeviceTree* dt = nullptr;  ///< a std::map node: stays put while other entries come and go
+    const LevelView* views = nullptr;
+  };
+
+  FrameSlot& take_slot() {
+    std::unique_lock<std::mutex> lock(slots_mutex_);
+    slot_free_.wait(lock, [&] { return !free_slots_.empty(); });
+    FrameSlot* s = free_slots_.back();
+    free_slots_.pop_back();
+    return *s;
+  }
+  void give_slot(FrameSlot* s) {
+    {
+      std::lock_guard<std::mutex> lock(slots_mutex_);
+      free_slots_.push_back(s);
+    }
+    slot_free_.notify_one();
+  }
+
+  /// Renders band after band on the slot's stream; returns the tile rows finished (all of them unless stopped).
   template <class T, int D>
-  int launch(const RenderTree& tree, const FrameRequest& r, DeviceTree& dt, int tiles_x, int tiles_y,
-             const RenderControl& control) {
+  int launch(const RenderTree& tree, const FrameRequest& r, const LevelView* views, FrameSlot& fs, int tiles_x,
+             int tiles_y, const RenderControl& control) {
     PixelKernel<T> k = make_pixel_kernel<T>(tree, r);
-    k.rgb = static_cast<std::uint8_t*>(rgb_.get());
-    k.depth = r.want_depth ? static_cast<float*>(depth_.get()) : nullptr;
-    k.normals = r.want_normals ? static_cast<float*>(normals_.get()) : nullptr;
-    const auto* views = static_cast<const LevelView*>(dt.views.get());
+    k.rgb = static_cast<std::uint8_t*>(fs.rgb.get());
+    k.depth = r.want_depth ? static_cast<float*>(fs.depth.get()) : nullptr;
+    k.normals = r.want_normals ? static_cast<float*>(fs.normals.get()) : nullptr;
     const dim3 block(kPixelTile, kPixelTile);
     int row0 = 0;
     for (; row0 < tiles_y; row0 += kBandTileRows) {
@@ -227,31 +307,31 @@ class CudaBackend final : public Backend {
       if (control.should_stop()) break;
       const int rows = std::min(kBandTileRows, tiles_y - row0);
       const dim3 grid(static_cast<unsigned>(tiles_x), static_cast<unsigned>(rows));
-      render_band<T, D><<<grid, block, 0, stream_>>>(k, views, row0,
-                                                     static_cast<DeviceCounters*>(counters_.get()));
+      render_band<T, D><<<grid, block, 0, fs.stream>>>(k, views, row0, static_cast<DeviceCounters*>(fs.counters.get()));
       check(cudaGetLastError(), "render kernel launch");
-      check(cudaStreamSynchronize(stream_), "render kernel");
+      check(cudaStreamSynchronize(fs.stream), "render kernel");
     }
     return std::min(row0, tiles_y);
   }
 
-  /// The tree's device copy with the levels `level` needs uploaded (auto-LOD: all of them). Evicts the least
-  /// recently used other trees to stay within the budget. mutex_ held.
-  DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level) {
+  /// The tree's device copy with the levels `level` needs uploaded (auto-LOD: all of them), uploading on
+  /// `stream`. Evicts the least recently used trees no frame is using to stay within the budget. trees_mutex_ held.
+  DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream) {
     const RenderTree* key = tree_ptr.get();
-    // Entries of trees that are gone are dropped. A new tree at a freed tree's address finds the old entry
-    // expired (its weak_ptr outlives nothing), so it is never mistaken for the old one.
+    // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
+    // freed tree's address finds the old entry expired, so it is never mistaken for the old one.
     for (auto it = trees_.begin(); it != trees_.end();)
-      it = it->second.tree.expired() ? trees_.erase(it) : std::next(it);
+      it = it->second.tree.expired() && it->second.frames_using == 0 ? trees_.erase(it) : std::next(it);
     DeviceTree& dt = trees_[key];
     const int count = tree_ptr->level_count();
     if (dt.levels.empty()) {
       // Set up in full before the entry counts as resident: a throw (out of memory) leaves an entry without a
       // tree, which the next call's sweep drops. Views of levels not yet uploaded stay zero (the kernel reads only
-      // uploaded ones); zeroed on stream_, which is non-blocking and so not ordered with the default stream.
+      // uploaded ones); zeroed on `stream`, which is non-blocking and so not ordered with the default stream.
       DeviceBuffer views;
       views.allocate(sizeof(LevelView) * static_cast<std::size_t>(count));
-      check(cudaMemsetAsync(views.get(), 0, views.size(), stream_), "views");
+      check(cudaMemsetAsync(views.get(), 0, views.size(), stream), "views");
+      check(cudaStreamSynchronize(stream), "views");
       dt.views = std::move(views);
       dt.levels.resize(static_cast<std::size_t>(count));
       dt.tree = tree_ptr;
@@ -259,11 +339,11 @@ class CudaBackend final : public Backend {
     dt.last_use = ++use_clock_;
     for (int j = 0; j < count; ++j)
       if ((level == kAutoLevel || j == level) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
-        upload_level(*tree_ptr, key, dt, j);
+        upload_level(*tree_ptr, key, dt, j, stream);
     return dt;
   }
 
-  void upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j) {
+  void upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream) {
     const Level& L = tree.level(j);
     make_room(key, L.stored_bytes());
     // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
@@ -271,26 +351,30 @@ class CudaBackend final : public Backend {
     // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
     DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
     dl.buffer.allocate(L.stored_bytes());
-    check(cudaMemcpyAsync(dl.buffer.get(), L.storage.data(), L.stored_bytes(), cudaMemcpyHostToDevice, stream_),
+    check(cudaMemcpyAsync(dl.buffer.get(), L.storage.data(), L.stored_bytes(), cudaMemcpyHostToDevice, stream),
           "tree upload");
     dl.view = packed_view(tree.view(j), L.layout, static_cast<const float*>(dl.buffer.get()));
     check(cudaMemcpyAsync(static_cast<LevelView*>(dt.views.get()) + j, &dl.view, sizeof(LevelView),
-                          cudaMemcpyHostToDevice, stream_),
+                          cudaMemcpyHostToDevice, stream),
           "view upload");
-    check(cudaStreamSynchronize(stream_), "tree upload");
+    // Before any frame reads it: frames on other streams see it uploaded only after this returns.
+    check(cudaStreamSynchronize(stream), "tree upload");
     dl.uploaded = true;
   }
 
-  /// Frees least recently used trees (never `keep`) until `bytes` more fit in the budget; throws when even
-  /// then they do not.
+  /// Frees least recently used trees (never `keep`, never one a frame is using) until `bytes` more fit in the
+  /// budget; throws when even then they do not.
   void make_room(const RenderTree* keep, std::size_t bytes) {
     while (resident_locked() + bytes > budget_) {
       auto victim = trees_.end();
       for (auto it = trees_.begin(); it != trees_.end(); ++it)
-        if (it->first != keep && (victim == trees_.end() || it->second.last_use < victim->second.last_use)) victim = it;
+        if (it->first != keep && it->second.frames_using == 0 &&
+            (victim == trees_.end() || it->second.last_use < victim->second.last_use))
+          victim = it;
       if (victim == trees_.end())
         throw std::runtime_error("the render tree needs " + std::to_string((resident_locked() + bytes) >> 20) +
-                                 " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) + " MiB");
+                                 " MiB of device memory with the trees in use; the budget is " +
+                                 std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget)");
       trees_.erase(victim);
     }
   }
@@ -300,18 +384,18 @@ class CudaBackend final : public Backend {
     for (const auto& [k, t] : trees_) n += t.bytes();
     return n;
   }
-  std::size_t frame_bytes() const { return rgb_.size() + depth_.size() + normals_.size() + counters_.size(); }
 
   int device_;
   DeviceInfo info_;
-  cudaStream_t stream_ = nullptr;
   std::size_t budget_ = 0;
   std::size_t local_reserve_ = 0;
-  mutable std::mutex mutex_;
+  mutable std::mutex trees_mutex_;  ///< trees_, use_clock_ and every DeviceTree in them
   std::map<const RenderTree*, DeviceTree> trees_;
   std::uint64_t use_clock_ = 0;
-  DeviceBuffer rgb_, depth_, normals_, counters_;
-  PinnedBuffer host_rgb_, host_depth_, host_normals_, host_counters_;
+  std::vector<std::unique_ptr<FrameSlot>> slots_;
+  std::mutex slots_mutex_;
+  std::condition_variable slot_free_;
+  std::vector<FrameSlot*> free_slots_;
 };
 
 }  // namespace

@@ -9,8 +9,11 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <ostream>
+#include <thread>
+#include <vector>
 
 #include "iso/cpu_renderer.h"
 #include "iso/cuda/cuda_backend.h"
@@ -222,6 +225,98 @@ TEST(GpuBackend, ReportsItselfOrWhyNot) {
   }
   EXPECT_EQ(gpu()->name(), "cuda");
   EXPECT_NE(gpu()->device().find(info.name), std::string::npos);
+}
+
+/// A small scene per synthetic field: the request the frames-in-flight and budget tests render.
+FrameRequest scene(const RenderTree& tree, int level) {
+  FrameRequest req;
+  const auto range = tree.value_range();
+  req.isos = {IsoSurface{0.5 * (range[0] + range[1])}};
+  const auto d = tree.dims();
+  const Vec3<double> mid{0.5 * (d[0] - 1), 0.5 * (d[1] - 1), 0.5 * (d[2] - 1)};
+  req.camera.target = mid;
+  req.camera.eye = mid + Vec3<double>{1.6 * d[0], -1.2 * d[1], 0.8 * d[2]};
+  req.camera.up = {0, 0, 1};
+  req.camera.width = 200;
+  req.camera.height = 150;
+  req.level = level;
+  req.want_depth = true;
+  return req;
+}
+
+TEST(GpuBackend, FramesInFlightOnSharedTreesMatchFramesRenderedOneAtATime) {
+  ISO_REQUIRE_GPU();
+  ASSERT_GT(gpu()->frames_in_flight(), 1);
+  struct Job {
+    std::shared_ptr<const RenderTree> tree;
+    FrameRequest req;
+    Frame reference;
+  };
+  std::vector<Job> jobs;
+  const std::pair<const char*, int> fields[] = {{"sphere", 3}, {"torus", 2}, {"marschner-lobb", 1}};
+  for (const auto& [name, degree] : fields) {
+    auto tree = test::build_tree(make_synthetic(name, 48), degree, 2);
+    for (int level : {0, 1, kAutoLevel}) jobs.push_back({tree, scene(*tree, level), {}});
+  }
+  for (auto& j : jobs) ASSERT_FALSE(gpu()->render(j.tree, j.req, j.reference).cancelled);
+  // Twice as many threads as frames in flight, each through every job in its own order, three times.
+  const int threads = 2 * gpu()->frames_in_flight();
+  std::vector<int> mismatches(static_cast<std::size_t>(threads), 0);
+  std::vector<std::string> errors(static_cast<std::size_t>(threads));
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t)
+    pool.emplace_back([&, t] {
+      try {
+        Frame f;
+        for (int round = 0; round < 3; ++round)
+          for (std::size_t k = 0; k < jobs.size(); ++k) {
+            const Job& j = jobs[(k * 7 + static_cast<std::size_t>(t)) % jobs.size()];
+            gpu()->render(j.tree, j.req, f);
+            if (f.rgb != j.reference.rgb || std::memcmp(f.depth.data(), j.reference.depth.data(),
+                                                        f.depth.size() * sizeof(float)) != 0)
+              ++mismatches[static_cast<std::size_t>(t)];
+          }
+      } catch (const std::exception& e) {
+        errors[static_cast<std::size_t>(t)] = e.what();
+      }
+    });
+  for (auto& th : pool) th.join();
+  for (int t = 0; t < threads; ++t) {
+    EXPECT_TRUE(errors[static_cast<std::size_t>(t)].empty()) << "thread " << t << ": " << errors[static_cast<std::size_t>(t)];
+    EXPECT_EQ(mismatches[static_cast<std::size_t>(t)], 0) << "thread " << t << ": frames differ from the serial ones";
+  }
+}
+
+TEST(GpuBackend, TheTreeBudgetEvictsTheLeastRecentlyUsedTreeAndRefusesWhatCannotFit) {
+  ISO_REQUIRE_GPU();
+  auto a = test::build_tree(make_synthetic("sphere", 64), 3, 2);
+  auto b = test::build_tree(make_synthetic("torus", 64), 3, 2);
+  // Room for about one and a half trees: B's upload must evict A, and A's return must evict B.
+  cuda::CudaOptions o;
+  o.memory_budget = a->resident_bytes() * 3 / 2 + (std::size_t(1) << 16);
+  auto backend = cuda::make_cuda_backend(o);
+  Frame f, first_a;
+  ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel), first_a).cancelled);
+  const std::size_t with_a = backend->resident_bytes();
+  ASSERT_FALSE(backend->render(b, scene(*b, kAutoLevel), f).cancelled);
+  EXPECT_LE(backend->resident_bytes(), with_a + b->resident_bytes() - a->resident_bytes() + (std::size_t(1) << 20))
+      << "tree A should have been evicted to make room for B";
+  ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel), f).cancelled);
+  EXPECT_EQ(f.rgb, first_a.rgb) << "tree A re-uploaded after its eviction renders differently";
+  // A budget below one tree: a clear error naming the flag, and the backend still works for what fits.
+  o.memory_budget = a->resident_bytes() / 4;
+  auto small = cuda::make_cuda_backend(o);
+  try {
+    small->render(a, scene(*a, kAutoLevel), f);
+    ADD_FAILURE() << "a tree four times the budget was uploaded";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("--gpu-memory-budget"), std::string::npos) << e.what();
+  }
+  auto tiny = test::build_tree(make_synthetic("sphere", 16), 1, 0);
+  EXPECT_FALSE(small->render(tiny, scene(*tiny, 0), f).cancelled);
+  // A budget larger than the device: refused when the backend is made.
+  o.memory_budget = cuda::probe_device().total_bytes * 2;
+  EXPECT_THROW(cuda::make_cuda_backend(o), std::runtime_error);
 }
 
 }  // namespace

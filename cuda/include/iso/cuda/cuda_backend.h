@@ -6,9 +6,10 @@
 ///
 /// Render trees are uploaded once per device and stay resident, shared by every session: each level is one
 /// device buffer (coefficients, then its min/max pyramid and cell ranges, at offsets) filled by one copy of the
-/// level's host buffer (Level::storage). A fixed-level frame uploads only its level; auto-LOD uploads the tree's other levels on first use. A
-/// device memory budget evicts the least recently used trees. Frames are rendered one at a time per device, in
-/// bands of tile rows so a cancel takes effect between bands, and read back through pinned host buffers.
+/// level's host buffer (Level::storage). A fixed-level frame uploads only its level; auto-LOD uploads the tree's
+/// other levels on first use. A device memory budget evicts the least recently used trees no frame is using.
+/// Several frames are in flight at once (frames_in_flight()), each on its own stream, in bands of tile rows so a
+/// cancel takes effect between bands, and read back through its own pinned host buffers.
 
 #include <cstddef>
 #include <memory>
