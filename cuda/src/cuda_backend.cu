@@ -121,10 +121,24 @@ struct DeviceTree {
 /// What one frame in flight owns: its stream, its device outputs and its pinned readback buffers (grow-only,
 /// reused by the frames that take the slot after it).
 struct FrameSlot {
+  FrameSlot() { check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "cudaStreamCreate"); }
+  ~FrameSlot() { cudaStreamDestroy(stream); }
+  FrameSlot(const FrameSlot&) = delete;
+  FrameSlot& operator=(const FrameSlot&) = delete;
   cudaStream_t stream = nullptr;
   DeviceBuffer rgb, depth, normals, counters;
   PinnedBuffer host_rgb, host_depth, host_normals, host_counters;
   std::atomic<std::size_t> device_bytes{0};  ///< read by resident_bytes() while the frame runs
+};
+
+/// Waits for everything queued on a stream; declared after the objects a frame's device work uses, so that a
+/// frame that throws midway leaves nothing running on the GPU when its tree and slot are handed back.
+struct StreamDrain {
+  cudaStream_t stream;
+  ~StreamDrain() {
+    cudaStreamSynchronize(stream);
+    cudaGetLastError();  // the frame's own error was thrown already
+  }
 };
 
 class CudaBackend final : public Backend {
@@ -143,7 +157,6 @@ class CudaBackend final : public Backend {
     budget_ = o.memory_budget ? o.memory_budget : usable / 10 * 8;
     for (int i = 0; i < kFramesInFlight; ++i) {
       auto slot = std::make_unique<FrameSlot>();
-      check(cudaStreamCreateWithFlags(&slot->stream, cudaStreamNonBlocking), "cudaStreamCreate");
       slot->counters.allocate(sizeof(DeviceCounters));
       slot->host_counters.reserve(sizeof(DeviceCounters));
       slot->device_bytes = slot->counters.size();
@@ -152,10 +165,10 @@ class CudaBackend final : public Backend {
     }
   }
   ~CudaBackend() override {
+    cudaSetDevice(device_);  // this may be another host thread than the ones that rendered
     cudaDeviceSynchronize();
     trees_.clear();
-    for (auto& slot : slots_)
-      if (slot->stream) cudaStreamDestroy(slot->stream);
+    slots_.clear();
   }
 
   std::string name() const override { return "cuda"; }
@@ -165,12 +178,9 @@ class CudaBackend final : public Backend {
            " MiB, kernels' local memory " + std::to_string(local_reserve_ >> 20) + " MiB)";
   }
   int frames_in_flight() const override { return kFramesInFlight; }
+  /// Lock-free (the /metrics handler calls it): an upload holds trees_mutex_ for as long as its copy takes.
   std::size_t resident_bytes() const override {
-    std::size_t n = 0;
-    {
-      std::lock_guard<std::mutex> lock(trees_mutex_);
-      n = resident_locked();
-    }
+    std::size_t n = resident_trees_bytes_.load(std::memory_order_relaxed);
     for (const auto& slot : slots_) n += slot->device_bytes.load(std::memory_order_relaxed);
     return n;
   }
@@ -185,6 +195,7 @@ class CudaBackend final : public Backend {
     SlotLease lease(*this);
     FrameSlot& fs = lease.slot;
     TreeUse use(*this, tree_ptr, r.level, fs.stream);
+    const StreamDrain drain{fs.stream};
     prepare_frame(r, out);
     const std::size_t pixels = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
     fs.rgb.reserve(pixels * 3);
@@ -261,14 +272,23 @@ class CudaBackend final : public Backend {
   /// The tree resident with the levels a frame needs, held against eviction until the frame ends.
   struct TreeUse {
     TreeUse(CudaBackend& b, const std::shared_ptr<const RenderTree>& tree, int level, cudaStream_t stream) : backend(b) {
-      std::lock_guard<std::mutex> lock(b.trees_mutex_);
-      dt = &b.resident(tree, level, stream);
+      std::unique_lock<std::mutex> lock(b.trees_mutex_);
+      try {
+        dt = &b.resident(tree, level, stream, lock);
+      } catch (...) {
+        b.publish_resident();
+        throw;
+      }
+      b.publish_resident();
       ++dt->frames_using;
       views = static_cast<const LevelView*>(dt->views.get());
     }
     ~TreeUse() {
-      std::lock_guard<std::mutex> lock(backend.trees_mutex_);
-      --dt->frames_using;
+      {
+        std::lock_guard<std::mutex> lock(backend.trees_mutex_);
+        --dt->frames_using;
+      }
+      backend.tree_released_.notify_all();  // a frame waiting for room may evict it now
     }
     TreeUse(const TreeUse&) = delete;
     TreeUse& operator=(const TreeUse&) = delete;
@@ -307,6 +327,7 @@ class CudaBackend final : public Backend {
       if (control.should_stop()) break;
       const int rows = std::min(kBandTileRows, tiles_y - row0);
       const dim3 grid(static_cast<unsigned>(tiles_x), static_cast<unsigned>(rows));
+      cudaGetLastError();  // so that the check below reports this launch only
       render_band<T, D><<<grid, block, 0, fs.stream>>>(k, views, row0, static_cast<DeviceCounters*>(fs.counters.get()));
       check(cudaGetLastError(), "render kernel launch");
       check(cudaStreamSynchronize(fs.stream), "render kernel");
@@ -315,8 +336,10 @@ class CudaBackend final : public Backend {
   }
 
   /// The tree's device copy with the levels `level` needs uploaded (auto-LOD: all of them), uploading on
-  /// `stream`. Evicts the least recently used trees no frame is using to stay within the budget. trees_mutex_ held.
-  DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream) {
+  /// `stream`. Evicts the least recently used trees no frame is using to stay within the budget. `lock` holds
+  /// trees_mutex_ (make_room may wait on it for a frame to end).
+  DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream,
+                       std::unique_lock<std::mutex>& lock) {
     const RenderTree* key = tree_ptr.get();
     // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
     // freed tree's address finds the old entry expired, so it is never mistaken for the old one.
@@ -339,13 +362,14 @@ class CudaBackend final : public Backend {
     dt.last_use = ++use_clock_;
     for (int j = 0; j < count; ++j)
       if ((level == kAutoLevel || j == level) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
-        upload_level(*tree_ptr, key, dt, j, stream);
+        upload_level(*tree_ptr, key, dt, j, stream, lock);
     return dt;
   }
 
-  void upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream) {
+  void upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream,
+                    std::unique_lock<std::mutex>& lock) {
     const Level& L = tree.level(j);
-    make_room(key, L.stored_bytes());
+    make_room(key, L.stored_bytes(), lock);
     // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
     // host side is pageable, so the runtime stages it through its own pinned buffers; an upload happens once per
     // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
@@ -363,21 +387,32 @@ class CudaBackend final : public Backend {
   }
 
   /// Frees least recently used trees (never `keep`, never one a frame is using) until `bytes` more fit in the
-  /// budget; throws when even then they do not.
-  void make_room(const RenderTree* keep, std::size_t bytes) {
-    while (resident_locked() + bytes > budget_) {
+  /// budget. Where only trees in use stand in the way it waits for their frames to end (they hold no lock, so
+  /// they do); it throws only when the bytes cannot fit even with every other tree gone.
+  void make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock) {
+    for (;;) {
+      if (resident_locked() + bytes <= budget_) return;
+      const auto own = trees_.find(keep);
+      const std::size_t needed = (own != trees_.end() ? own->second.bytes() : 0) + bytes;
+      if (needed > budget_)
+        throw std::runtime_error("the render tree needs " + std::to_string(needed >> 20) +
+                                 " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) +
+                                 " MiB (--gpu-memory-budget)");
       auto victim = trees_.end();
       for (auto it = trees_.begin(); it != trees_.end(); ++it)
         if (it->first != keep && it->second.frames_using == 0 &&
             (victim == trees_.end() || it->second.last_use < victim->second.last_use))
           victim = it;
-      if (victim == trees_.end())
-        throw std::runtime_error("the render tree needs " + std::to_string((resident_locked() + bytes) >> 20) +
-                                 " MiB of device memory with the trees in use; the budget is " +
-                                 std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget)");
-      trees_.erase(victim);
+      if (victim != trees_.end()) {
+        trees_.erase(victim);
+        publish_resident();
+      } else {
+        tree_released_.wait(lock);
+      }
     }
   }
+
+  void publish_resident() { resident_trees_bytes_.store(resident_locked(), std::memory_order_relaxed); }
 
   std::size_t resident_locked() const {
     std::size_t n = 0;
@@ -390,7 +425,9 @@ class CudaBackend final : public Backend {
   std::size_t budget_ = 0;
   std::size_t local_reserve_ = 0;
   mutable std::mutex trees_mutex_;  ///< trees_, use_clock_ and every DeviceTree in them
+  std::condition_variable tree_released_;  ///< a frame stopped using its tree (make_room waits for one)
   std::map<const RenderTree*, DeviceTree> trees_;
+  std::atomic<std::size_t> resident_trees_bytes_{0};  ///< resident_locked() as last published
   std::uint64_t use_clock_ = 0;
   std::vector<std::unique_ptr<FrameSlot>> slots_;
   std::mutex slots_mutex_;

@@ -11,8 +11,13 @@
 namespace iso::cuda {
 
 inline void check(cudaError_t e, const char* what) {
-  if (e != cudaSuccess)
+  if (e != cudaSuccess) {
+    // The runtime also keeps a failed call's error as this host thread's last error, which a later
+    // cudaGetLastError() (the launch check) would report again: cleared here, so that an out-of-memory on one
+    // frame does not fail the next frame rendered on this thread. (Sticky errors, a broken context, stay.)
+    cudaGetLastError();
     throw std::runtime_error(std::string("CUDA: ") + what + ": " + cudaGetErrorName(e) + ": " + cudaGetErrorString(e));
+  }
 }
 
 /// cudaMalloc'ed bytes, freed with the handle.

@@ -29,6 +29,9 @@ RenderScheduler::RenderScheduler(Backend& backend, Metrics& metrics, SchedulerOp
 RenderScheduler::~RenderScheduler() { stop(); }
 
 void RenderScheduler::stop() {
+  // One stop at a time: a second caller (the destructor after an explicit stop, a signal handler's thread) waits
+  // for the first to have joined every thread instead of joining them again.
+  std::lock_guard<std::mutex> once(stop_mutex_);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_ && render_threads_.empty()) return;

@@ -173,6 +173,24 @@ void PrintTo(const SyntheticCase& c, std::ostream* os) {
       << " " << to_string(c.roots);
 }
 
+/// The mid-range isosurface of a tree, seen from outside its volume at `level`.
+FrameRequest scene(const RenderTree& tree, int level, int width, int height) {
+  FrameRequest req;
+  const auto range = tree.value_range();
+  req.isos = {IsoSurface{0.5 * (range[0] + range[1])}};
+  const auto d = tree.dims();
+  const auto sp = tree.spacing();
+  const Vec3<double> mid{0.5 * (d[0] - 1) * sp[0], 0.5 * (d[1] - 1) * sp[1], 0.5 * (d[2] - 1) * sp[2]};
+  req.camera.target = mid;
+  req.camera.eye = mid + Vec3<double>{1.7 * d[0] * sp[0], -1.1 * d[1] * sp[1], 0.9 * d[2] * sp[2]};
+  req.camera.up = {0, 0, 1};
+  req.camera.width = width;
+  req.camera.height = height;
+  req.level = level;
+  req.want_depth = true;
+  return req;
+}
+
 class GpuSynthetic : public ::testing::TestWithParam<SyntheticCase> {};
 
 TEST_P(GpuSynthetic, MatchesTheCpuBackend) {
@@ -180,18 +198,7 @@ TEST_P(GpuSynthetic, MatchesTheCpuBackend) {
   const SyntheticCase& sc = GetParam();
   const Volume v = make_synthetic(sc.name, 64);
   auto tree = test::build_tree(v, sc.degree, 3);
-  FrameRequest req;
-  const auto range = tree->value_range();
-  req.isos = {IsoSurface{0.5 * (range[0] + range[1])}};
-  const auto d = tree->dims();
-  const auto sp = tree->spacing();
-  const Vec3<double> mid{0.5 * (d[0] - 1) * sp[0], 0.5 * (d[1] - 1) * sp[1], 0.5 * (d[2] - 1) * sp[2]};
-  req.camera.target = mid;
-  req.camera.eye = mid + Vec3<double>{1.7 * d[0] * sp[0], -1.1 * d[1] * sp[1], 0.9 * d[2] * sp[2]};
-  req.camera.up = {0, 0, 1};
-  req.camera.width = 320;
-  req.camera.height = 240;
-  req.level = sc.level;
+  FrameRequest req = scene(*tree, sc.level, 320, 240);
   req.roots = sc.roots;
   req.want_normals = true;
   expect_parity(tree, req, nullptr, std::string(sc.name) + " d" + std::to_string(sc.degree) + " level " +
@@ -227,93 +234,113 @@ TEST(GpuBackend, ReportsItselfOrWhyNot) {
   EXPECT_NE(gpu()->device().find(info.name), std::string::npos);
 }
 
-/// A small scene per synthetic field: the request the frames-in-flight and budget tests render.
-FrameRequest scene(const RenderTree& tree, int level) {
+/// Renders every job from 2 × frames_in_flight threads at once, each in its own order, three times over, on
+/// `backend`; returns how many frames differed from the jobs' reference frames, and the first error.
+struct ConcurrentRun {
+  int mismatches = 0;
+  std::string error;
+};
+struct Job {
+  std::shared_ptr<const RenderTree> tree;
   FrameRequest req;
-  const auto range = tree.value_range();
-  req.isos = {IsoSurface{0.5 * (range[0] + range[1])}};
-  const auto d = tree.dims();
-  const Vec3<double> mid{0.5 * (d[0] - 1), 0.5 * (d[1] - 1), 0.5 * (d[2] - 1)};
-  req.camera.target = mid;
-  req.camera.eye = mid + Vec3<double>{1.6 * d[0], -1.2 * d[1], 0.8 * d[2]};
-  req.camera.up = {0, 0, 1};
-  req.camera.width = 200;
-  req.camera.height = 150;
-  req.level = level;
-  req.want_depth = true;
-  return req;
-}
-
-TEST(GpuBackend, FramesInFlightOnSharedTreesMatchFramesRenderedOneAtATime) {
-  ISO_REQUIRE_GPU();
-  ASSERT_GT(gpu()->frames_in_flight(), 1);
-  struct Job {
-    std::shared_ptr<const RenderTree> tree;
-    FrameRequest req;
-    Frame reference;
-  };
-  std::vector<Job> jobs;
-  const std::pair<const char*, int> fields[] = {{"sphere", 3}, {"torus", 2}, {"marschner-lobb", 1}};
-  for (const auto& [name, degree] : fields) {
-    auto tree = test::build_tree(make_synthetic(name, 48), degree, 2);
-    for (int level : {0, 1, kAutoLevel}) jobs.push_back({tree, scene(*tree, level), {}});
-  }
-  for (auto& j : jobs) ASSERT_FALSE(gpu()->render(j.tree, j.req, j.reference).cancelled);
-  // Twice as many threads as frames in flight, each through every job in its own order, three times.
-  const int threads = 2 * gpu()->frames_in_flight();
-  std::vector<int> mismatches(static_cast<std::size_t>(threads), 0);
-  std::vector<std::string> errors(static_cast<std::size_t>(threads));
+  Frame reference;
+};
+ConcurrentRun render_concurrently(Backend& backend, const std::vector<Job>& jobs) {
+  const int threads = 2 * backend.frames_in_flight();
+  std::vector<ConcurrentRun> runs(static_cast<std::size_t>(threads));
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t)
     pool.emplace_back([&, t] {
+      ConcurrentRun& run = runs[static_cast<std::size_t>(t)];
       try {
         Frame f;
         for (int round = 0; round < 3; ++round)
           for (std::size_t k = 0; k < jobs.size(); ++k) {
             const Job& j = jobs[(k * 7 + static_cast<std::size_t>(t)) % jobs.size()];
-            gpu()->render(j.tree, j.req, f);
-            if (f.rgb != j.reference.rgb || std::memcmp(f.depth.data(), j.reference.depth.data(),
-                                                        f.depth.size() * sizeof(float)) != 0)
-              ++mismatches[static_cast<std::size_t>(t)];
+            backend.render(j.tree, j.req, f);
+            if (f.rgb != j.reference.rgb ||
+                std::memcmp(f.depth.data(), j.reference.depth.data(), f.depth.size() * sizeof(float)) != 0)
+              ++run.mismatches;
           }
       } catch (const std::exception& e) {
-        errors[static_cast<std::size_t>(t)] = e.what();
+        run.error = e.what();
       }
     });
   for (auto& th : pool) th.join();
-  for (int t = 0; t < threads; ++t) {
-    EXPECT_TRUE(errors[static_cast<std::size_t>(t)].empty()) << "thread " << t << ": " << errors[static_cast<std::size_t>(t)];
-    EXPECT_EQ(mismatches[static_cast<std::size_t>(t)], 0) << "thread " << t << ": frames differ from the serial ones";
+  ConcurrentRun all;
+  for (const auto& r : runs) {
+    all.mismatches += r.mismatches;
+    if (all.error.empty()) all.error = r.error;
   }
+  return all;
+}
+
+TEST(GpuBackend, FramesInFlightOnSharedTreesMatchFramesRenderedOneAtATime) {
+  ISO_REQUIRE_GPU();
+  ASSERT_GT(gpu()->frames_in_flight(), 1);
+  std::vector<Job> jobs;
+  std::size_t largest = 0;
+  const std::pair<const char*, int> fields[] = {{"sphere", 3}, {"torus", 2}, {"marschner-lobb", 1}};
+  for (const auto& [name, degree] : fields) {
+    auto tree = test::build_tree(make_synthetic(name, 48), degree, 2);
+    largest = std::max(largest, tree->resident_bytes());
+    for (int level : {0, 1, kAutoLevel}) jobs.push_back({tree, scene(*tree, level, 200, 150), {}});
+  }
+  // References from a backend of their own, one frame at a time, so that the backends below start cold: their
+  // uploads (fixed levels first, the rest on the first auto frame) race with frames in flight.
+  {
+    auto serial = cuda::make_cuda_backend();
+    for (auto& j : jobs) ASSERT_FALSE(serial->render(j.tree, j.req, j.reference).cancelled);
+  }
+  const ConcurrentRun roomy = render_concurrently(*gpu(), jobs);
+  EXPECT_EQ(roomy.error, "");
+  EXPECT_EQ(roomy.mismatches, 0) << "frames in flight differ from the ones rendered one at a time";
+  // Room for one and a half trees: trees are evicted and uploaded again all the time, never one a frame uses;
+  // a frame whose tree does not fit beside the ones in use waits instead of failing.
+  cuda::CudaOptions o;
+  o.memory_budget = largest * 3 / 2;
+  auto tight = cuda::make_cuda_backend(o);
+  const ConcurrentRun evicting = render_concurrently(*tight, jobs);
+  EXPECT_EQ(evicting.error, "");
+  EXPECT_EQ(evicting.mismatches, 0) << "frames differ while trees are evicted and uploaded again";
 }
 
 TEST(GpuBackend, TheTreeBudgetEvictsTheLeastRecentlyUsedTreeAndRefusesWhatCannotFit) {
   ISO_REQUIRE_GPU();
-  auto a = test::build_tree(make_synthetic("sphere", 64), 3, 2);
-  auto b = test::build_tree(make_synthetic("torus", 64), 3, 2);
-  // Room for about one and a half trees: B's upload must evict A, and A's return must evict B.
+  // Three trees of three sizes, so the resident bytes tell which are on the device.
+  auto a = test::build_tree(make_synthetic("sphere", 48), 3, 2);
+  auto b = test::build_tree(make_synthetic("torus", 56), 3, 2);
+  auto c = test::build_tree(make_synthetic("sphere", 64), 3, 2);
+  ASSERT_LT(a->resident_bytes(), b->resident_bytes());
+  ASSERT_LT(b->resident_bytes(), c->resident_bytes());
+  // Room for A and C (and so for A and B), not for all three: with A used after B, C must evict B.
   cuda::CudaOptions o;
-  o.memory_budget = a->resident_bytes() * 3 / 2 + (std::size_t(1) << 16);
+  o.memory_budget = a->resident_bytes() + c->resident_bytes() + (std::size_t(64) << 10);  // + the views arrays
   auto backend = cuda::make_cuda_backend(o);
   Frame f, first_a;
-  ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel), first_a).cancelled);
-  const std::size_t with_a = backend->resident_bytes();
-  ASSERT_FALSE(backend->render(b, scene(*b, kAutoLevel), f).cancelled);
-  EXPECT_LE(backend->resident_bytes(), with_a + b->resident_bytes() - a->resident_bytes() + (std::size_t(1) << 20))
-      << "tree A should have been evicted to make room for B";
-  ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel), f).cancelled);
-  EXPECT_EQ(f.rgb, first_a.rgb) << "tree A re-uploaded after its eviction renders differently";
+  ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel, 200, 150), first_a).cancelled);
+  const std::size_t with_a = backend->resident_bytes();  // A, its views and the frame buffers
+  ASSERT_FALSE(backend->render(b, scene(*b, kAutoLevel, 200, 150), f).cancelled);
+  EXPECT_NEAR(double(backend->resident_bytes()), double(with_a + b->resident_bytes()), 64 << 10) << "A and B fit";
+  ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel, 200, 150), f).cancelled);
+  EXPECT_EQ(f.rgb, first_a.rgb);
+  ASSERT_FALSE(backend->render(c, scene(*c, kAutoLevel, 200, 150), f).cancelled);
+  EXPECT_NEAR(double(backend->resident_bytes()), double(with_a + c->resident_bytes()), 64 << 10)
+      << "C should have evicted B, the least recently used, and kept A";
+  ASSERT_FALSE(backend->render(b, scene(*b, kAutoLevel, 200, 150), f).cancelled);  // B again: evicts A
+  EXPECT_NEAR(double(backend->resident_bytes()), double(with_a - a->resident_bytes() + b->resident_bytes() +
+                                                        c->resident_bytes()), 64 << 10);
   // A budget below one tree: a clear error naming the flag, and the backend still works for what fits.
   o.memory_budget = a->resident_bytes() / 4;
   auto small = cuda::make_cuda_backend(o);
   try {
-    small->render(a, scene(*a, kAutoLevel), f);
+    small->render(a, scene(*a, kAutoLevel, 200, 150), f);
     ADD_FAILURE() << "a tree four times the budget was uploaded";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("--gpu-memory-budget"), std::string::npos) << e.what();
   }
   auto tiny = test::build_tree(make_synthetic("sphere", 16), 1, 0);
-  EXPECT_FALSE(small->render(tiny, scene(*tiny, 0), f).cancelled);
+  EXPECT_FALSE(small->render(tiny, scene(*tiny, 0, 200, 150), f).cancelled);
   // A budget larger than the device: refused when the backend is made.
   o.memory_budget = cuda::probe_device().total_bytes * 2;
   EXPECT_THROW(cuda::make_cuda_backend(o), std::runtime_error);

@@ -81,6 +81,13 @@ step backends "$build/isowave" info --backends
 "$build/isowave" info --backends --json >"$out/backends.json" 2>/dev/null
 step parity "$build/tests/gpu/iso_gpu_tests" --gtest_output="json:$out/parity.json"
 grep -h "^parity " "$out/parity.log" >"$out/parity.txt" || true
+# On a GPU machine nothing may skip: a skip means the device (or ../shared) was not usable.
+if grep -q "\[  SKIPPED \]" "$out/parity.log"; then
+  echo "parity: $(grep -m1 -oE '[0-9]+ tests?, listed below' "$out/parity.log" | cut -d' ' -f1) test(s) skipped; the first says" \
+    "$(grep -m1 'skipped: ' "$out/parity.log")" \
+    | tee -a "$out/steps.txt"
+  status=1
+fi
 frames=15
 [[ -n "$quick" ]] && frames=5
 step bench "$build/tests/gpu/iso_gpu_bench" --frames "$frames" --out "$out/bench.json" --shared "$shared" $quick
@@ -107,8 +114,11 @@ bench = load("bench.json", [])
 serve = load("serve.json", load("serve_quick.json", {}))
 backends = load("backends.json", [])
 steps = open(os.path.join(out, "steps.txt")).read()
+# gtest's JSON counts a skipped test as run and not failed: counted here, so a report of skips is not a pass.
+skipped = sum(1 for suite in parity.get("testsuites", []) for t in suite.get("testsuite", [])
+              if t.get("result") == "SKIPPED")
 gpu = {"backends": backends, "parity": {"tests": parity.get("tests"), "failures": parity.get("failures"),
-       "disabled": parity.get("disabled"), "lines": open(os.path.join(out, "parity.txt")).read().splitlines()
+       "skipped": skipped, "disabled": parity.get("disabled"), "lines": open(os.path.join(out, "parity.txt")).read().splitlines()
        if os.path.exists(os.path.join(out, "parity.txt")) else []},
        "bench": bench, "serve": serve, "steps": steps.splitlines(),
        "ptxas": open(os.path.join(out, "ptxas.txt")).read().splitlines() if os.path.exists(os.path.join(out, "ptxas.txt")) else []}
@@ -117,7 +127,8 @@ with open(os.path.join(out, "gpu.json"), "w") as f:
 lines = ["# GPU report", "", "Device: " + ", ".join(b.get("device", b.get("why", "")) for b in backends if b.get("name") == "cuda"), ""]
 lines += ["## Steps", "", "```", steps.strip(), "```", ""]
 lines += ["## Parity with the CPU backend", "",
-          f"{parity.get('tests', '?')} tests, {parity.get('failures', '?')} failures.", "", "```"] + gpu["parity"]["lines"] + ["```", ""]
+          f"{parity.get('tests', '?')} tests, {parity.get('failures', '?')} failures, {skipped} skipped.", "", "```"]
+lines += gpu["parity"]["lines"] + ["```", ""]
 lines += ["## Frames (render only, median over the frames, p10–p90)", "",
           "| backend | dataset | degree | size | level | precision | median ms | p10–p90 | fps | first frame ms (upload) | resident / f32 volume |",
           "|---|---|---|---|---|---|---|---|---|---|---|"]

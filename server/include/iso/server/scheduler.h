@@ -147,6 +147,7 @@ class RenderScheduler {
   SchedulerOptions options_;
   const int frames_in_flight_;  ///< render threads: the backend's frames_in_flight()
 
+  std::mutex stop_mutex_;  ///< serialises stop()
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::map<std::uint64_t, Session> sessions_;
