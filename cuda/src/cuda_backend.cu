@@ -12,6 +12,7 @@
 #include <cstring>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
@@ -131,6 +132,9 @@ struct FrameSlot {
   std::atomic<std::size_t> device_bytes{0};  ///< read by resident_bytes() while the frame runs
 };
 
+/// Thrown by make_room when a frame is stopped while it waits for device memory.
+struct FrameCancelled {};
+
 /// Waits for everything queued on a stream; declared after the objects a frame's device work uses, so that a
 /// frame that throws midway leaves nothing running on the GPU when its tree and slot are handed back.
 struct StreamDrain {
@@ -194,7 +198,19 @@ class CudaBackend final : public Backend {
     check(cudaSetDevice(device_), "cudaSetDevice");  // per host thread
     SlotLease lease(*this);
     FrameSlot& fs = lease.slot;
-    TreeUse use(*this, tree_ptr, r.level, fs.stream);
+    const int tiles_x = (r.camera.width + kPixelTile - 1) / kPixelTile;
+    const int tiles_y = (r.camera.height + kPixelTile - 1) / kPixelTile;
+    std::optional<TreeUse> use;
+    try {
+      use.emplace(*this, tree_ptr, r.level, fs.stream, control);
+    } catch (const FrameCancelled&) {  // stopped while waiting for device memory: nothing rendered
+      FrameStats st;
+      st.rays = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
+      st.tiles_total = static_cast<std::size_t>(tiles_x) * static_cast<std::size_t>(tiles_y);
+      st.cancelled = true;
+      st.render_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      return st;
+    }
     const StreamDrain drain{fs.stream};
     prepare_frame(r, out);
     const std::size_t pixels = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
@@ -215,12 +231,10 @@ class CudaBackend final : public Backend {
     counters->level_min = INT_MAX;
     check(cudaMemcpyAsync(fs.counters.get(), counters, sizeof(DeviceCounters), cudaMemcpyHostToDevice, fs.stream),
           "counters");
-    const int tiles_x = (r.camera.width + kPixelTile - 1) / kPixelTile;
-    const int tiles_y = (r.camera.height + kPixelTile - 1) / kPixelTile;
     const int rows_done = dispatch_degree(tree.degree(), [&](auto deg) {
       constexpr int D = decltype(deg)::value;
-      if (r.precision == Precision::f64) return launch<double, D>(tree, r, use.views, fs, tiles_x, tiles_y, control);
-      return launch<float, D>(tree, r, use.views, fs, tiles_x, tiles_y, control);
+      if (r.precision == Precision::f64) return launch<double, D>(tree, r, use->views, fs, tiles_x, tiles_y, control);
+      return launch<float, D>(tree, r, use->views, fs, tiles_x, tiles_y, control);
     });
     // Readback through pinned buffers, then into the caller's frame: only the tile rows rendered (a cancelled
     // frame's other rows hold whatever the device buffer held, and the scheduler drops cancelled frames anyway).
@@ -262,7 +276,11 @@ class CudaBackend final : public Backend {
   /// A free frame slot for the length of one render (waits for one when all are in flight).
   struct SlotLease {
     explicit SlotLease(CudaBackend& b) : backend(b), slot(b.take_slot()) {}
-    ~SlotLease() { backend.give_slot(&slot); }
+    ~SlotLease() {
+      // What the slot holds now, also after a reserve that freed a buffer and then failed.
+      slot.device_bytes = slot.rgb.size() + slot.depth.size() + slot.normals.size() + slot.counters.size();
+      backend.give_slot(&slot);
+    }
     SlotLease(const SlotLease&) = delete;
     SlotLease& operator=(const SlotLease&) = delete;
     CudaBackend& backend;
@@ -271,12 +289,16 @@ class CudaBackend final : public Backend {
 
   /// The tree resident with the levels a frame needs, held against eviction until the frame ends.
   struct TreeUse {
-    TreeUse(CudaBackend& b, const std::shared_ptr<const RenderTree>& tree, int level, cudaStream_t stream) : backend(b) {
+    TreeUse(CudaBackend& b, const std::shared_ptr<const RenderTree>& tree, int level, cudaStream_t stream,
+            const RenderControl& control)
+        : backend(b) {
       std::unique_lock<std::mutex> lock(b.trees_mutex_);
       try {
-        dt = &b.resident(tree, level, stream, lock);
+        dt = &b.resident(tree, level, stream, lock, control);
       } catch (...) {
         b.publish_resident();
+        cudaStreamSynchronize(stream);  // a failed upload may have left copies queued on the slot's stream
+        cudaGetLastError();
         throw;
       }
       b.publish_resident();
@@ -337,44 +359,51 @@ class CudaBackend final : public Backend {
 
   /// The tree's device copy with the levels `level` needs uploaded (auto-LOD: all of them), uploading on
   /// `stream`. Evicts the least recently used trees no frame is using to stay within the budget. `lock` holds
-  /// trees_mutex_ (make_room may wait on it for a frame to end).
+  /// trees_mutex_; make_room may release it while it waits for a frame to end, and then everything looked up
+  /// before is stale (this entry may have been evicted, a level uploaded by another frame), so the lookup starts
+  /// over.
   DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream,
-                       std::unique_lock<std::mutex>& lock) {
+                       std::unique_lock<std::mutex>& lock, const RenderControl& control) {
     const RenderTree* key = tree_ptr.get();
-    // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
-    // freed tree's address finds the old entry expired, so it is never mistaken for the old one.
-    for (auto it = trees_.begin(); it != trees_.end();)
-      it = it->second.tree.expired() && it->second.frames_using == 0 ? trees_.erase(it) : std::next(it);
-    DeviceTree& dt = trees_[key];
-    const int count = tree_ptr->level_count();
-    if (dt.levels.empty()) {
-      // Set up in full before the entry counts as resident: a throw (out of memory) leaves an entry without a
-      // tree, which the next call's sweep drops. Views of levels not yet uploaded stay zero (the kernel reads only
-      // uploaded ones); zeroed on `stream`, which is non-blocking and so not ordered with the default stream.
-      DeviceBuffer views;
-      views.allocate(sizeof(LevelView) * static_cast<std::size_t>(count));
-      check(cudaMemsetAsync(views.get(), 0, views.size(), stream), "views");
-      check(cudaStreamSynchronize(stream), "views");
-      dt.views = std::move(views);
-      dt.levels.resize(static_cast<std::size_t>(count));
-      dt.tree = tree_ptr;
+    for (;;) {
+      // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
+      // freed tree's address finds the old entry expired, so it is never mistaken for the old one.
+      for (auto it = trees_.begin(); it != trees_.end();)
+        it = it->second.tree.expired() && it->second.frames_using == 0 ? trees_.erase(it) : std::next(it);
+      DeviceTree& dt = trees_[key];
+      const int count = tree_ptr->level_count();
+      if (dt.levels.empty()) {
+        // Set up in full before the entry counts as resident: a throw (out of memory) leaves an entry without a
+        // tree, which the next call's sweep drops. Views of levels not yet uploaded stay zero (the kernel reads
+        // only uploaded ones); zeroed on `stream`, which is non-blocking and so not ordered with the default one.
+        DeviceBuffer views;
+        views.allocate(sizeof(LevelView) * static_cast<std::size_t>(count));
+        check(cudaMemsetAsync(views.get(), 0, views.size(), stream), "views");
+        check(cudaStreamSynchronize(stream), "views");
+        dt.views = std::move(views);
+        dt.levels.resize(static_cast<std::size_t>(count));
+        dt.tree = tree_ptr;
+      }
+      dt.last_use = ++use_clock_;
+      bool complete = true;
+      for (int j = 0; j < count && complete; ++j)
+        if ((level == kAutoLevel || j == level) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
+          complete = upload_level(*tree_ptr, key, dt, j, stream, lock, control);
+      if (complete) return dt;
     }
-    dt.last_use = ++use_clock_;
-    for (int j = 0; j < count; ++j)
-      if ((level == kAutoLevel || j == level) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
-        upload_level(*tree_ptr, key, dt, j, stream, lock);
-    return dt;
   }
 
-  void upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream,
-                    std::unique_lock<std::mutex>& lock) {
+  /// Uploads level j, or returns false when making room meant waiting (the caller looks everything up again).
+  bool upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream,
+                    std::unique_lock<std::mutex>& lock, const RenderControl& control) {
     const Level& L = tree.level(j);
-    make_room(key, L.stored_bytes(), lock);
+    if (!make_room(key, L.stored_bytes(), lock, control)) return false;
     // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
     // host side is pageable, so the runtime stages it through its own pinned buffers; an upload happens once per
     // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
     DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
     dl.buffer.allocate(L.stored_bytes());
+    publish_resident();
     check(cudaMemcpyAsync(dl.buffer.get(), L.storage.data(), L.stored_bytes(), cudaMemcpyHostToDevice, stream),
           "tree upload");
     dl.view = packed_view(tree.view(j), L.layout, static_cast<const float*>(dl.buffer.get()));
@@ -384,14 +413,17 @@ class CudaBackend final : public Backend {
     // Before any frame reads it: frames on other streams see it uploaded only after this returns.
     check(cudaStreamSynchronize(stream), "tree upload");
     dl.uploaded = true;
+    return true;
   }
 
   /// Frees least recently used trees (never `keep`, never one a frame is using) until `bytes` more fit in the
-  /// budget. Where only trees in use stand in the way it waits for their frames to end (they hold no lock, so
-  /// they do); it throws only when the bytes cannot fit even with every other tree gone.
-  void make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock) {
+  /// budget: true once they do. Where only trees in use stand in the way it waits (for up to 50 ms) for a frame
+  /// to end and returns false: the lock was released meanwhile. Throws when the bytes cannot fit even with every
+  /// other tree gone, and FrameCancelled when the frame was stopped while waiting.
+  bool make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock,
+                 const RenderControl& control) {
     for (;;) {
-      if (resident_locked() + bytes <= budget_) return;
+      if (resident_locked() + bytes <= budget_) return true;
       const auto own = trees_.find(keep);
       const std::size_t needed = (own != trees_.end() ? own->second.bytes() : 0) + bytes;
       if (needed > budget_)
@@ -403,12 +435,15 @@ class CudaBackend final : public Backend {
         if (it->first != keep && it->second.frames_using == 0 &&
             (victim == trees_.end() || it->second.last_use < victim->second.last_use))
           victim = it;
-      if (victim != trees_.end()) {
-        trees_.erase(victim);
+      if (victim == trees_.end()) {
+        // Every other tree is in a frame in flight; those frames need no lock to finish, so one will end.
         publish_resident();
-      } else {
-        tree_released_.wait(lock);
+        tree_released_.wait_for(lock, std::chrono::milliseconds(50));
+        if (control.should_stop()) throw FrameCancelled{};
+        return false;
       }
+      trees_.erase(victim);
+      publish_resident();
     }
   }
 

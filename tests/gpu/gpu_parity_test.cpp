@@ -313,9 +313,10 @@ TEST(GpuBackend, TheTreeBudgetEvictsTheLeastRecentlyUsedTreeAndRefusesWhatCannot
   auto c = test::build_tree(make_synthetic("sphere", 64), 3, 2);
   ASSERT_LT(a->resident_bytes(), b->resident_bytes());
   ASSERT_LT(b->resident_bytes(), c->resident_bytes());
-  // Room for A and C (and so for A and B), not for all three: with A used after B, C must evict B.
+  // Room for any two (B and C being the largest pair), not for all three: with A used after B, C must evict B.
   cuda::CudaOptions o;
-  o.memory_budget = a->resident_bytes() + c->resident_bytes() + (std::size_t(64) << 10);  // + the views arrays
+  o.memory_budget = b->resident_bytes() + c->resident_bytes() + (std::size_t(64) << 10);  // + the views arrays
+  ASSERT_GT(a->resident_bytes(), std::size_t(64) << 10);
   auto backend = cuda::make_cuda_backend(o);
   Frame f, first_a;
   ASSERT_FALSE(backend->render(a, scene(*a, kAutoLevel, 200, 150), first_a).cancelled);
