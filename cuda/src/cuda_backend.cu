@@ -153,11 +153,16 @@ class CudaBackend final : public Backend {
     info_ = info;
     check(cudaSetDevice(device_), "cudaSetDevice");
     local_reserve_ = kernel_local_reserve(device_);
-    const std::size_t usable = info.free_bytes > local_reserve_ ? info.free_bytes - local_reserve_ : 0;
+    // The frame slots' buffers are outside the tree budget: an explicit budget leaves them 64 MiB each (a 1080p
+    // frame with depth and normals takes 38 MiB).
+    const std::size_t slots_allowance = static_cast<std::size_t>(kFramesInFlight) << 26;
+    const std::size_t reserved = local_reserve_ + slots_allowance;
+    const std::size_t usable = info.free_bytes > reserved ? info.free_bytes - reserved : 0;
     if (o.memory_budget > usable)
       throw std::runtime_error("GPU memory budget of " + std::to_string(o.memory_budget >> 20) + " MiB does not fit: " +
                                info.name + " has " + std::to_string(info.free_bytes >> 20) + " MiB free, of which " +
-                               std::to_string(local_reserve_ >> 20) + " MiB go to the kernels' local memory");
+                               std::to_string(local_reserve_ >> 20) + " MiB go to the kernels' local memory and " +
+                               std::to_string(slots_allowance >> 20) + " MiB to the frames in flight");
     budget_ = o.memory_budget ? o.memory_budget : usable / 10 * 8;
     for (int i = 0; i < kFramesInFlight; ++i) {
       auto slot = std::make_unique<FrameSlot>();
@@ -365,13 +370,23 @@ class CudaBackend final : public Backend {
   DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream,
                        std::unique_lock<std::mutex>& lock, const RenderControl& control) {
     const RenderTree* key = tree_ptr.get();
+    // What the frame needs, against the budget before anything is evicted for it: a tree that cannot fit even
+    // alone fails at once instead of first evicting every idle tree for the levels that do fit.
+    const int count = tree_ptr->level_count();
+    std::size_t needed = sizeof(LevelView) * static_cast<std::size_t>(count);
+    for (int j = 0; j < count; ++j)
+      if (level == kAutoLevel || j == level) needed += tree_ptr->level(j).stored_bytes();
+    if (needed > budget_)
+      throw std::runtime_error("the render tree needs " + std::to_string(needed >> 20) +
+                               " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) +
+                               " MiB (--gpu-memory-budget)");
     for (;;) {
+      if (control.should_stop()) throw FrameCancelled{};
       // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
       // freed tree's address finds the old entry expired, so it is never mistaken for the old one.
       for (auto it = trees_.begin(); it != trees_.end();)
         it = it->second.tree.expired() && it->second.frames_using == 0 ? trees_.erase(it) : std::next(it);
       DeviceTree& dt = trees_[key];
-      const int count = tree_ptr->level_count();
       if (dt.levels.empty()) {
         // Set up in full before the entry counts as resident: a throw (out of memory) leaves an entry without a
         // tree, which the next call's sweep drops. Views of levels not yet uploaded stay zero (the kernel reads
@@ -397,11 +412,12 @@ class CudaBackend final : public Backend {
   bool upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream,
                     std::unique_lock<std::mutex>& lock, const RenderControl& control) {
     const Level& L = tree.level(j);
+    DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
+    dl.buffer = DeviceBuffer{};  // what a failed earlier upload left: not counted twice below
     if (!make_room(key, L.stored_bytes(), lock, control)) return false;
     // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
     // host side is pageable, so the runtime stages it through its own pinned buffers; an upload happens once per
     // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
-    DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
     dl.buffer.allocate(L.stored_bytes());
     publish_resident();
     check(cudaMemcpyAsync(dl.buffer.get(), L.storage.data(), L.stored_bytes(), cudaMemcpyHostToDevice, stream),
