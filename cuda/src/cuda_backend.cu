@@ -376,10 +376,7 @@ class CudaBackend final : public Backend {
     std::size_t needed = sizeof(LevelView) * static_cast<std::size_t>(count);
     for (int j = 0; j < count; ++j)
       if (level == kAutoLevel || j == level) needed += tree_ptr->level(j).stored_bytes();
-    if (needed > budget_)
-      throw std::runtime_error("the render tree needs " + std::to_string(needed >> 20) +
-                               " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) +
-                               " MiB (--gpu-memory-budget)");
+    if (needed > budget_) over_budget(needed);
     for (;;) {
       if (control.should_stop()) throw FrameCancelled{};
       // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
@@ -442,10 +439,7 @@ class CudaBackend final : public Backend {
       if (resident_locked() + bytes <= budget_) return true;
       const auto own = trees_.find(keep);
       const std::size_t needed = (own != trees_.end() ? own->second.bytes() : 0) + bytes;
-      if (needed > budget_)
-        throw std::runtime_error("the render tree needs " + std::to_string(needed >> 20) +
-                                 " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) +
-                                 " MiB (--gpu-memory-budget)");
+      if (needed > budget_) over_budget(needed);
       auto victim = trees_.end();
       for (auto it = trees_.begin(); it != trees_.end(); ++it)
         if (it->first != keep && it->second.frames_using == 0 &&
@@ -461,6 +455,12 @@ class CudaBackend final : public Backend {
       trees_.erase(victim);
       publish_resident();
     }
+  }
+
+  [[noreturn]] void over_budget(std::size_t needed) const {
+    throw std::runtime_error("the render tree needs " + std::to_string(needed >> 20) +
+                             " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) +
+                             " MiB (--gpu-memory-budget)");
   }
 
   void publish_resident() { resident_trees_bytes_.store(resident_locked(), std::memory_order_relaxed); }
