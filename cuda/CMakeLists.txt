@@ -20,7 +20,7 @@ set(CMAKE_CUDA_STANDARD_REQUIRED ON)
 # Turing to Hopper (the H100 is sm_90). One architecture (-DISO_CUDA_ARCHITECTURES=90) builds ~5× faster.
 set(ISO_CUDA_ARCHITECTURES "75;80;86;89;90" CACHE STRING "CUDA architectures of the isowave CUDA backend")
 
-add_library(iso_cuda STATIC src/cuda_backend.cu)
+add_library(iso_cuda STATIC src/cuda_backend.cu src/resident_trees.cpp)
 add_library(iso::cuda ALIAS iso_cuda)
 set_target_properties(iso_cuda PROPERTIES CUDA_ARCHITECTURES "${ISO_CUDA_ARCHITECTURES}")
 target_include_directories(iso_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
@@ -41,7 +41,7 @@ add_custom_command(
           "-DINCLUDES=${iso_renderer_includes};${CMAKE_CURRENT_SOURCE_DIR}/include;${CMAKE_CURRENT_SOURCE_DIR}/src"
           -DWORK=${CMAKE_CURRENT_BINARY_DIR} -DSTAMP=${iso_stamp} -P ${CMAKE_CURRENT_SOURCE_DIR}/resource_budget.cmake
   # iso_cuda: re-run whenever the backend is recompiled (any per-ray header it includes changed).
-  DEPENDS iso_cuda src/cuda_backend.cu src/device_memory.h resource_budget.cmake
+  DEPENDS iso_cuda src/cuda_backend.cu src/device_memory.h src/resident_trees.h resource_budget.cmake
   COMMENT "ptxas resource usage of the CUDA kernels (sm_${iso_cuda_check_arch}) against the budget"
   VERBATIM)
 add_custom_target(iso_cuda_resource_check ALL DEPENDS ${iso_stamp})

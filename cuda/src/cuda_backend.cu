@@ -1,16 +1,15 @@
-// The CUDA backend: resident render trees (one device buffer per level), the shared pixel body launched one
-// thread per pixel and one block per 16×16 tile, bands of tile rows between cancel checks, pinned readback, and
-// kFramesInFlight frames at once, each on its own stream.
+// The CUDA backend: the shared pixel body launched one thread per pixel and one block per 16×16 tile, bands of
+// tile rows between cancel checks, pinned readback, and kFramesInFlight frames at once, each on its own stream
+// and slot; the trees it renders are kept on the device by resident_trees.h.
 #include <cuda_runtime.h>
 
 #include <algorithm>
 #include <atomic>
-#include <condition_variable>
-#include <memory>
 #include <chrono>
 #include <climits>
+#include <condition_variable>
 #include <cstring>
-#include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
@@ -19,9 +18,9 @@
 #include "device_memory.h"
 #include "iso/cuda/cuda_backend.h"
 #include "iso/dispatch_degree.h"
-#include "iso/packed_level.h"
 #include "iso/pixel_kernel_setup.h"
 #include "iso/render_tree.h"
+#include "resident_trees.h"
 
 namespace iso::cuda {
 namespace {
@@ -98,27 +97,6 @@ constexpr int kBandTileRows = 8;
 /// scheduler keeps this many frames (of different sessions) in flight.
 constexpr int kFramesInFlight = 4;
 
-/// One level as uploaded: its device buffer and the view whose pointers point into it.
-struct DeviceLevel {
-  DeviceBuffer buffer;
-  LevelView view;
-  bool uploaded = false;
-};
-
-/// One resident tree: its levels and the device array of their views the kernel indexes by level.
-struct DeviceTree {
-  std::weak_ptr<const RenderTree> tree;
-  std::vector<DeviceLevel> levels;
-  DeviceBuffer views;  ///< LevelView[level_count]
-  std::uint64_t last_use = 0;
-  int frames_using = 0;  ///< frames in flight on it: never evicted while > 0
-  std::size_t bytes() const {
-    std::size_t n = views.size();
-    for (const auto& l : levels) n += l.buffer.size();
-    return n;
-  }
-};
-
 /// What one frame in flight owns: its stream, its device outputs and its pinned readback buffers (grow-only,
 /// reused by the frames that take the slot after it).
 struct FrameSlot {
@@ -131,9 +109,6 @@ struct FrameSlot {
   PinnedBuffer host_rgb, host_depth, host_normals, host_counters;
   std::atomic<std::size_t> device_bytes{0};  ///< read by resident_bytes() while the frame runs
 };
-
-/// Thrown by make_room when a frame is stopped while it waits for device memory.
-struct FrameCancelled {};
 
 /// Waits for everything queued on a stream; declared after the objects a frame's device work uses, so that a
 /// frame that throws midway leaves nothing running on the GPU when its tree and slot are handed back.
@@ -163,7 +138,7 @@ class CudaBackend final : public Backend {
                                info.name + " has " + std::to_string(info.free_bytes >> 20) + " MiB free, of which " +
                                std::to_string(local_reserve_ >> 20) + " MiB go to the kernels' local memory and " +
                                std::to_string(slots_allowance >> 20) + " MiB to the frames in flight");
-    budget_ = o.memory_budget ? o.memory_budget : usable / 10 * 8;
+    trees_ = std::make_unique<ResidentTrees>(o.memory_budget ? o.memory_budget : usable / 10 * 8);
     for (int i = 0; i < kFramesInFlight; ++i) {
       auto slot = std::make_unique<FrameSlot>();
       slot->counters.allocate(sizeof(DeviceCounters));
@@ -176,20 +151,20 @@ class CudaBackend final : public Backend {
   ~CudaBackend() override {
     cudaSetDevice(device_);  // this may be another host thread than the ones that rendered
     cudaDeviceSynchronize();
-    trees_.clear();
+    trees_.reset();
     slots_.clear();
   }
 
   std::string name() const override { return "cuda"; }
   std::string device() const override {
     return "cuda: " + info_.name + " (sm_" + std::to_string(info_.sm) + ", " +
-           std::to_string(info_.total_bytes >> 20) + " MiB; trees up to " + std::to_string(budget_ >> 20) +
+           std::to_string(info_.total_bytes >> 20) + " MiB; trees up to " + std::to_string(trees_->budget() >> 20) +
            " MiB, kernels' local memory " + std::to_string(local_reserve_ >> 20) + " MiB)";
   }
   int frames_in_flight() const override { return kFramesInFlight; }
-  /// Lock-free (the /metrics handler calls it): an upload holds trees_mutex_ for as long as its copy takes.
+  /// Lock-free (the /metrics handler calls it while an upload may hold the trees' lock).
   std::size_t resident_bytes() const override {
-    std::size_t n = resident_trees_bytes_.load(std::memory_order_relaxed);
+    std::size_t n = trees_->bytes();
     for (const auto& slot : slots_) n += slot->device_bytes.load(std::memory_order_relaxed);
     return n;
   }
@@ -205,9 +180,9 @@ class CudaBackend final : public Backend {
     FrameSlot& fs = lease.slot;
     const int tiles_x = (r.camera.width + kPixelTile - 1) / kPixelTile;
     const int tiles_y = (r.camera.height + kPixelTile - 1) / kPixelTile;
-    std::optional<TreeUse> use;
+    std::optional<ResidentTrees::Hold> use;
     try {
-      use.emplace(*this, tree_ptr, r.level, fs.stream, control);
+      use.emplace(*trees_, tree_ptr, r.level, fs.stream, control);
     } catch (const FrameCancelled&) {  // stopped while waiting for device memory: nothing rendered
       FrameStats st;
       st.rays = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
@@ -238,8 +213,8 @@ class CudaBackend final : public Backend {
           "counters");
     const int rows_done = dispatch_degree(tree.degree(), [&](auto deg) {
       constexpr int D = decltype(deg)::value;
-      if (r.precision == Precision::f64) return launch<double, D>(tree, r, use->views, fs, tiles_x, tiles_y, control);
-      return launch<float, D>(tree, r, use->views, fs, tiles_x, tiles_y, control);
+      if (r.precision == Precision::f64) return launch<double, D>(tree, r, use->views(), fs, tiles_x, tiles_y, control);
+      return launch<float, D>(tree, r, use->views(), fs, tiles_x, tiles_y, control);
     });
     // Readback through pinned buffers, then into the caller's frame: only the tile rows rendered (a cancelled
     // frame's other rows hold whatever the device buffer held, and the scheduler drops cancelled frames anyway).
@@ -247,7 +222,8 @@ class CudaBackend final : public Backend {
                                                   static_cast<std::size_t>(r.camera.width));
     check(cudaMemcpyAsync(counters, fs.counters.get(), sizeof(DeviceCounters), cudaMemcpyDeviceToHost, fs.stream),
           "counters");
-    check(cudaMemcpyAsync(fs.host_rgb.get(), fs.rgb.get(), done * 3, cudaMemcpyDeviceToHost, fs.stream), "rgb readback");
+    check(cudaMemcpyAsync(fs.host_rgb.get(), fs.rgb.get(), done * 3, cudaMemcpyDeviceToHost, fs.stream),
+          "rgb readback");
     if (r.want_depth)
       check(cudaMemcpyAsync(fs.host_depth.get(), fs.depth.get(), done * sizeof(float), cudaMemcpyDeviceToHost,
                             fs.stream),
@@ -292,38 +268,6 @@ class CudaBackend final : public Backend {
     FrameSlot& slot;
   };
 
-  /// The tree resident with the levels a frame needs, held against eviction until the frame ends.
-  struct TreeUse {
-    TreeUse(CudaBackend& b, const std::shared_ptr<const RenderTree>& tree, int level, cudaStream_t stream,
-            const RenderControl& control)
-        : backend(b) {
-      std::unique_lock<std::mutex> lock(b.trees_mutex_);
-      try {
-        dt = &b.resident(tree, level, stream, lock, control);
-      } catch (...) {
-        b.publish_resident();
-        cudaStreamSynchronize(stream);  // a failed upload may have left copies queued on the slot's stream
-        cudaGetLastError();
-        throw;
-      }
-      b.publish_resident();
-      ++dt->frames_using;
-      views = static_cast<const LevelView*>(dt->views.get());
-    }
-    ~TreeUse() {
-      {
-        std::lock_guard<std::mutex> lock(backend.trees_mutex_);
-        --dt->frames_using;
-      }
-      backend.tree_released_.notify_all();  // a frame waiting for room may evict it now
-    }
-    TreeUse(const TreeUse&) = delete;
-    TreeUse& operator=(const TreeUse&) = delete;
-    CudaBackend& backend;
-    DeviceTree* dt = nullptr;  ///< a std::map node: stays put while other entries come and go
-    const LevelView* views = nullptr;
-  };
-
   FrameSlot& take_slot() {
     std::unique_lock<std::mutex> lock(slots_mutex_);
     slot_free_.wait(lock, [&] { return !free_slots_.empty(); });
@@ -362,124 +306,10 @@ class CudaBackend final : public Backend {
     return std::min(row0, tiles_y);
   }
 
-  /// The tree's device copy with the levels `level` needs uploaded (auto-LOD: all of them), uploading on
-  /// `stream`. Evicts the least recently used trees no frame is using to stay within the budget. `lock` holds
-  /// trees_mutex_; make_room may release it while it waits for a frame to end, and then everything looked up
-  /// before is stale (this entry may have been evicted, a level uploaded by another frame), so the lookup starts
-  /// over.
-  DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream,
-                       std::unique_lock<std::mutex>& lock, const RenderControl& control) {
-    const RenderTree* key = tree_ptr.get();
-    // What the frame needs, against the budget before anything is evicted for it: a tree that cannot fit even
-    // alone fails at once instead of first evicting every idle tree for the levels that do fit.
-    const int count = tree_ptr->level_count();
-    std::size_t needed = sizeof(LevelView) * static_cast<std::size_t>(count);
-    for (int j = 0; j < count; ++j)
-      if (level == kAutoLevel || j == level) needed += tree_ptr->level(j).stored_bytes();
-    if (needed > budget_) over_budget(needed);
-    for (;;) {
-      if (control.should_stop()) throw FrameCancelled{};
-      // Entries of trees that are gone are dropped (no frame uses them: a frame holds its tree). A new tree at a
-      // freed tree's address finds the old entry expired, so it is never mistaken for the old one.
-      for (auto it = trees_.begin(); it != trees_.end();)
-        it = it->second.tree.expired() && it->second.frames_using == 0 ? trees_.erase(it) : std::next(it);
-      DeviceTree& dt = trees_[key];
-      if (dt.levels.empty()) {
-        // Set up in full before the entry counts as resident: a throw (out of memory) leaves an entry without a
-        // tree, which the next call's sweep drops. Views of levels not yet uploaded stay zero (the kernel reads
-        // only uploaded ones); zeroed on `stream`, which is non-blocking and so not ordered with the default one.
-        DeviceBuffer views;
-        views.allocate(sizeof(LevelView) * static_cast<std::size_t>(count));
-        check(cudaMemsetAsync(views.get(), 0, views.size(), stream), "views");
-        check(cudaStreamSynchronize(stream), "views");
-        dt.views = std::move(views);
-        dt.levels.resize(static_cast<std::size_t>(count));
-        dt.tree = tree_ptr;
-      }
-      dt.last_use = ++use_clock_;
-      bool complete = true;
-      for (int j = 0; j < count && complete; ++j)
-        if ((level == kAutoLevel || j == level) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
-          complete = upload_level(*tree_ptr, key, dt, j, stream, lock, control);
-      if (complete) return dt;
-    }
-  }
-
-  /// Uploads level j, or returns false when making room meant waiting (the caller looks everything up again).
-  bool upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream,
-                    std::unique_lock<std::mutex>& lock, const RenderControl& control) {
-    const Level& L = tree.level(j);
-    DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
-    dl.buffer = DeviceBuffer{};  // what a failed earlier upload left: not counted twice below
-    if (!make_room(key, L.stored_bytes(), lock, control)) return false;
-    // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
-    // host side is pageable, so the runtime stages it through its own pinned buffers; an upload happens once per
-    // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
-    dl.buffer.allocate(L.stored_bytes());
-    publish_resident();
-    check(cudaMemcpyAsync(dl.buffer.get(), L.storage.data(), L.stored_bytes(), cudaMemcpyHostToDevice, stream),
-          "tree upload");
-    dl.view = packed_view(tree.view(j), L.layout, static_cast<const float*>(dl.buffer.get()));
-    check(cudaMemcpyAsync(static_cast<LevelView*>(dt.views.get()) + j, &dl.view, sizeof(LevelView),
-                          cudaMemcpyHostToDevice, stream),
-          "view upload");
-    // Before any frame reads it: frames on other streams see it uploaded only after this returns.
-    check(cudaStreamSynchronize(stream), "tree upload");
-    dl.uploaded = true;
-    return true;
-  }
-
-  /// Frees least recently used trees (never `keep`, never one a frame is using) until `bytes` more fit in the
-  /// budget: true once they do. Where only trees in use stand in the way it waits (for up to 50 ms) for a frame
-  /// to end and returns false: the lock was released meanwhile. Throws when the bytes cannot fit even with every
-  /// other tree gone, and FrameCancelled when the frame was stopped while waiting.
-  bool make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock,
-                 const RenderControl& control) {
-    for (;;) {
-      if (resident_locked() + bytes <= budget_) return true;
-      const auto own = trees_.find(keep);
-      const std::size_t needed = (own != trees_.end() ? own->second.bytes() : 0) + bytes;
-      if (needed > budget_) over_budget(needed);
-      auto victim = trees_.end();
-      for (auto it = trees_.begin(); it != trees_.end(); ++it)
-        if (it->first != keep && it->second.frames_using == 0 &&
-            (victim == trees_.end() || it->second.last_use < victim->second.last_use))
-          victim = it;
-      if (victim == trees_.end()) {
-        // Every other tree is in a frame in flight; those frames need no lock to finish, so one will end.
-        publish_resident();
-        tree_released_.wait_for(lock, std::chrono::milliseconds(50));
-        if (control.should_stop()) throw FrameCancelled{};
-        return false;
-      }
-      trees_.erase(victim);
-      publish_resident();
-    }
-  }
-
-  [[noreturn]] void over_budget(std::size_t needed) const {
-    throw std::runtime_error("the render tree needs " + std::to_string(needed >> 20) +
-                             " MiB of device memory; the budget is " + std::to_string(budget_ >> 20) +
-                             " MiB (--gpu-memory-budget)");
-  }
-
-  void publish_resident() { resident_trees_bytes_.store(resident_locked(), std::memory_order_relaxed); }
-
-  std::size_t resident_locked() const {
-    std::size_t n = 0;
-    for (const auto& [k, t] : trees_) n += t.bytes();
-    return n;
-  }
-
   int device_;
   DeviceInfo info_;
-  std::size_t budget_ = 0;
   std::size_t local_reserve_ = 0;
-  mutable std::mutex trees_mutex_;  ///< trees_, use_clock_ and every DeviceTree in them
-  std::condition_variable tree_released_;  ///< a frame stopped using its tree (make_room waits for one)
-  std::map<const RenderTree*, DeviceTree> trees_;
-  std::atomic<std::size_t> resident_trees_bytes_{0};  ///< resident_locked() as last published
-  std::uint64_t use_clock_ = 0;
+  std::unique_ptr<ResidentTrees> trees_;
   std::vector<std::unique_ptr<FrameSlot>> slots_;
   std::mutex slots_mutex_;
   std::condition_variable slot_free_;
