@@ -116,11 +116,9 @@ void render_packet(const PixelKernel<T>& kernel, const LevelView& view, int bx, 
   // `counts`, which would then make every pixel's five additions a load and a store.
   PixelCounts local;
   for (int l = 0; l < count; ++l) kernel.write(px[l], py[l], res[l], local);
-  counts.hits += local.hits;
-  counts.nodes += local.nodes + traversal.nodes;
-  counts.cells += local.cells + traversal.cells;
-  counts.polys += local.polys;
-  counts.roots += local.roots;
+  local.nodes += traversal.nodes;
+  local.cells += traversal.cells;
+  counts += local;
 }
 
 }  // namespace

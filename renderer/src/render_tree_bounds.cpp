@@ -220,12 +220,9 @@ void build_bounds(Level& level, int degree) {
   dispatch_degree(degree, [&](auto deg) {
     leaf_bounds<decltype(deg)::value>(level, level.mip_dims[0], level.mip_min[0], level.mip_max[0]);
   });
-  for (std::size_t m = 1; m < level.mip_dims.size(); ++m) {
-    const auto& fine_min = level.mip_min[m - 1];
-    const auto& fine_max = level.mip_max[m - 1];
-    reduce_mip({fine_min.data(), fine_min.size()}, {fine_max.data(), fine_max.size()}, level.mip_dims[m - 1],
-               level.mip_dims[m], level.mip_min[m], level.mip_max[m]);
-  }
+  for (std::size_t m = 1; m < level.mip_dims.size(); ++m)
+    reduce_mip(level.mip_min[m - 1], level.mip_max[m - 1], level.mip_dims[m - 1], level.mip_dims[m],
+               level.mip_min[m], level.mip_max[m]);
 }
 
 }  // namespace iso::detail

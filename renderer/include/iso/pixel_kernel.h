@@ -47,6 +47,14 @@ ISO_HD_INLINE int lod_level(const LodParams& p, double distance) {
 /// What one pixel adds to a frame's counters.
 struct PixelCounts {
   std::uint64_t hits = 0, nodes = 0, cells = 0, polys = 0, roots = 0;
+  ISO_HD_INLINE PixelCounts& operator+=(const PixelCounts& o) {
+    hits += o.hits;
+    nodes += o.nodes;
+    cells += o.cells;
+    polys += o.polys;
+    roots += o.roots;
+    return *this;
+  }
 };
 
 /// The per-frame constants and output pointers of the pixel body (host or device pointers, owned elsewhere).

@@ -58,6 +58,7 @@ struct StoredArray {
   T& operator[](std::size_t i) const { return ptr[i]; }
   T* begin() const { return ptr; }
   T* end() const { return ptr + count; }
+  operator StoredArray<const T>() const { return {ptr, count}; }  ///< read-only, as a pass that only reads takes it
 };
 
 /// One resolution level as stored: one buffer, `storage`, holds its coefficients, min/max pyramid and cell
