@@ -100,7 +100,12 @@ constexpr int kFramesInFlight = 4;
 /// What one frame in flight owns: its stream, its device outputs and its pinned readback buffers (grow-only,
 /// reused by the frames that take the slot after it).
 struct FrameSlot {
-  FrameSlot() { check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "cudaStreamCreate"); }
+  FrameSlot() {
+    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "cudaStreamCreate");
+    counters.allocate(sizeof(DeviceCounters));
+    host_counters.reserve(sizeof(DeviceCounters));
+    account();
+  }
   ~FrameSlot() { cudaStreamDestroy(stream); }
   FrameSlot(const FrameSlot&) = delete;
   FrameSlot& operator=(const FrameSlot&) = delete;
@@ -108,6 +113,9 @@ struct FrameSlot {
   DeviceBuffer rgb, depth, normals, counters;
   PinnedBuffer host_rgb, host_depth, host_normals, host_counters;
   std::atomic<std::size_t> device_bytes{0};  ///< read by resident_bytes() while the frame runs
+
+  /// Publishes what the device buffers hold now.
+  void account() { device_bytes = rgb.size() + depth.size() + normals.size() + counters.size(); }
 };
 
 /// Waits for everything queued on a stream; declared after the objects a frame's device work uses, so that a
@@ -141,9 +149,6 @@ class CudaBackend final : public Backend {
     trees_ = std::make_unique<ResidentTrees>(o.memory_budget ? o.memory_budget : usable / 10 * 8);
     for (int i = 0; i < kFramesInFlight; ++i) {
       auto slot = std::make_unique<FrameSlot>();
-      slot->counters.allocate(sizeof(DeviceCounters));
-      slot->host_counters.reserve(sizeof(DeviceCounters));
-      slot->device_bytes = slot->counters.size();
       free_slots_.push_back(slot.get());
       slots_.push_back(std::move(slot));
     }
@@ -180,20 +185,23 @@ class CudaBackend final : public Backend {
     FrameSlot& fs = lease.slot;
     const int tiles_x = (r.camera.width + kPixelTile - 1) / kPixelTile;
     const int tiles_y = (r.camera.height + kPixelTile - 1) / kPixelTile;
+    const std::size_t pixels = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
+    FrameStats st;
+    st.rays = pixels;
+    st.tiles_total = static_cast<std::size_t>(tiles_x) * static_cast<std::size_t>(tiles_y);
+    auto elapsed_ms = [&] {
+      return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    };
     std::optional<ResidentTrees::Hold> use;
     try {
       use.emplace(*trees_, tree_ptr, r.level, fs.stream, control);
     } catch (const FrameCancelled&) {  // stopped while waiting for device memory: nothing rendered
-      FrameStats st;
-      st.rays = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
-      st.tiles_total = static_cast<std::size_t>(tiles_x) * static_cast<std::size_t>(tiles_y);
       st.cancelled = true;
-      st.render_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      st.render_ms = elapsed_ms();
       return st;
     }
     const StreamDrain drain{fs.stream};
     prepare_frame(r, out);
-    const std::size_t pixels = static_cast<std::size_t>(r.camera.width) * static_cast<std::size_t>(r.camera.height);
     fs.rgb.reserve(pixels * 3);
     fs.host_rgb.reserve(pixels * 3);
     if (r.want_depth) {
@@ -204,7 +212,7 @@ class CudaBackend final : public Backend {
       fs.normals.reserve(pixels * 3 * sizeof(float));
       fs.host_normals.reserve(pixels * 3 * sizeof(float));
     }
-    fs.device_bytes = fs.rgb.size() + fs.depth.size() + fs.normals.size() + fs.counters.size();
+    fs.account();
     // Counters start from pinned memory (the readback below reuses it, in stream order).
     auto* counters = reinterpret_cast<DeviceCounters*>(fs.host_counters.get());
     *counters = DeviceCounters{};
@@ -237,19 +245,16 @@ class CudaBackend final : public Backend {
     if (r.want_depth) std::memcpy(out.depth.data(), fs.host_depth.get(), done * sizeof(float));
     if (r.want_normals) std::memcpy(out.normals.data(), fs.host_normals.get(), done * 3 * sizeof(float));
 
-    FrameStats st;
-    st.rays = pixels;
     st.hit_pixels = counters->hits;
     st.nodes = counters->nodes;
     st.cells = counters->cells;
     st.polys = counters->polys;
     st.roots = counters->roots;
-    st.tiles_total = static_cast<std::size_t>(tiles_x) * static_cast<std::size_t>(tiles_y);
     st.tiles_done = counters->tiles_done;
     st.level_min = st.tiles_done ? counters->level_min : 0;
     st.level_max = counters->level_max;
     st.cancelled = st.tiles_done < st.tiles_total;
-    st.render_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    st.render_ms = elapsed_ms();
     return st;
   }
 
@@ -258,8 +263,7 @@ class CudaBackend final : public Backend {
   struct SlotLease {
     explicit SlotLease(CudaBackend& b) : backend(b), slot(b.take_slot()) {}
     ~SlotLease() {
-      // What the slot holds now, also after a reserve that freed a buffer and then failed.
-      slot.device_bytes = slot.rgb.size() + slot.depth.size() + slot.normals.size() + slot.counters.size();
+      slot.account();  // also after a reserve that freed a buffer and then failed
       backend.give_slot(&slot);
     }
     SlotLease(const SlotLease&) = delete;

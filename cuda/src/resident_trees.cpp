@@ -46,9 +46,10 @@ DeviceTree& ResidentTrees::resident(const std::shared_ptr<const RenderTree>& tre
   // What the frame needs, against the budget before anything is evicted for it: a tree that cannot fit even
   // alone fails at once instead of first evicting every idle tree for the levels that do fit.
   const int count = tree_ptr->level_count();
+  auto needs = [&](int j) { return level == kAutoLevel || j == level; };
   std::size_t needed = sizeof(LevelView) * static_cast<std::size_t>(count);
   for (int j = 0; j < count; ++j)
-    if (level == kAutoLevel || j == level) needed += tree_ptr->level(j).stored_bytes();
+    if (needs(j)) needed += tree_ptr->level(j).stored_bytes();
   if (needed > budget_) over_budget(needed);
   for (;;) {
     if (control.should_stop()) throw FrameCancelled{};
@@ -72,20 +73,19 @@ DeviceTree& ResidentTrees::resident(const std::shared_ptr<const RenderTree>& tre
     dt.last_use = ++use_clock_;
     bool complete = true;
     for (int j = 0; j < count && complete; ++j)
-      if ((level == kAutoLevel || j == level) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
-        complete = upload_level(*tree_ptr, key, dt, j, stream, lock, control);
+      if (needs(j) && !dt.levels[static_cast<std::size_t>(j)].uploaded)
+        complete = upload_level(*tree_ptr, key, dt, j, stream, lock);
     if (complete) return dt;
   }
 }
 
 /// Uploads level j, or returns false when making room meant waiting (the caller looks everything up again).
 bool ResidentTrees::upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j,
-                                 cudaStream_t stream, std::unique_lock<std::mutex>& lock,
-                                 const RenderControl& control) {
+                                 cudaStream_t stream, std::unique_lock<std::mutex>& lock) {
   const Level& L = tree.level(j);
   DeviceLevel& dl = dt.levels[static_cast<std::size_t>(j)];
   dl.buffer = DeviceBuffer{};  // what a failed earlier upload left: not counted twice below
-  if (!make_room(key, L.stored_bytes(), lock, control)) return false;
+  if (!make_room(key, L.stored_bytes(), lock)) return false;
   // The level is one host buffer already (Level::storage, packed_level.h): one copy, straight from it. The
   // host side is pageable, so the runtime stages it through its own pinned buffers; an upload happens once per
   // level and device, and a whole-level pinned copy would hold as much host memory as the level itself.
@@ -105,10 +105,9 @@ bool ResidentTrees::upload_level(const RenderTree& tree, const RenderTree* key, 
 
 /// Frees least recently used trees (never `keep`, never one a frame is using) until `bytes` more fit in the
 /// budget: true once they do. Where only trees in use stand in the way it waits (for up to 50 ms) for a frame
-/// to end and returns false: the lock was released meanwhile. Throws when the bytes cannot fit even with every
-/// other tree gone, and FrameCancelled when the frame was stopped while waiting.
-bool ResidentTrees::make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock,
-                              const RenderControl& control) {
+/// to end and returns false: the lock was released meanwhile, and resident() starts over (checking for a stop
+/// first). Throws when the bytes cannot fit even with every other tree gone.
+bool ResidentTrees::make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock) {
   for (;;) {
     if (resident_locked() + bytes <= budget_) return true;
     const auto own = trees_.find(keep);
@@ -123,7 +122,6 @@ bool ResidentTrees::make_room(const RenderTree* keep, std::size_t bytes, std::un
       // Every other tree is in a frame in flight; those frames need no lock to finish, so one will end.
       publish();
       released_.wait_for(lock, std::chrono::milliseconds(50));
-      if (control.should_stop()) throw FrameCancelled{};
       return false;
     }
     trees_.erase(victim);

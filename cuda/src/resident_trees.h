@@ -42,7 +42,7 @@ struct DeviceTree {
   }
 };
 
-/// Thrown by make_room when a frame is stopped while it waits for device memory.
+/// Thrown by ResidentTrees when a frame is stopped while it waits for device memory.
 struct FrameCancelled {};
 
 class ResidentTrees {
@@ -79,9 +79,8 @@ class ResidentTrees {
   DeviceTree& resident(const std::shared_ptr<const RenderTree>& tree_ptr, int level, cudaStream_t stream,
                        std::unique_lock<std::mutex>& lock, const RenderControl& control);
   bool upload_level(const RenderTree& tree, const RenderTree* key, DeviceTree& dt, int j, cudaStream_t stream,
-                    std::unique_lock<std::mutex>& lock, const RenderControl& control);
-  bool make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock,
-                 const RenderControl& control);
+                    std::unique_lock<std::mutex>& lock);
+  bool make_room(const RenderTree* keep, std::size_t bytes, std::unique_lock<std::mutex>& lock);
   [[noreturn]] void over_budget(std::size_t needed) const;
   void publish() { bytes_.store(resident_locked(), std::memory_order_relaxed); }
   std::size_t resident_locked() const;
