@@ -47,7 +47,8 @@ __global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_r
   const int px = x0 + static_cast<int>(threadIdx.x), py = y0 + static_cast<int>(threadIdx.y);
   if (px < x1 && py < y1) {
     PixelCounts c;
-    k.template shade<D>(views[level], px, py, c);
+    // The plain-stack traversal: the CPU's nearest-child shortcut costs registers here (traverse.h).
+    k.template shade<D, TraversalOrder::plain_stack>(views[level], px, py, c);
     atomicAdd(&sums[0], static_cast<unsigned long long>(c.hits));
     atomicAdd(&sums[1], static_cast<unsigned long long>(c.nodes));
     atomicAdd(&sums[2], static_cast<unsigned long long>(c.cells));

@@ -142,7 +142,11 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     const int level = kernel.tile_level(x0, y0, x1, y1);
     const LevelView& view = views_[static_cast<std::size_t>(level)];
     TileStats ts;
-    if (r.packets) {
+    if (order_ == TraversalOrder::plain_stack) {  // the CUDA kernel's path (cuda_backend.cu, render_band)
+      for (int py = y0; py < y1; ++py)
+        for (int px = x0; px < x1; ++px)
+          kernel.template shade<D, TraversalOrder::plain_stack>(view, px, py, ts.counts);
+    } else if (r.packets) {
       for (int by = y0; by < y1; by += kPacketSide)
         for (int bx = x0; bx < x1; bx += kPacketSide) render_packet<T, D>(kernel, view, bx, by, x1, y1, ts.counts);
     } else {

@@ -27,10 +27,11 @@ struct Visit {
 };
 
 // One ray alone: the cells traverse_level visits, stopping after `stop_after` of them (0: never).
+template <TraversalOrder Order = TraversalOrder::nearest_in_place>
 std::vector<Visit> scalar_visits(const LevelView& v, const CellRay<float>& ray, float t_len, const IsoSet<float>& isos,
                                  bool cull, int stop_after, TraversalCounters& counters) {
   std::vector<Visit> out;
-  traverse_level(v, ray, isos, 0.0f, t_len, cull, counters, [&](int i, int j, int k, float t0, float t1) {
+  traverse_level<Order>(v, ray, isos, 0.0f, t_len, cull, counters, [&](int i, int j, int k, float t0, float t1) {
     out.push_back({i, j, k, t0, t1});
     return stop_after > 0 && static_cast<int>(out.size()) == stop_after;
   });
@@ -53,7 +54,8 @@ struct RecordingStep {
 };
 
 // Rays of one sign pattern from a common region, some of them degenerate: directions along the diagonals and
-// origins on cell corners, so that mid-planes are crossed at equal parameters (the walk's ties).
+// origins on cell corners, so that mid-planes are crossed at equal parameters (the walk's ties). Each lane's
+// cells are also those of the GPU's plain-stack traversal of the same ray, in the same order.
 TEST(PacketTraverse, EachLaneVisitsItsOwnCellsInItsOwnOrder) {
   const auto tree = test::build_tree(test::random_volume({21, 19, 23}, 7), 3, 1);
   const LevelView v = tree->view(0);
@@ -108,6 +110,11 @@ TEST(PacketTraverse, EachLaneVisitsItsOwnCellsInItsOwnOrder) {
                                               << packet[l][q].i << "," << packet[l][q].j << "," << packet[l][q].k
                                               << ") instead of (" << alone[q].i << "," << alone[q].j << ","
                                               << alone[q].k << ")";
+      TraversalCounters plain_counters;
+      const std::vector<Visit> plain =
+          scalar_visits<TraversalOrder::plain_stack>(v, rays[l], t_len[l], isos, cull, stop_after[l], plain_counters);
+      ASSERT_TRUE(plain == alone) << "trial " << trial << " lane " << l << ": the plain-stack traversal visits "
+                                  << plain.size() << " cells, the nearest-in-place one " << alone.size();
       visits += alone.size();
       if (stop_after[l] > 0 && static_cast<int>(alone.size()) == stop_after[l]) ++stopped_lanes;
     }
@@ -141,11 +148,25 @@ FrameRequest view(std::vector<IsoSurface> isos, Vec3<double> eye, Vec3<double> t
   return r;
 }
 
-// Packets on and off give the same frame, bit for bit, and count the same work. Image sizes that are not
+void expect_same(const Frame& a, const FrameStats& sa, const Frame& b, const FrameStats& sb, const std::string& what) {
+  EXPECT_EQ(a.depth, b.depth) << what;
+  EXPECT_EQ(a.normals, b.normals) << what;
+  EXPECT_EQ(a.rgb, b.rgb) << what;
+  EXPECT_EQ(sa.hit_pixels, sb.hit_pixels) << what;
+  EXPECT_EQ(sa.nodes, sb.nodes) << what;
+  EXPECT_EQ(sa.cells, sb.cells) << what;
+  EXPECT_EQ(sa.polys, sb.polys) << what;
+  EXPECT_EQ(sa.roots, sb.roots) << what;
+}
+
+// Packets on and off give the same frame, bit for bit, and count the same work; so does the CUDA kernel's path
+// (one ray at a time through the plain-stack traversal, TraversalOrder::plain_stack). Image sizes that are not
 // multiples of 4 leave partial packets; cameras whose view holds an axis direction (the eye inside the volume,
 // axis-aligned views) make packets whose rays differ in sign, traced alone.
 void expect_same_frames(const std::shared_ptr<const RenderTree>& tree, const std::vector<FrameCase>& cases) {
   CpuRenderer renderer(tree);
+  CpuRenderer device_path(tree);
+  device_path.set_traversal_order(TraversalOrder::plain_stack);
   for (const FrameCase& c : cases) {
     for (Precision prec : {Precision::f32, Precision::f64}) {
       FrameRequest on = c.request;
@@ -153,17 +174,11 @@ void expect_same_frames(const std::shared_ptr<const RenderTree>& tree, const std
       on.packets = true;
       FrameRequest off = on;
       off.packets = false;
-      Frame a, b;
-      const FrameStats sa = renderer.render(on, a), sb = renderer.render(off, b);
+      Frame a, b, d;
+      const FrameStats sa = renderer.render(on, a), sb = renderer.render(off, b), sd = device_path.render(on, d);
       const std::string what = std::string(c.name) + (prec == Precision::f64 ? " (double)" : " (float)");
-      EXPECT_EQ(a.depth, b.depth) << what;
-      EXPECT_EQ(a.normals, b.normals) << what;
-      EXPECT_EQ(a.rgb, b.rgb) << what;
-      EXPECT_EQ(sa.hit_pixels, sb.hit_pixels) << what;
-      EXPECT_EQ(sa.nodes, sb.nodes) << what;
-      EXPECT_EQ(sa.cells, sb.cells) << what;
-      EXPECT_EQ(sa.polys, sb.polys) << what;
-      EXPECT_EQ(sa.roots, sb.roots) << what;
+      expect_same(a, sa, b, sb, what + ", one ray at a time");
+      expect_same(a, sa, d, sd, what + ", the GPU's plain-stack traversal");
       EXPECT_GT(sa.hit_pixels, 0u) << what << ": a case that hits nothing tests nothing";
     }
   }

@@ -45,12 +45,18 @@ class CpuRenderer final : public Backend {
   /// The bound tree; throws std::logic_error when none is bound.
   const RenderTree& tree() const;
 
+  /// TraversalOrder::plain_stack runs the CUDA kernel's per-pixel path on the CPU: one ray at a time, whatever
+  /// FrameRequest::packets says, through the plain-stack traversal the device compiles. So the GPU's traversal is
+  /// tested, and run under the sanitizers, on machines without a GPU. The default is the CPU's own order.
+  void set_traversal_order(TraversalOrder order) { order_ = order; }
+
  private:
   template <class T, int D>
   void render_typed(const RenderTree& tree, const FrameRequest& request, Frame& out, const RenderControl& control);
 
   std::shared_ptr<const RenderTree> bound_;
   ThreadPool* pool_;
+  TraversalOrder order_ = TraversalOrder::nearest_in_place;
   struct TileStats {
     PixelCounts counts;  ///< what the tile's pixels added (pixel_kernel.h)
     int level = 0;

@@ -91,10 +91,10 @@ struct PixelKernel {
   }
 
   /// Traces pixel (px, py) through `view` (the tile's level) and writes its outputs.
-  template <int D>
+  template <int D, TraversalOrder Order = TraversalOrder::nearest_in_place>
   ISO_HD void shade(const LevelView& view, int px, int py, PixelCounts& counts) const {
     const Ray<T> ray = pixel_ray(camera, T(px), T(py));
-    write(px, py, trace_ray<T, D>(view, params, ray), counts);
+    write(px, py, trace_ray<T, D, Order>(view, params, ray), counts);
   }
 
   /// Writes pixel (px, py)'s outputs from its ray's result and adds its counters.

@@ -365,8 +365,9 @@ ISO_HD_INLINE void finish_ray(const TraceParams<T>& p, TraceResult<T>& out) {
   for (int ch = 0; ch < 3; ++ch) out.rgb[ch] += (T(1) - out.alpha) * p.shading.background[ch];
 }
 
-/// Casts one world-space ray against level `v` of a degree-D field.
-template <class T, int D>
+/// Casts one world-space ray against level `v` of a degree-D field, keeping the traversal's nodes in `Order`
+/// (the same result either way: traverse.h).
+template <class T, int D, TraversalOrder Order = TraversalOrder::nearest_in_place>
 ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>& p, const Ray<T>& ray) {
   ISO_DCHECK(v.degree == D);  // the level's coefficients are laid out for its own degree
   TraceResult<T> out;
@@ -374,7 +375,7 @@ ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>&
   LevelRay<T> lr;
   if (level_ray(v, p, ray, lr)) {
     detail::CellVisitor<T, D> visitor{v, p, lr.cell, ray.dir, T(0), lr.t_len, out, -infinity_value<T>(), lr.t_origin};
-    traverse_level(v, lr.cell, p.isos, T(0), lr.t_len, p.cull, out.traversal, visitor);
+    traverse_level<Order>(v, lr.cell, p.isos, T(0), lr.t_len, p.cull, out.traversal, visitor);
   }
   finish_ray(p, out);
   return out;

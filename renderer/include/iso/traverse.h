@@ -94,6 +94,18 @@ struct TraversalCounters {
   unsigned cells = 0;  ///< cells handed to the visitor
 };
 
+/// How traverse_level keeps its nodes. Both visit the same nodes and cells in the same order, so they give the
+/// same frame bit for bit (tests/renderer/traversal_order_test.cpp renders the golden and hard cases both ways).
+enum class TraversalOrder {
+  /// The CPU's: the nearest surviving child is expanded straight away instead of going through the stack. A pop
+  /// right after its push reads an entry still in the store buffer, a stall that cost ~15% of the traversal's
+  /// time.
+  nearest_in_place,
+  /// The GPU's (cuda_backend.cu names it): every surviving child goes through the stack. On the device the extra
+  /// entry kept in registers made double degree 3 spill 316 B more (cuda/resource_budget.cmake).
+  plain_stack,
+};
+
 /// Visits, front to back, every cell whose block bounds (and all ancestors' bounds) hold an isovalue, calling
 /// visit(ci, cj, ck, t0, t1) with the cell's ray interval clipped to [t_min, t_max]. The visitor returns true to
 /// stop. With `cull` false every cell the ray crosses is visited (the "no optimisation" baseline).
@@ -101,7 +113,7 @@ struct TraversalCounters {
 /// Parametric (Revelles et al.): each stack entry carries the per-axis entry and exit parameters of its node,
 /// taken in the order the ray meets them; a child's are the parent's or the mid-plane's, and the mid-plane's is
 /// their average (t is linear in position), so no child needs a slab test of its own.
-template <class T, class Visitor>
+template <TraversalOrder Order = TraversalOrder::nearest_in_place, class T, class Visitor>
 ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, const IsoSet<T>& isos, T t_min, T t_max,
                                   bool cull, TraversalCounters& counters, Visitor&& visit) {
   struct Entry {
@@ -123,11 +135,8 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     stack[top++] = root;
   }
   const int mask = ray.sign_mask;
-  // The node to expand next. On the CPU the nearest surviving child is expanded straight away instead of going
-  // through the stack: a pop right after its push reads an entry still in the store buffer, a stall that cost
-  // ~15% of the traversal's time. A GPU thread keeps the plain stack: the extra entry in registers made double
-  // degree 3 spill 316 B more (cuda/resource_budget.cmake). Both visit the same nodes in the same order.
-  constexpr bool kExpandNearestInPlace = !ISO_IS_GPU_CODE;
+  // The node to expand next: see TraversalOrder.
+  constexpr bool kExpandNearestInPlace = Order == TraversalOrder::nearest_in_place;
   while (top > 0) {
     Entry e = stack[--top];
     for (;;) {
