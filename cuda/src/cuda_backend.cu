@@ -1,6 +1,7 @@
 // The CUDA backend: the shared pixel body launched one thread per pixel and one block per 16×16 tile, bands of
-// tile rows between cancel checks, pinned readback, and kFramesInFlight frames at once, each on its own stream
-// and slot; the trees it renders are kept on the device by resident_trees.h.
+// tile rows between cancel checks, readback into the caller's pinned frame, the kernels' stack set once at start,
+// and kFramesInFlight frames at once, each on its own stream and slot; the trees it renders are kept on the
+// device by resident_trees.h.
 #include <cuda_runtime.h>
 
 #include <algorithm>
@@ -8,8 +9,8 @@
 #include <chrono>
 #include <climits>
 #include <condition_variable>
-#include <cstring>
 #include <memory>
+#include <memory_resource>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
@@ -68,26 +69,40 @@ __global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_r
   }
 }
 
-/// Device memory the runtime sets aside for the kernels' local memory (spilled registers, the traversal and
-/// root-finder stacks): the largest per-thread frame of any instantiation, for every thread the device holds at
-/// once. At 6.8 KB per thread (double, degree 3) that is about 1.8 GB on an H100; trees get the rest.
-std::size_t kernel_local_reserve(int device) {
-  cudaDeviceProp prop{};
-  check(cudaGetDeviceProperties(&prop, device), "cudaGetDeviceProperties");
-  std::size_t per_thread = 0;
-  auto take = [&](const void* kernel) {
+/// The kernels' local memory per thread (spilled registers, the traversal and root-finder stacks): the largest
+/// of any instantiation, 6.8 KB for double degree 3 with nvcc 13 for sm_90. Needs a current device.
+cudaError_t kernel_local_bytes_per_thread(std::size_t& per_thread) {
+  per_thread = 0;
+  const void* kernels[] = {reinterpret_cast<const void*>(&render_band<float, 1>),
+                           reinterpret_cast<const void*>(&render_band<float, 2>),
+                           reinterpret_cast<const void*>(&render_band<float, 3>),
+                           reinterpret_cast<const void*>(&render_band<double, 1>),
+                           reinterpret_cast<const void*>(&render_band<double, 2>),
+                           reinterpret_cast<const void*>(&render_band<double, 3>)};
+  for (const void* kernel : kernels) {
     cudaFuncAttributes a{};
-    check(cudaFuncGetAttributes(&a, kernel), "cudaFuncGetAttributes");
+    if (const cudaError_t e = cudaFuncGetAttributes(&a, kernel); e != cudaSuccess) return e;
     per_thread = std::max(per_thread, a.localSizeBytes);
-  };
-  take(reinterpret_cast<const void*>(&render_band<float, 1>));
-  take(reinterpret_cast<const void*>(&render_band<float, 2>));
-  take(reinterpret_cast<const void*>(&render_band<float, 3>));
-  take(reinterpret_cast<const void*>(&render_band<double, 1>));
-  take(reinterpret_cast<const void*>(&render_band<double, 2>));
-  take(reinterpret_cast<const void*>(&render_band<double, 3>));
-  return per_thread * static_cast<std::size_t>(prop.maxThreadsPerMultiProcessor) *
-         static_cast<std::size_t>(prop.multiProcessorCount);
+  }
+  return cudaSuccess;
+}
+
+/// Page-locked host memory for the frames the backend renders into (Frame::use_memory), so that the readback
+/// copies from the device straight into the caller's frame. Portable: any device's stream may copy into it.
+class PinnedFrameMemory final : public std::pmr::memory_resource {
+  void* do_allocate(std::size_t bytes, std::size_t /*alignment: pages, more than any element needs*/) override {
+    void* p = nullptr;
+    check(cudaHostAlloc(&p, bytes ? bytes : 1, cudaHostAllocPortable), "cudaHostAlloc of a frame buffer");
+    return p;
+  }
+  void do_deallocate(void* p, std::size_t, std::size_t) noexcept override { cudaFreeHost(p); }
+  bool do_is_equal(const std::pmr::memory_resource& o) const noexcept override { return this == &o; }
+};
+
+/// One for the process and never destroyed: frames pooled by the server may outlive every backend.
+std::pmr::memory_resource* pinned_frame_memory() {
+  static PinnedFrameMemory* const memory = new PinnedFrameMemory;
+  return memory;
 }
 
 /// Tile rows per launch: a cancel waits for at most one band (~1/8 of a 1080p frame).
@@ -98,8 +113,8 @@ constexpr int kBandTileRows = 8;
 /// scheduler keeps this many frames (of different sessions) in flight.
 constexpr int kFramesInFlight = 4;
 
-/// What one frame in flight owns: its stream, its device outputs and its pinned readback buffers (grow-only,
-/// reused by the frames that take the slot after it).
+/// What one frame in flight owns: its stream, its device outputs (grow-only, reused by the frames that take the
+/// slot after it) and its pinned counters. The pixels come back into the caller's frame, which is pinned itself.
 struct FrameSlot {
   FrameSlot() {
     check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "cudaStreamCreate");
@@ -112,7 +127,7 @@ struct FrameSlot {
   FrameSlot& operator=(const FrameSlot&) = delete;
   cudaStream_t stream = nullptr;
   DeviceBuffer rgb, depth, normals, counters;
-  PinnedBuffer host_rgb, host_depth, host_normals, host_counters;
+  PinnedBuffer host_counters;
   std::atomic<std::size_t> device_bytes{0};  ///< read by resident_bytes() while the frame runs
 
   /// Publishes what the device buffers hold now.
@@ -136,17 +151,27 @@ class CudaBackend final : public Backend {
     if (!info.available) throw std::runtime_error(info.why);
     info_ = info;
     check(cudaSetDevice(device_), "cudaSetDevice");
-    local_reserve_ = kernel_local_reserve(device_);
+    // The kernels' stack, set once here from their local size: left alone, the driver grows it at the first
+    // launch that needs more than its default, which blocks the device and allocates ~1.8 GB (an H100, double
+    // degree 3) in the middle of a frame. What the driver takes is measured, and the tree budget comes from
+    // what is free afterwards.
+    std::size_t free_before = 0, free_after = 0, total = 0, stack = 0;
+    check(cudaMemGetInfo(&free_before, &total), "cudaMemGetInfo");
+    check(kernel_local_bytes_per_thread(local_per_thread_), "cudaFuncGetAttributes");
+    check(cudaDeviceGetLimit(&stack, cudaLimitStackSize), "cudaDeviceGetLimit(cudaLimitStackSize)");
+    if (local_per_thread_ > stack)
+      check(cudaDeviceSetLimit(cudaLimitStackSize, local_per_thread_), "cudaDeviceSetLimit(cudaLimitStackSize)");
+    check(cudaMemGetInfo(&free_after, &total), "cudaMemGetInfo");
+    local_reserve_ = free_before > free_after ? free_before - free_after : 0;
     // The frame slots' buffers are outside the tree budget: an explicit budget leaves them 64 MiB each (a 1080p
     // frame with depth and normals takes 38 MiB).
     const std::size_t slots_allowance = static_cast<std::size_t>(kFramesInFlight) << 26;
-    const std::size_t reserved = local_reserve_ + slots_allowance;
-    const std::size_t usable = info.free_bytes > reserved ? info.free_bytes - reserved : 0;
+    const std::size_t usable = free_after > slots_allowance ? free_after - slots_allowance : 0;
     if (o.memory_budget > usable)
       throw std::runtime_error("GPU memory budget of " + std::to_string(o.memory_budget >> 20) + " MiB does not fit: " +
-                               info.name + " has " + std::to_string(info.free_bytes >> 20) + " MiB free, of which " +
-                               std::to_string(local_reserve_ >> 20) + " MiB go to the kernels' local memory and " +
-                               std::to_string(slots_allowance >> 20) + " MiB to the frames in flight");
+                               info.name + " has " + std::to_string(free_after >> 20) + " MiB free once the " +
+                               "kernels' stack took " + std::to_string(local_reserve_ >> 20) + " MiB, and " +
+                               std::to_string(slots_allowance >> 20) + " MiB of that go to the frames in flight");
     trees_ = std::make_unique<ResidentTrees>(o.memory_budget ? o.memory_budget : usable / 10 * 8);
     for (int i = 0; i < kFramesInFlight; ++i) {
       auto slot = std::make_unique<FrameSlot>();
@@ -165,7 +190,8 @@ class CudaBackend final : public Backend {
   std::string device() const override {
     return "cuda: " + info_.name + " (sm_" + std::to_string(info_.sm) + ", " +
            std::to_string(info_.total_bytes >> 20) + " MiB; trees up to " + std::to_string(trees_->budget() >> 20) +
-           " MiB, kernels' local memory " + std::to_string(local_reserve_ >> 20) + " MiB)";
+           " MiB, kernels' stack " + std::to_string(local_per_thread_) + " B per thread, " +
+           std::to_string(local_reserve_ >> 20) + " MiB in all)";
   }
   int frames_in_flight() const override { return kFramesInFlight; }
   /// Lock-free (the /metrics handler calls it while an upload may hold the trees' lock).
@@ -202,17 +228,11 @@ class CudaBackend final : public Backend {
       return st;
     }
     const StreamDrain drain{fs.stream};
+    out.use_memory(pinned_frame_memory());  // once per frame object: pooled frames stay pinned
     prepare_frame(r, out);
     fs.rgb.reserve(pixels * 3);
-    fs.host_rgb.reserve(pixels * 3);
-    if (r.want_depth) {
-      fs.depth.reserve(pixels * sizeof(float));
-      fs.host_depth.reserve(pixels * sizeof(float));
-    }
-    if (r.want_normals) {
-      fs.normals.reserve(pixels * 3 * sizeof(float));
-      fs.host_normals.reserve(pixels * 3 * sizeof(float));
-    }
+    if (r.want_depth) fs.depth.reserve(pixels * sizeof(float));
+    if (r.want_normals) fs.normals.reserve(pixels * 3 * sizeof(float));
     fs.account();
     // Counters start from pinned memory (the readback below reuses it, in stream order).
     auto* counters = reinterpret_cast<DeviceCounters*>(fs.host_counters.get());
@@ -225,26 +245,21 @@ class CudaBackend final : public Backend {
       if (r.precision == Precision::f64) return launch<double, D>(tree, r, use->views(), fs, tiles_x, tiles_y, control);
       return launch<float, D>(tree, r, use->views(), fs, tiles_x, tiles_y, control);
     });
-    // Readback through pinned buffers, then into the caller's frame: only the tile rows rendered (a cancelled
-    // frame's other rows hold whatever the device buffer held, and the scheduler drops cancelled frames anyway).
+    // Readback straight into the caller's pinned frame: only the tile rows rendered (a cancelled frame's other
+    // rows keep what they held, and the scheduler drops cancelled frames anyway).
     const std::size_t done = std::min(pixels, static_cast<std::size_t>(rows_done) * kPixelTile *
                                                   static_cast<std::size_t>(r.camera.width));
     check(cudaMemcpyAsync(counters, fs.counters.get(), sizeof(DeviceCounters), cudaMemcpyDeviceToHost, fs.stream),
           "counters");
-    check(cudaMemcpyAsync(fs.host_rgb.get(), fs.rgb.get(), done * 3, cudaMemcpyDeviceToHost, fs.stream),
-          "rgb readback");
+    check(cudaMemcpyAsync(out.rgb.data(), fs.rgb.get(), done * 3, cudaMemcpyDeviceToHost, fs.stream), "rgb readback");
     if (r.want_depth)
-      check(cudaMemcpyAsync(fs.host_depth.get(), fs.depth.get(), done * sizeof(float), cudaMemcpyDeviceToHost,
-                            fs.stream),
+      check(cudaMemcpyAsync(out.depth.data(), fs.depth.get(), done * sizeof(float), cudaMemcpyDeviceToHost, fs.stream),
             "depth readback");
     if (r.want_normals)
-      check(cudaMemcpyAsync(fs.host_normals.get(), fs.normals.get(), done * 3 * sizeof(float), cudaMemcpyDeviceToHost,
+      check(cudaMemcpyAsync(out.normals.data(), fs.normals.get(), done * 3 * sizeof(float), cudaMemcpyDeviceToHost,
                             fs.stream),
             "normals readback");
     check(cudaStreamSynchronize(fs.stream), "frame");
-    std::memcpy(out.rgb.data(), fs.host_rgb.get(), done * 3);
-    if (r.want_depth) std::memcpy(out.depth.data(), fs.host_depth.get(), done * sizeof(float));
-    if (r.want_normals) std::memcpy(out.normals.data(), fs.host_normals.get(), done * 3 * sizeof(float));
 
     st.hit_pixels = counters->hits;
     st.nodes = counters->nodes;
@@ -313,7 +328,8 @@ class CudaBackend final : public Backend {
 
   int device_;
   DeviceInfo info_;
-  std::size_t local_reserve_ = 0;
+  std::size_t local_per_thread_ = 0;  ///< the stack limit set at start (the kernels' largest local size)
+  std::size_t local_reserve_ = 0;     ///< device bytes the driver took for it (measured)
   std::unique_ptr<ResidentTrees> trees_;
   std::vector<std::unique_ptr<FrameSlot>> slots_;
   std::mutex slots_mutex_;
@@ -353,6 +369,16 @@ DeviceInfo probe_device(int device) {
     info.why = "CUDA device " + std::to_string(device) + ": cannot read its memory";
     return info;
   }
+  // A device whose architecture this build has no code for fails here (cudaErrorNoKernelImageForDevice).
+  if (const cudaError_t le = kernel_local_bytes_per_thread(info.kernel_local_bytes_per_thread); le != cudaSuccess) {
+    info.why = "CUDA device " + std::to_string(device) + " (sm_" + std::to_string(info.sm) +
+               ") cannot run this build's kernels (" + cudaGetErrorName(le) + ": " + cudaGetErrorString(le) + ")";
+    cudaGetLastError();
+    return info;
+  }
+  info.kernel_local_bytes = info.kernel_local_bytes_per_thread *
+                            static_cast<std::size_t>(prop.maxThreadsPerMultiProcessor) *
+                            static_cast<std::size_t>(prop.multiProcessorCount);
   info.available = true;
   return info;
 }

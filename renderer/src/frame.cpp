@@ -2,7 +2,9 @@
 #include "iso/frame.h"
 
 #include <cmath>
+#include <memory>
 #include <stdexcept>
+#include <type_traits>
 
 #include "iso/render_tree.h"
 
@@ -80,6 +82,19 @@ void validate_request(const FrameRequest& r, const RenderTree& tree) {
   if (!c.orthographic && !(c.fovy_deg > 0 && c.fovy_deg < 180)) fail("fovy must be in (0, 180) degrees");
   if (c.orthographic && !(c.ortho_height > 0 && std::isfinite(c.ortho_height)))
     fail("orthographic height must be positive and finite");
+}
+
+void Frame::use_memory(std::pmr::memory_resource* memory) {
+  if (memory == this->memory()) return;
+  width = height = 0;
+  auto renew = [memory](auto& buffer) {
+    using Buffer = std::remove_reference_t<decltype(buffer)>;
+    std::destroy_at(&buffer);
+    std::construct_at(&buffer, typename Buffer::allocator_type(memory));  // noexcept: nothing allocated yet
+  };
+  renew(rgb);
+  renew(depth);
+  renew(normals);
 }
 
 void prepare_frame(const FrameRequest& r, Frame& out) {

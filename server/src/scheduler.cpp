@@ -356,7 +356,7 @@ void RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
   h.hit_pixels = t.stats.hit_pixels;
   const auto e0 = Clock::now();
   if (rq.output == proto::Output::depth) {
-    out.depth = f.depth;
+    out.depth.assign(f.depth.begin(), f.depth.end());
   } else {
     const int quality = rq.quality == proto::Quality::interactive ? options_.interactive_jpeg_quality : rq.jpeg_quality;
     auto jpeg = encoder.encode(f.rgb.data(), f.width, f.height, quality);

@@ -14,6 +14,7 @@
 #include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <thread>
 
 #include "iso/cpu_renderer.h"
@@ -120,7 +121,7 @@ class Live : public ::testing::Test {
   std::unique_ptr<ServerProcess> server_;
 };
 
-double psnr(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b) {
+double psnr(std::span<const std::uint8_t> a, std::span<const std::uint8_t> b) {
   double se = 0;
   for (std::size_t i = 0; i < a.size(); ++i) {
     const double d = double(a[i]) - double(b[i]);

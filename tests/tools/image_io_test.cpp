@@ -275,7 +275,7 @@ TEST(ImageIo, NpyHeaderShapeAndValuesRoundTrip) {
   n = read_npy_f32(dir.file("n.npy"));
   EXPECT_EQ(dictionary(n.header), "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 5, 3), }");
   EXPECT_EQ(n.values, normals);
-  write_npy(dir.file("v.npy"), {4}, {1, 2, 3, 4});
+  write_npy(dir.file("v.npy"), {4}, std::vector<float>{1, 2, 3, 4});
   n = read_npy_f32(dir.file("v.npy"));
   EXPECT_EQ(dictionary(n.header), "{'descr': '<f4', 'fortran_order': False, 'shape': (4,), }");
   EXPECT_EQ(n.values, (std::vector<float>{1, 2, 3, 4}));
@@ -298,7 +298,7 @@ TEST(ImageIo, AnUnwritablePathIsAnErrorNamingIt) {
   EXPECT_THAT(error_of([&] { write_png(missing + ".png", 4, 4, rgb); }), HasSubstr(missing + ".png"));
   EXPECT_THAT(error_of([&] { write_jpeg(missing + ".jpg", 4, 4, rgb, 90); }), HasSubstr(missing + ".jpg"));
   EXPECT_THAT(error_of([&] { write_image(missing + ".jpeg", 4, 4, rgb); }), HasSubstr(missing + ".jpeg"));
-  EXPECT_THAT(error_of([&] { write_npy(missing + ".npy", {2, 2}, {1, 2, 3, 4}); }), HasSubstr(missing + ".npy"));
+  EXPECT_THAT(error_of([&] { write_npy(missing + ".npy", {2, 2}, std::vector<float>{1, 2, 3, 4}); }), HasSubstr(missing + ".npy"));
   TempDir dir;  // a folder is not a file either
   EXPECT_THAT(error_of([&] { write_png(dir.file(""), 4, 4, rgb); }), HasSubstr("cannot open"));
 }

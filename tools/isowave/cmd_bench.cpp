@@ -233,7 +233,7 @@ std::string short_name(const std::string& path) {
 
 /// The float64 reference frame of one (tree, level, camera, isovalue), with each pixel's voxels per world unit.
 struct Reference {
-  std::vector<float> depth;
+  std::pmr::vector<float> depth;
   std::vector<double> voxels_per_unit;  // |dir ⊘ spacing|: turns a depth difference along the ray into voxels
   double ms = 0;
 };
@@ -252,7 +252,7 @@ std::vector<double> voxels_per_unit(const Camera& camera, const std::array<doubl
 
 /// The float32 depth buffer's own resolution: median (nearest rank) over the pixels where both hit of
 /// ulp(s_ref)·|dir ⊘ spacing|. Errors within a few of these are rounding of the stored depth, not the finder.
-double depth_resolution(const Reference& ref, const std::vector<float>& depth) {
+double depth_resolution(const Reference& ref, std::span<const float> depth) {
   std::vector<double> ulps;
   for (std::size_t i = 0; i < depth.size(); ++i) {
     const float s_ref = ref.depth[i];
@@ -265,7 +265,7 @@ double depth_resolution(const Reference& ref, const std::vector<float>& depth) {
 
 /// Errors against the float64 reference by the one comparison the golden tests use too (iso/depth_compare.h:
 /// nearest-rank median and p99, in voxels); the bench has no marginal mask and no thin-sheet check.
-DepthError compare_depth(const Reference& ref, const std::vector<float>& depth) {
+DepthError compare_depth(const Reference& ref, std::span<const float> depth) {
   const std::vector<double> reference(ref.depth.begin(), ref.depth.end());
   DepthCompareInput in;
   in.depth = depth;

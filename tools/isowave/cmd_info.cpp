@@ -32,6 +32,8 @@ void print_backends(bool json) {
       g["sm"] = gpu.sm;
       g["memory_bytes"] = gpu.total_bytes;
       g["free_bytes"] = gpu.free_bytes;
+      g["kernel_local_bytes_per_thread"] = gpu.kernel_local_bytes_per_thread;
+      g["kernel_local_bytes"] = gpu.kernel_local_bytes;
     } else {
       g["why"] = gpu.why;
     }
@@ -41,8 +43,11 @@ void print_backends(bool json) {
   }
   std::printf("cpu    available: %u threads\n", threads);
   if (gpu.available)
-    std::printf("cuda   available: %s (sm_%d), %.1f GiB, %.1f GiB free\n", gpu.name.c_str(), gpu.sm,
-                double(gpu.total_bytes) / double(1ull << 30), double(gpu.free_bytes) / double(1ull << 30));
+    std::printf("cuda   available: %s (sm_%d), %.1f GiB, %.1f GiB free; the kernels' stack takes %zu B per thread, "
+                "%.2f GiB for the whole device\n",
+                gpu.name.c_str(), gpu.sm, double(gpu.total_bytes) / double(1ull << 30),
+                double(gpu.free_bytes) / double(1ull << 30), gpu.kernel_local_bytes_per_thread,
+                double(gpu.kernel_local_bytes) / double(1ull << 30));
   else
     std::printf("cuda   unavailable: %s\n", gpu.why.c_str());
   std::printf("serve --backend auto uses %s\n", gpu.available ? "cuda" : "cpu");

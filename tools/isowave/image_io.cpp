@@ -34,7 +34,7 @@ void put_chunk(std::vector<std::uint8_t>& png, const char* type, const std::vect
 
 }  // namespace
 
-void write_png(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb) {
+void write_png(const std::string& path, int width, int height, std::span<const std::uint8_t> rgb) {
   if (rgb.size() != static_cast<std::size_t>(width) * height * 3) throw std::invalid_argument("write_png: buffer size");
   // Filter type 0 (none) per row, then deflate.
   std::vector<std::uint8_t> raw;
@@ -60,7 +60,7 @@ void write_png(const std::string& path, int width, int height, const std::vector
   write_bytes(path, png.data(), png.size());
 }
 
-std::vector<std::uint8_t> encode_jpeg(int width, int height, const std::vector<std::uint8_t>& rgb, int quality) {
+std::vector<std::uint8_t> encode_jpeg(int width, int height, std::span<const std::uint8_t> rgb, int quality) {
   if (rgb.size() != static_cast<std::size_t>(width) * height * 3) throw std::invalid_argument("encode_jpeg: buffer size");
   if (quality < 1 || quality > 100) throw std::invalid_argument("JPEG quality must be in 1..100");
   std::unique_ptr<void, int (*)(tjhandle)> tj(tjInitCompress(), tjDestroy);
@@ -77,7 +77,7 @@ std::vector<std::uint8_t> encode_jpeg(int width, int height, const std::vector<s
   return out;
 }
 
-void write_jpeg(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality) {
+void write_jpeg(const std::string& path, int width, int height, std::span<const std::uint8_t> rgb, int quality) {
   auto bytes = encode_jpeg(width, height, rgb, quality);
   write_bytes(path, bytes.data(), bytes.size());
 }
@@ -90,13 +90,13 @@ bool is_image_path(const std::string& path) {
   return has_suffix(path, ".png") || has_suffix(path, ".jpg") || has_suffix(path, ".jpeg");
 }
 
-void write_image(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb, int quality) {
+void write_image(const std::string& path, int width, int height, std::span<const std::uint8_t> rgb, int quality) {
   if (has_suffix(path, ".png")) write_png(path, width, height, rgb);
   else if (is_image_path(path)) write_jpeg(path, width, height, rgb, quality);
   else throw std::invalid_argument(path + ": the output image must end in .png, .jpg or .jpeg");
 }
 
-void write_npy(const std::string& path, const std::vector<std::size_t>& shape, const std::vector<float>& data) {
+void write_npy(const std::string& path, const std::vector<std::size_t>& shape, std::span<const float> data) {
   std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': (";
   for (std::size_t i = 0; i < shape.size(); ++i) header += (i ? ", " : "") + std::to_string(shape[i]);
   if (shape.size() == 1) header += ",";  // a one-element tuple

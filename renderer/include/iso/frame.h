@@ -7,6 +7,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <memory_resource>
 #include <string>
 #include <vector>
 
@@ -57,12 +58,19 @@ struct FrameRequest {
   bool want_normals = false;
 };
 
-/// Output buffers, reused from frame to frame (resized only when the image size changes).
+/// Output buffers, reused from frame to frame (resized only when the image size changes). Their memory comes from
+/// a std::pmr resource: the heap by default; a backend may move a frame to memory of its own (use_memory), as the
+/// CUDA backend does with pinned host memory so that its readback lands here directly, without a host copy.
 struct Frame {
   int width = 0, height = 0;
-  std::vector<std::uint8_t> rgb;  ///< row 0 at the top
-  std::vector<float> depth;       ///< s per pixel, +inf where nothing was hit (empty unless asked for)
-  std::vector<float> normals;     ///< 3 per pixel, world −∇F/|∇F| of the first hit (0 where none)
+  std::pmr::vector<std::uint8_t> rgb;  ///< row 0 at the top
+  std::pmr::vector<float> depth;       ///< s per pixel, +inf where nothing was hit (empty unless asked for)
+  std::pmr::vector<float> normals;     ///< 3 per pixel, world −∇F/|∇F| of the first hit (0 where none)
+
+  std::pmr::memory_resource* memory() const { return rgb.get_allocator().resource(); }
+  /// Empties the buffers and takes later ones from `memory` (which must outlive the frame). A pmr vector keeps
+  /// its allocator through assignment, so each buffer is made anew in place.
+  void use_memory(std::pmr::memory_resource* memory);
 };
 
 /// What one frame cost and found.

@@ -9,7 +9,9 @@
 /// level's host buffer (Level::storage). A fixed-level frame uploads only its level; auto-LOD uploads the tree's
 /// other levels on first use. A device memory budget evicts the least recently used trees no frame is using.
 /// Several frames are in flight at once (frames_in_flight()), each on its own stream, in bands of tile rows so a
-/// cancel takes effect between bands, and read back through its own pinned host buffers.
+/// cancel takes effect between bands. The caller's Frame is moved to pinned host memory on its first render
+/// (Frame::use_memory), and the readback copies into it directly. The kernels' stack limit is set once, when the
+/// backend starts, from their local size.
 
 #include <cstddef>
 #include <memory>
@@ -26,6 +28,10 @@ struct DeviceInfo {
   std::string name;  ///< "NVIDIA H100 80GB HBM3"
   int sm = 0;        ///< compute capability × 10 (90 on an H100)
   std::size_t total_bytes = 0, free_bytes = 0;
+  /// The render kernels' local memory (stack frame and spills) per thread, the largest of any instantiation, and
+  /// that times the threads the device holds at once: what the backend sets aside when it sets the stack limit
+  /// at start (computed; the backend's device() reports what the driver really took).
+  std::size_t kernel_local_bytes_per_thread = 0, kernel_local_bytes = 0;
 };
 DeviceInfo probe_device(int device = 0);
 
@@ -34,8 +40,9 @@ bool compiled_in();
 
 struct CudaOptions {
   int device = 0;
-  /// Device bytes for resident trees; 0: 80% of the device's free memory less the kernels' local memory. A budget
-  /// that does not fit next to the kernels' local memory makes make_cuda_backend throw.
+  /// Device bytes for resident trees; 0: 80% of what is free once the kernels' stack is set aside (the backend
+  /// sets the stack limit from their local size when it starts, so no launch grows it mid-frame) and the frame
+  /// slots' allowance is taken off. A budget that does not fit there makes make_cuda_backend throw.
   std::size_t memory_budget = 0;
 };
 
