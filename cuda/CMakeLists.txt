@@ -20,13 +20,34 @@ set(CMAKE_CUDA_STANDARD_REQUIRED ON)
 # Turing to Hopper (the H100 is sm_90). One architecture (-DISO_CUDA_ARCHITECTURES=90) builds ~5× faster.
 set(ISO_CUDA_ARCHITECTURES "75;80;86;89;90" CACHE STRING "CUDA architectures of the isowave CUDA backend")
 
-add_library(iso_cuda STATIC src/cuda_backend.cu src/resident_trees.cpp)
+# -lineinfo maps device code to source lines for compute-sanitizer and ncu (tests/gpu/stage.sh turns it on).
+option(ISO_CUDA_LINEINFO "Compile the CUDA kernels with -lineinfo" OFF)
+
+# The backend library; `fmad_off` builds it with --fmad=false (no FMA contraction in device code, as g++ does not
+# contract in ISO C++ mode), so a parity failure can be told apart from FMA rounding (iso_gpu_tests_nofma).
+function(iso_add_cuda_backend name)
+  cmake_parse_arguments(arg "FMAD_OFF;EXCLUDE_FROM_ALL" "" "" ${ARGN})
+  set(exclude "")
+  if(arg_EXCLUDE_FROM_ALL)
+    set(exclude EXCLUDE_FROM_ALL)
+  endif()
+  add_library(${name} STATIC ${exclude} src/cuda_backend.cu src/resident_trees.cpp)
+  set_target_properties(${name} PROPERTIES CUDA_ARCHITECTURES "${ISO_CUDA_ARCHITECTURES}")
+  target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(${name} PUBLIC iso::renderer PRIVATE CUDA::cudart_static)
+  target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr>)
+  if(ISO_CUDA_LINEINFO)
+    target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-lineinfo>)
+  endif()
+  if(arg_FMAD_OFF)
+    target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
+  endif()
+  iso_set_warnings(${name})
+endfunction()
+
+iso_add_cuda_backend(iso_cuda)
 add_library(iso::cuda ALIAS iso_cuda)
-set_target_properties(iso_cuda PROPERTIES CUDA_ARCHITECTURES "${ISO_CUDA_ARCHITECTURES}")
-target_include_directories(iso_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(iso_cuda PUBLIC iso::renderer PRIVATE CUDA::cudart_static)
-target_compile_options(iso_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr>)
-iso_set_warnings(iso_cuda)
+iso_add_cuda_backend(iso_cuda_nofma FMAD_OFF EXCLUDE_FROM_ALL)
 
 # Registers, stack and spills of every kernel instantiation, from ptxas, for the newest architecture, checked
 # against a budget (cuda/resource_budget.cmake): a change to the per-ray code that grows them fails the build,

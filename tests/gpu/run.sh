@@ -1,149 +1,218 @@
 #!/usr/bin/env bash
-# The CUDA backend on a GPU machine, in one go (about five minutes on one H100): builds for the GPU present, then
-#   1. isowave info --backends
-#   2. parity: the CUDA backend against the CPU backend on every golden case and the synthetic hard cases, float and
-#      double (iso_gpu_tests, label gpu)
-#   3. frame benchmarks: the 256³ foot and embryo, 1920×1080 and 800×600, degrees 1–3, fixed and auto level, tree
-#      upload and resident device bytes (iso_gpu_bench)
-#   4. the service on the GPU: still frames end to end (render, readback, JPEG) and 16 concurrent sessions
-#      (bench/serve_bench.py with --backend cuda)
-# Every log and result goes to $ISO_GPU_BUILD/results; $OUT gets three files: gpu.json (everything), report.md and
-# gpu-logs.tgz (all the logs). Copy the first two to bench/results/gpu/ and quote the report in the README. Each
-# step's exit status is recorded; the script exits non-zero when any step failed.
+# The CUDA backend's first run on a GPU machine, in one go and within a time budget (540 s by default: a lent
+# GPU comes for about 15 minutes in all, start-up included). Nothing is built there: tests/gpu/stage.sh builds
+# the binaries here and stages them with their libraries and data (.gpu-stage, carried with the checkout).
 #
-#   OUT=/tmp/gpu tests/gpu/run.sh [--quick]
-# Environment: OUT (default $ISO_GPU_BUILD/results), ISO_GPU_BUILD (default build-gpu), JOBS (default nproc),
-# ISO_SHARED_DIR (the shared data and golden folder; default: shared/ in the checkout, else ../shared).
+#   tests/gpu/run.sh --prebuilt DIR [--budget SECONDS] [--step-limit SECONDS] [--simulate-hang STEP]
+#   tests/gpu/run.sh [--budget SECONDS]        (runs stage.sh first, for a machine that can build)
+#
+# Steps, in order, each under `timeout -k 10 N` (N its own limit, cut to what the budget has left; a step that
+# cannot get its minimum is skipped and says so):
+#   env       nvidia-smi, /etc/os-release, ldd, glibc, cuobjdump --dump-resource-usage of the render kernels,
+#             the tools' versions, isowave info --backends
+#   smoke     one small parity test: the first launch of the kernels
+#   parity    every GPU test in one process; if it fails, times out or skips, each test again in a process of
+#             its own with its own timeout (a sticky CUDA error then costs one test, not all)
+#   memcheck  compute-sanitizer --tool memcheck on 3 small cases
+#   bench     iso_gpu_bench, one JSON row per configuration as it goes (the 1080p targets and a throughput row
+#             with frames_in_flight() frames at once first)
+#   ncu       Nsight Compute on the render kernel: 2 band launches of a 1080p float degree-3 frame
+#   fmad      the tests that failed, again with --fmad=false device code (iso_gpu_tests_nofma): a pass there
+#             means the difference is FMA contraction, not a bug
+#   serve     end-to-end 1080p stills through `isowave serve --backend cuda` (tests/gpu/serve_still.py)
+#   racecheck, initcheck   compute-sanitizer's other tools on one case each, with the time that is left
+# After every step, $OUT (default gpu-run/ in the checkout) gets steps.txt (step, seconds, exit code, note), the
+# logs so far in gpu-logs.tgz, and report.md and gpu.json rebuilt from them, so a run cut short keeps everything it
+# did. Copy report.md and gpu.json to bench/results/gpu/. Exit status: 0 when every step passed, 1 otherwise.
+# For the dry-run test (tests/gpu/dry_run_test.sh, no GPU needed): --simulate-hang STEP makes STEP's command
+# hang, --step-limit caps every step's limit.
 set -uo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 cd "$repo"
-quick=""
-[[ "${1:-}" == "--quick" ]] && quick="--quick"
-build=${ISO_GPU_BUILD:-$repo/build-gpu}
-out=$build/results
-deliver=${OUT:-$out}
-jobs=${JOBS:-$(nproc)}
-rm -rf "$out"
-mkdir -p "$out" "$deliver"
+t_start=$SECONDS
+budget=540
+stage=""
+hang=""
+step_cap=100000
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --prebuilt) stage=${2:?--prebuilt needs the staged folder}; shift 2 ;;
+    --budget) budget=${2:?--budget needs seconds}; shift 2 ;;
+    --simulate-hang) hang=${2:?--simulate-hang needs a step name}; shift 2 ;;
+    --step-limit) step_cap=${2:?--step-limit needs seconds}; shift 2 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
+    *) echo "run.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+if [[ -z "$stage" ]]; then
+  tests/gpu/stage.sh --out "$repo/.gpu-stage" || exit 1
+  stage=$repo/.gpu-stage
+fi
+[[ -x "$stage/bin/iso_gpu_tests" ]] || { echo "run.sh: $stage has no bin/iso_gpu_tests (run tests/gpu/stage.sh)" >&2; exit 1; }
+stage=$(cd "$stage" && pwd)
+out=${OUT:-$repo/gpu-run}
+mkdir -p "$out"
+out=$(cd "$out" && pwd)
+logs=$out/logs
+rm -rf "$logs"
+mkdir -p "$logs"
+rm -f "$out/steps.txt" "$out/gpu-logs.tgz" "$out/report.md" "$out/gpu.json"
+printf 'step\tseconds\texit\tnote\n' >"$out/steps.txt"
+export ISO_SHARED_DIR=$stage/shared
+reserve=15  # kept for the last report
 status=0
+failed_tests=()
 
-# The data and the golden references: the parity test, the frame benchmarks and the service benchmarks read them.
-shared=""
-for d in "${ISO_SHARED_DIR:-}" "$repo/shared" "$repo/../shared"; do
-  if [[ -n "$d" && -d "$d/golden" && -d "$d/data" ]]; then shared=$(cd "$d" && pwd); break; fi
-done
-if [[ -z "$shared" ]]; then
-  echo "run.sh: no shared folder with data/ and golden/ (set ISO_SHARED_DIR)" | tee "$deliver/report.md"
-  exit 1
-fi
-export ISO_SHARED_DIR=$shared
+left() { echo $((budget - (SECONDS - t_start) - reserve)); }
 
-# What the build and the scripts need, checked first so that a missing piece is named rather than failing late.
-missing=()
-for tool in cmake nvcc /usr/bin/python3 pkg-config; do command -v "$tool" >/dev/null || missing+=("$tool"); done
-pkg-config --exists libturbojpeg 2>/dev/null || missing+=("libturbojpeg (pkg-config)")
-for hdr in boost/beast.hpp spdlog/spdlog.h CLI/CLI.hpp gtest/gtest.h nlohmann/json.hpp; do
-  [[ -e /usr/include/$hdr ]] || missing+=("/usr/include/$hdr")
-done
-if [[ ${#missing[@]} -gt 0 ]]; then
-  echo "run.sh: missing on this machine: ${missing[*]} (deploy/install-deps.sh --test installs them)" | tee "$deliver/report.md"
-  exit 1
-fi
-serve_ok=1
-/usr/bin/python3 -c "import numpy, websockets" 2>/dev/null || serve_ok=0
-step() {  # step NAME COMMAND...: runs it with its output in $out/NAME.log, records the exit status
-  local name=$1
+# The staged binaries find lib/ through their RPATH ($ORIGIN/../lib); LD_LIBRARY_PATH says it again for direct
+# runs. Where the image's glibc is older than they need, they start through the staged loader instead.
+use_loader=0
+bin() {  # bin NAME ARGS...: the command line (quoted for bash -c) that runs a staged binary
+  local b=$stage/bin/$1
   shift
-  local t0=$SECONDS
-  "$@" >"$out/$name.log" 2>&1
-  local rc=$?
-  echo "$name: exit $rc in $((SECONDS - t0)) s" | tee -a "$out/steps.txt"
+  if [[ $use_loader -eq 1 ]]; then
+    printf '%q ' "$stage/glibc/ld-linux-x86-64.so.2" --library-path "$stage/lib:$stage/glibc" "$b" "$@"
+  else
+    printf '%q ' env "LD_LIBRARY_PATH=$stage/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" "$b" "$@"
+  fi
+}
+
+refresh() {  # the archive, then the report, both from what is there now
+  tar czf "$out/gpu-logs.tgz.part" -C "$out" steps.txt logs 2>/dev/null && mv "$out/gpu-logs.tgz.part" "$out/gpu-logs.tgz"
+  if command -v python3 >/dev/null; then
+    timeout -k 2 10 python3 "$repo/tests/gpu/gpu_report.py" "$out" "$stage" >"$logs/report.log" 2>&1 || true
+  fi
+}
+
+record() {  # record STEP SECONDS EXIT NOTE
+  printf '%s\t%s\t%s\t%s\n' "$1" "$2" "$3" "$4" >>"$out/steps.txt"
+  echo "run.sh: $1: exit $3 in $2 s${4:+ ($4)}"
+  refresh
+}
+
+# step NAME LIMIT MIN COMMAND...: runs COMMAND (one string, through bash) with its output in logs/NAME.log under
+# timeout -k 10, its limit cut to the budget left; skipped when less than MIN seconds are left.
+step() {
+  local name=$1 limit=$2 min=$3 cmd=$4 note=${5:-}
+  local avail
+  avail=$(left)
+  if [[ $avail -lt $min ]]; then
+    record "$name" 0 skip "skipped: ${avail} s left of the budget, the step needs ${min} s"
+    status=1
+    return 125
+  fi
+  [[ $limit -gt $avail ]] && limit=$avail
+  [[ $limit -gt $step_cap ]] && limit=$step_cap
+  [[ "$hang" == "$name" ]] && cmd="sleep 100000"
+  local t0=$SECONDS rc
+  timeout -k 10 "$limit" bash -c "$cmd" >"$logs/$name.log" 2>&1
+  rc=$?
+  [[ $rc -eq 124 || $rc -eq 137 ]] && note="timed out after $limit s${note:+; $note}"
   [[ $rc -eq 0 ]] || status=1
+  record "$name" $((SECONDS - t0)) "$rc" "$note"
   return $rc
 }
-: >"$out/steps.txt"
 
-# The GPU present decides the architecture (sm_90 on an H100).
-arch=90
-if command -v nvidia-smi >/dev/null; then
-  cap=$(nvidia-smi --query-gpu=compute_cap --format=csv,noheader 2>/dev/null | head -1 | tr -d ' .')
-  [[ -n "$cap" ]] && arch=$cap
-  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >"$out/nvidia-smi.txt" 2>&1
-fi
-echo "building for sm_$arch in $build" | tee -a "$out/steps.txt"
-step configure cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release -DISOWAVE_CUDA=ON \
-  -DISO_CUDA_ARCHITECTURES="$arch" -DISOWAVE_NATIVE=ON -DISO_SHARED_DIR="$shared"
-step build cmake --build "$build" -j "$jobs" --target isowave iso_gpu_tests iso_gpu_bench iso_cuda_resource_check \
-  || { tail -60 "$out/build.log" | tee "$deliver/report.md"; exit 1; }
-grep -h "render_band<" "$out/build.log" >"$out/ptxas.txt" || true
-
-step backends "$build/isowave" info --backends
-"$build/isowave" info --backends --json >"$out/backends.json" 2>/dev/null
-step parity "$build/tests/gpu/iso_gpu_tests" --gtest_output="json:$out/parity.json"
-grep -h "^parity " "$out/parity.log" >"$out/parity.txt" || true
-# On a GPU machine nothing may skip: a skip means the device (or ../shared) was not usable.
-if grep -q "\[  SKIPPED \]" "$out/parity.log"; then
-  echo "parity: $(grep -m1 -oE '[0-9]+ tests?, listed below' "$out/parity.log" | cut -d' ' -f1) test(s) skipped; the first says" \
-    "$(grep -m1 'skipped: ' "$out/parity.log")" \
-    | tee -a "$out/steps.txt"
-  status=1
-fi
-frames=15
-[[ -n "$quick" ]] && frames=5
-step bench "$build/tests/gpu/iso_gpu_bench" --frames "$frames" --out "$out/bench.json" --shared "$shared" $quick
-if [[ $serve_ok -eq 1 ]]; then
-  step serve /usr/bin/python3 bench/serve_bench.py --bin "$build/isowave" --out "$out" --only roundtrip,jpeg,sessions16 \
-    --serve-arg=--backend --serve-arg=cuda $quick
-else
-  echo "serve: skipped (/usr/bin/python3 lacks numpy or websockets: apt-get install python3-numpy python3-websockets)" \
-    | tee -a "$out/steps.txt"
-  status=1
-fi
-
-/usr/bin/python3 - "$out" <<'EOF'
-import json, os, sys
-out = sys.argv[1]
-def load(name, default):
-    try:
-        with open(os.path.join(out, name)) as f:
-            return json.load(f)
-    except Exception:
-        return default
-parity = load("parity.json", {})
-bench = load("bench.json", [])
-serve = load("serve.json", load("serve_quick.json", {}))
-backends = load("backends.json", [])
-steps = open(os.path.join(out, "steps.txt")).read()
-# gtest's JSON counts a skipped test as run and not failed: counted here, so a report of skips is not a pass.
-skipped = sum(1 for suite in parity.get("testsuites", []) for t in suite.get("testsuite", [])
-              if t.get("result") == "SKIPPED")
-gpu = {"backends": backends, "parity": {"tests": parity.get("tests"), "failures": parity.get("failures"),
-       "skipped": skipped, "disabled": parity.get("disabled"), "lines": open(os.path.join(out, "parity.txt")).read().splitlines()
-       if os.path.exists(os.path.join(out, "parity.txt")) else []},
-       "bench": bench, "serve": serve, "steps": steps.splitlines(),
-       "ptxas": open(os.path.join(out, "ptxas.txt")).read().splitlines() if os.path.exists(os.path.join(out, "ptxas.txt")) else []}
-with open(os.path.join(out, "gpu.json"), "w") as f:
-    json.dump(gpu, f, indent=1)
-lines = ["# GPU report", "", "Device: " + ", ".join(b.get("device", b.get("why", "")) for b in backends if b.get("name") == "cuda"), ""]
-lines += ["## Steps", "", "```", steps.strip(), "```", ""]
-lines += ["## Parity with the CPU backend", "",
-          f"{parity.get('tests', '?')} tests, {parity.get('failures', '?')} failures, {skipped} skipped.", "", "```"]
-lines += gpu["parity"]["lines"] + ["```", ""]
-lines += ["## Frames (render only, median over the frames, p10–p90)", "",
-          "| backend | dataset | degree | size | level | precision | median ms | p10–p90 | fps | first frame ms (upload) | resident / f32 volume |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
-for r in bench:
-    lines.append(f"| {r.get('backend')} | {r.get('dataset')} | {r.get('degree')} | {r.get('size')} | {r.get('level')} | "
-                 f"{r.get('precision')} | {r.get('median_ms', 0):.2f} | {r.get('p10_ms', 0):.2f}–{r.get('p90_ms', 0):.2f} | "
-                 f"{r.get('fps', 0):.1f} | {r.get('first_frame_ms', 0):.1f} | {r.get('resident_over_f32_volume', 0):.2f} |")
-lines += ["", "## The service on the GPU", "", "```", json.dumps(serve, indent=1)[:4000], "```", "",
-          "## ptxas (registers, stack, spills per kernel)", "", "```"] + gpu["ptxas"] + ["```", ""]
-with open(os.path.join(out, "report.md"), "w") as f:
-    f.write("\n".join(lines))
-print("\n".join(lines[:40]))
+# ---- env: what the machine is, and whether the binaries start at all
+env_cmd=$(cat <<EOF
+set -x
+date -u; uname -a; nproc; free -g
+cat /etc/os-release
+ldd --version | head -1
+nvidia-smi
+nvidia-smi --query-gpu=name,memory.total,driver_version,compute_cap,clocks.max.sm --format=csv
+for b in "$stage"/bin/*; do ldd "\$b"; done
+nvcc --version; cmake --version | head -1; python3 --version
+command -v compute-sanitizer ncu cuobjdump
+timeout 60 cuobjdump --dump-resource-usage "$stage/bin/iso_gpu_tests" | grep -B1 -A1 render_band
+cat "$stage/stage.json"
 EOF
-if [[ "$deliver" != "$out" ]]; then
-  tar czf "$deliver/gpu-logs.tgz" -C "$out" .
-  cp "$out/gpu.json" "$out/report.md" "$deliver/"
+)
+step env 90 5 "$env_cmd"
+# The binaries' own start: a glibc older than they need shows up here, and the staged loader takes over.
+if ! eval "$(bin isowave --version)" >"$logs/start.log" 2>&1; then
+  if grep -q "GLIBC" "$logs/start.log" && eval "$(use_loader=1 bin isowave --version)" >>"$logs/start.log" 2>&1; then
+    use_loader=1
+    echo "the image's glibc is older than the binaries need: they run through the staged loader" >>"$logs/start.log"
+  fi
 fi
+step backends 30 5 "$(bin isowave info --backends) && $(bin isowave info --backends --json) > '$logs/backends.json'"
+
+# ---- smoke: the first kernel launches, on a small case
+smoke_filter='GpuBackend.ReportsItselfOrWhyNot:Hard/GpuSynthetic.MatchesTheCpuBackend/sphere_d1_l0_bernstein'
+step smoke 60 10 "$(bin iso_gpu_tests) --gtest_filter='$smoke_filter' --gtest_output=json:'$logs/smoke.json' \
+  && ! grep -q '\[  SKIPPED \]' '$logs/smoke.log'" "a skip is a failure here"
+
+# ---- parity: all tests in one process; on any failure, each test alone
+parity_cmd="$(bin iso_gpu_tests) --gtest_output=json:'$logs/parity.json'; rc=\$?; \
+  if grep -q '\[  SKIPPED \]' '$logs/parity.log'; then echo 'run.sh: tests were skipped'; exit 3; fi; exit \$rc"
+if ! step parity 180 20 "$parity_cmd" "exit 3: tests skipped"; then
+  eval "$(bin iso_gpu_tests) --gtest_list_tests" 2>/dev/null | awk '/^[^ ]/ {suite=$1} /^  / {print suite $1}' \
+    >"$logs/parity_list.txt"
+  each_cmd="bad=0; while read -r t; do
+      log=\"$logs/parity_each/\${t//\//_}.log\"
+      timeout -k 5 30 $(bin iso_gpu_tests) --gtest_filter=\"\$t\" >\"\$log\" 2>&1; rc=\$?
+      grep -q '\[  SKIPPED \]' \"\$log\" && rc=skip
+      [[ \$rc == 0 ]] || bad=\$((bad + 1))
+      echo \"\$t \$rc\"
+    done < '$logs/parity_list.txt'; echo \"\$bad not passed\" >&2; [[ \$bad -eq 0 ]]"
+  mkdir -p "$logs/parity_each"
+  step parity_each 150 20 "$each_cmd" "each test in its own process, 30 s each"
+  awk 'NF == 2 && $2 != "0" {print $1}' "$logs/parity_each.log" >"$logs/parity_failed.txt" 2>/dev/null
+  mapfile -t failed_tests <"$logs/parity_failed.txt"
+fi
+
+# ---- compute-sanitizer on small cases
+small='Hard/GpuSynthetic.MatchesTheCpuBackend/sphere_d1_l0_bernstein:Hard/GpuSynthetic.MatchesTheCpuBackend/torus_d3_l1_bernstein:Cases/GpuGolden.MatchesTheCpuBackend/bucky_d3_c0'
+one='Hard/GpuSynthetic.MatchesTheCpuBackend/sphere_d1_l0_bernstein'
+have_sanitizer=0
+command -v compute-sanitizer >/dev/null && have_sanitizer=1
+sanitize() { echo "compute-sanitizer --tool $1 --target-processes all --error-exitcode 86 --print-limit 50 $(bin iso_gpu_tests) --gtest_filter='$2'"; }
+if [[ $have_sanitizer -eq 1 ]]; then
+  step memcheck 150 30 "$(sanitize memcheck "$small")" "3 small cases; exit 86: errors found"
+else
+  record memcheck 0 skip "skipped: no compute-sanitizer on PATH"
+  status=1
+fi
+
+# ---- the frame benchmarks, row by row
+step bench 170 30 "$(bin iso_gpu_bench) --frames 15 --out '$logs/bench.jsonl' --shared '$stage/shared'" \
+  "exit 77: no CUDA device"
+
+# ---- Nsight Compute: the second frame's first two band launches (the first frame uploads the tree)
+if command -v ncu >/dev/null; then
+  step ncu 90 30 "ncu --target-processes all --kernel-name regex:render_band --launch-skip 9 --launch-count 2 --print-summary per-kernel \
+    --export '$logs/render_band' --force-overwrite $(bin iso_gpu_bench) --profile-frame --shared '$stage/shared' \
+    && ncu --import '$logs/render_band.ncu-rep' --page details > '$logs/ncu_details.txt'" \
+    "1080p, float, degree 3, the foot"
+else
+  record ncu 0 skip "skipped: no ncu on PATH"
+  status=1
+fi
+
+# ---- the failed tests with --fmad=false device code
+if [[ ${#failed_tests[@]} -gt 0 ]]; then
+  filter=$(IFS=:; echo "${failed_tests[*]}")
+  step fmad 90 20 "$(bin iso_gpu_tests_nofma) --gtest_filter='$filter' && ! grep -q '\[  SKIPPED \]' '$logs/fmad.log'" \
+    "${#failed_tests[@]} failed test(s) again; a skip is a failure here"
+else
+  record fmad 0 skip "skipped: no parity test failed"
+fi
+
+# ---- the service: 1080p stills end to end
+step serve 75 30 "python3 '$repo/tests/gpu/serve_still.py' --bin '$stage/bin/isowave' --shared '$stage/shared' \
+  --web-root '$repo/web' > '$logs/serve.json'"
+
+# ---- compute-sanitizer's other tools, with what is left
+for tool in racecheck initcheck; do
+  if [[ $have_sanitizer -eq 1 ]]; then
+    step "$tool" 75 30 "$(sanitize "$tool" "$one")" "one case"
+  else
+    record "$tool" 0 skip "skipped: no compute-sanitizer on PATH"
+  fi
+done
+
+echo "run.sh: done in $((SECONDS - t_start)) s of a $budget s budget; exit $status"
+refresh
 exit $status
