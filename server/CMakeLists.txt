@@ -8,6 +8,7 @@ pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 
 add_library(iso_server_core STATIC
   src/auth_throttle.cpp
+  src/browser_guard.cpp
   src/config.cpp
   src/dataset_registry.cpp
   src/jpeg_encoder.cpp

@@ -1,4 +1,4 @@
-# The `isowave` command-line tool: info, render, bench and serve.
+# The `isowave` command-line tool: info, render, bench, serve and token.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(nlohmann_json 3 REQUIRED)
@@ -19,7 +19,8 @@ add_executable(isowave
   isowave/render_setup.cpp
   isowave/cmd_bench.cpp
   isowave/bench_report.cpp
-  isowave/cmd_serve.cpp)
+  isowave/cmd_serve.cpp
+  isowave/cmd_token.cpp)
 target_compile_definitions(isowave PRIVATE ISO_HAVE_BENCH)
 target_link_libraries(isowave PRIVATE iso::renderer iso::image_io nlohmann_json::nlohmann_json)
 target_link_libraries(isowave PRIVATE CLI11::CLI11 iso::server iso::cuda)

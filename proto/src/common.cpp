@@ -11,6 +11,7 @@ std::string to_string(ErrorCode code) {
     case ErrorCode::too_large: return "too_large";
     case ErrorCode::busy: return "busy";
     case ErrorCode::unauthorized: return "unauthorized";
+    case ErrorCode::forbidden: return "forbidden";
     case ErrorCode::internal: return "internal";
   }
   return "internal";
@@ -24,6 +25,7 @@ int http_status(ErrorCode code) {
     case ErrorCode::too_large: return 413;
     case ErrorCode::busy: return 429;
     case ErrorCode::unauthorized: return 401;
+    case ErrorCode::forbidden: return 403;
     case ErrorCode::internal: return 500;
   }
   return 500;

@@ -10,6 +10,7 @@
 #include "iso/cpu_renderer.h"
 #include "iso/pick.h"
 #include "iso/cuda/cuda_backend.h"
+#include "iso/server/browser_guard.h"
 #include "iso/server/static_files.h"
 #include "iso/thread_pool.h"
 #include "logging.h"
@@ -309,22 +310,37 @@ void Service::register_connection(const std::shared_ptr<ClientConnection>& c) {
   connections_.push_back(c);
 }
 
-std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const std::string& host) {
+std::optional<HttpResponse> Service::check_host(const HttpRequest& r) {
+  const auto h = r.headers.find("host");
+  const std::string host = h == r.headers.end() ? std::string() : h->second;
+  if (host_allowed(host, config_.listen_host, config_.allow_hosts)) return std::nullopt;
+  metrics_.error("forbidden");
+  log::http()->info("forbidden: {} {} from {}: Host '{}' is not this server's", r.method, target_path(r.target),
+                    r.remote_address, host.substr(0, 100));
+  return error_response(proto::ErrorCode::forbidden, "Host '" + host.substr(0, 100) + "' is not this server's (a "
+                        "name it answers to must be given with --allow-host)");
+}
+
+std::optional<HttpResponse> Service::check_origin(const HttpRequest& r) {
+  // Browsers send Origin on every WebSocket upgrade and on cross-site and non-GET fetches: a page of another
+  // site must not drive this server with the user's token or cookie. Scripts send none.
+  const auto o = r.headers.find("origin");
+  if (o == r.headers.end()) return std::nullopt;
+  const auto h = r.headers.find("host");
+  if (origin_allowed(o->second, h == r.headers.end() ? std::string_view() : std::string_view(h->second),
+                     config_.allow_origins))
+    return std::nullopt;
+  metrics_.error("forbidden");
+  log::http()->info("forbidden: {} {} from {}: Origin '{}'", r.method, target_path(r.target), r.remote_address,
+                    o->second.substr(0, 100));
+  return error_response(proto::ErrorCode::forbidden,
+                        "origin '" + o->second.substr(0, 100) + "' is not allowed (--allow-origin names others)");
+}
+
+std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const std::string& /*host*/) {
+  if (auto refusal = check_host(r)) return refusal;
+  if (auto refusal = check_origin(r)) return refusal;
   if (auto refusal = check_token(r)) return refusal;
-  // Origin: browsers always send it; a page from another site must not drive this server with the user's token.
-  auto o = r.headers.find("origin");
-  if (o != r.headers.end()) {
-    bool ok = false;
-    if (config_.allow_origins.empty()) {
-      const std::string& origin = o->second;
-      const auto scheme = origin.find("://");
-      ok = scheme != std::string::npos && origin.substr(scheme + 3) == host;
-    } else {
-      ok = std::find(config_.allow_origins.begin(), config_.allow_origins.end(), o->second) != config_.allow_origins.end() ||
-           std::find(config_.allow_origins.begin(), config_.allow_origins.end(), "*") != config_.allow_origins.end();
-    }
-    if (!ok) return error_response(proto::ErrorCode::unauthorized, "origin '" + o->second + "' is not allowed");
-  }
   if (metrics_.sessions() >= config_.max_sessions)
     return json_response(503, proto::http_error_json(proto::ErrorCode::busy, "the server has its maximum of " +
                                                                                   std::to_string(config_.max_sessions) + " sessions"));
@@ -356,9 +372,25 @@ void Service::handle_http(HttpRequest r, Respond respond) {
   if (path == "/api/health") {
     return done(json_response(200, proto::health_json(server_info(), registry_->names().size(), uptime_s())));
   }
+  // Browsers first (browser_guard.h): a rebound name or another site's page gets nothing, and is not counted
+  // against the address as a wrong token would be.
+  if (auto refusal = check_host(r)) return done(std::move(*refusal));
   const bool api = path.rfind("/api/", 0) == 0 || path == "/metrics";
-  if (api)
+  if (api) {
+    if (auto refusal = check_origin(r)) return done(std::move(*refusal));
+    if (r.method == "POST") {
+      const auto ct = r.headers.find("content-type");
+      if (ct == r.headers.end() || !is_json_content_type(ct->second)) {
+        metrics_.error("bad_request");
+        HttpResponse resp = error_response(proto::ErrorCode::bad_request,
+                                           "the body must be JSON sent as Content-Type: application/json, not '" +
+                                               (ct == r.headers.end() ? std::string() : ct->second.substr(0, 100)) + "'");
+        resp.status = 415;
+        return done(std::move(resp));
+      }
+    }
     if (auto refusal = check_token(r)) return done(std::move(*refusal));
+  }
   if (path == "/metrics") {
     Metrics::Gauges g;
     g.queue_depth = scheduler_->queue_depth();

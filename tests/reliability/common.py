@@ -118,9 +118,14 @@ class Server:
 
     # ---- HTTP ----
     def http(self, method, path, body=None, timeout=10.0, headers=None):
+        """One request; a body is sent as application/json unless `headers` says otherwise (the server answers
+        415 to any other type)."""
+        headers = dict(headers or {})
+        if body is not None and not any(k.lower() == "content-type" for k in headers):
+            headers["Content-Type"] = "application/json"
         c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
         try:
-            c.request(method, path, body=body, headers=headers or {})
+            c.request(method, path, body=body, headers=headers)
             r = c.getresponse()
             return r.status, dict(r.getheaders()), r.read()
         finally:

@@ -4,7 +4,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(ISO_SERVER_TEST_TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS headers)
 
-add_executable(iso_server_unit_tests scheduler_test.cpp registry_test.cpp config_test.cpp auth_throttle_test.cpp)
+add_executable(iso_server_unit_tests scheduler_test.cpp registry_test.cpp config_test.cpp auth_throttle_test.cpp
+               browser_guard_test.cpp)
 target_link_libraries(iso_server_unit_tests PRIVATE iso::server_core iso::proto iso::renderer GTest::gtest
                       GTest::gtest_main)
 target_compile_definitions(iso_server_unit_tests PRIVATE ISO_SHARED_DIR="${ISO_SHARED_DIR}")
@@ -40,6 +41,14 @@ if(TARGET isowave)
            COMMAND /usr/bin/python3 -m unittest discover -s tests/clients -p test_python_client.py -v
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(server.python_client PROPERTIES LABELS "server" TIMEOUT 180
+                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
+
+  # CSRF and DNS rebinding: Content-Type, Origin and Host rules on the API, the WebSocket and the page; `isowave
+  # token` and a misspelt command (real server, raw sockets and http.client).
+  add_test(NAME server.browser_security
+           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_browser_security.py
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(server.browser_security PROPERTIES LABELS "server" TIMEOUT 180
                        ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
 
   # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (real server, websockets client).

@@ -126,7 +126,7 @@ class OriginTest(ServerCase):
             with self.assertRaises(websockets.exceptions.InvalidStatusCode) as refused:
                 async with websockets.connect(self.ws_url, origin="http://evil.example"):
                     pass
-            self.assertEqual(refused.exception.status_code, 401)
+            self.assertEqual(refused.exception.status_code, 403)
             async with websockets.connect(self.ws_url, origin=f"http://127.0.0.1:{self.port}") as ws:
                 await until(ws, lambda k, m: k == "text" and m["type"] == "hello")
         self.run_async(go())

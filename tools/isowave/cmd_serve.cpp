@@ -20,6 +20,7 @@ struct ServeArgs {
   std::string gpu_memory_budget = "auto";
   std::string port_file, web_root;
   std::vector<std::string> allow_origin;
+  std::vector<std::string> allow_host;
   int threads = 0, max_sessions = 64, io_threads = 2, encoder_threads = 1;
   std::size_t max_message_bytes = 64 * 1024, max_body_bytes = 1024 * 1024;
   double max_request_rate = 120;
@@ -75,6 +76,7 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--port-file")) c.port_file = a.port_file;
   if (given("--web-root")) c.web_root = a.web_root;
   if (given("--allow-origin")) c.allow_origins = a.allow_origin;
+  if (given("--allow-host")) c.allow_hosts = a.allow_host;
   if (given("--io-threads")) c.io_threads = a.io_threads;
   if (given("--encoder-threads")) c.encoder_threads = a.encoder_threads;
   if (given("--max-message-bytes")) c.max_message_bytes = a.max_message_bytes;
@@ -115,7 +117,11 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--log-level", a->log_level, "trace, debug, info, warn, error or off")->capture_default_str();
   cmd->add_option("--port-file", a->port_file, "Write the bound port to this file once listening");
   cmd->add_option("--web-root", a->web_root, "Folder of the static web client (default: the source tree's web/)");
-  cmd->add_option("--allow-origin", a->allow_origin, "Origins allowed to open a WebSocket (default: same host; * for any)");
+  cmd->add_option("--allow-origin", a->allow_origin,
+                  "Origins allowed to use the WebSocket and the API (default: the server's own; * for any)");
+  cmd->add_option("--allow-host", a->allow_host,
+                  "Host names requests may carry besides IP literals, localhost and the --listen host (against DNS "
+                  "rebinding; * for any)");
   cmd->add_option("--max-message-bytes", a->max_message_bytes, "Largest WebSocket message")->check(CLI::Range(256, 16 << 20))->capture_default_str();
   cmd->add_option("--max-body-bytes", a->max_body_bytes, "Largest HTTP request body")->check(CLI::Range(256, 64 << 20))->capture_default_str();
   cmd->add_option("--max-request-rate", a->max_request_rate, "Render and pick requests per second per session")->check(CLI::Range(1.0, 100000.0))->capture_default_str();

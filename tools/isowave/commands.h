@@ -10,5 +10,6 @@ void register_info(CLI::App& app);
 void register_render(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_serve(CLI::App& app);
+void register_token(CLI::App& app);
 
 }  // namespace iso::cli

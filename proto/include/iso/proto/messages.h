@@ -19,9 +19,9 @@ namespace iso::proto {
 
 constexpr int kProtocolVersion = 1;
 
-enum class ErrorCode { bad_json, bad_request, unknown_dataset, too_large, busy, unauthorized, internal };
+enum class ErrorCode { bad_json, bad_request, unknown_dataset, too_large, busy, unauthorized, forbidden, internal };
 std::string to_string(ErrorCode code);
-/// The HTTP status of an error answered over HTTP: 400, 400, 404, 413, 429, 401, 500.
+/// The HTTP status of an error answered over HTTP: 400, 400, 404, 413, 429, 401, 403, 500.
 int http_status(ErrorCode code);
 
 /// A client message that cannot be served. `field` is the JSON path of the offending field ("camera.eye[1]"),

@@ -46,6 +46,9 @@ struct ServerConfig {
   std::string log_level = "info";
   std::string web_root;              ///< static files (default: web/ next to the binary's source tree)
   std::vector<std::string> allow_origins;  ///< empty: same host only
+  /// Host names requests may carry besides IP literals, localhost and the listen host ("*": any): against DNS
+  /// rebinding (browser_guard.h).
+  std::vector<std::string> allow_hosts;
   // Limits a client cannot exceed (each a flag).
   std::size_t max_message_bytes = 64 * 1024;
   std::size_t max_body_bytes = 1024 * 1024;

@@ -98,7 +98,8 @@ class Service {
   ~Service();
 
   void handle_http(HttpRequest request, Respond respond);
-  /// nullopt when the upgrade may go on; else the response that refuses it (401, 403, 404, 503).
+  /// nullopt when the upgrade may go on; else the response that refuses it: 403 (Host, Origin), 401 (token),
+  /// 404 (dataset), 503 (sessions).
   std::optional<HttpResponse> check_upgrade(const HttpRequest& request, const std::string& host);
   std::shared_ptr<WsSession> open_ws(const HttpRequest& request, std::weak_ptr<ClientConnection> connection);
   /// Stops the scheduler and closes every WebSocket with 1001 (going away).
@@ -128,6 +129,10 @@ class Service {
  private:
   friend class WsSession;
   bool token_matches(const HttpRequest& request, bool accept_cookie) const;
+  /// nullopt when the request's Host is this server's (browser_guard.h); else 403 `forbidden`.
+  std::optional<HttpResponse> check_host(const HttpRequest& request);
+  /// nullopt when the request has no Origin or an allowed one; else 403 `forbidden` naming --allow-origin.
+  std::optional<HttpResponse> check_origin(const HttpRequest& request);
   /// nullopt when the request may go on; else 401 (no or a wrong token, counted against its address) or 429 (its
   /// address failed too often lately). `accept_cookie`: static files also take the cookie set with the page.
   std::optional<HttpResponse> check_token(const HttpRequest& request, bool accept_cookie = false);
