@@ -7,6 +7,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 
 add_library(iso_server_core STATIC
+  src/admission.cpp
   src/auth_throttle.cpp
   src/browser_guard.cpp
   src/config.cpp

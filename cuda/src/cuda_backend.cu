@@ -10,6 +10,7 @@
 #include <climits>
 #include <condition_variable>
 #include <memory>
+#include <map>
 #include <memory_resource>
 #include <mutex>
 #include <optional>
@@ -87,6 +88,15 @@ cudaError_t kernel_local_bytes_per_thread(std::size_t& per_thread) {
   return cudaSuccess;
 }
 
+/// What the driver took for the kernels' stack on `device`, as the first backend there measured it (later ones
+/// find the limit set already and would measure nothing): process-wide, per device.
+std::size_t measured_stack_reserve(int device, std::size_t measured_now) {
+  static std::mutex mutex;
+  static std::map<int, std::size_t> reserve;
+  std::lock_guard<std::mutex> lock(mutex);
+  return reserve.emplace(device, measured_now).first->second;
+}
+
 /// Page-locked host memory for the frames the backend renders into (Frame::use_memory), so that the readback
 /// copies from the device straight into the caller's frame. Portable: any device's stream may copy into it.
 class PinnedFrameMemory final : public std::pmr::memory_resource {
@@ -162,7 +172,7 @@ class CudaBackend final : public Backend {
     if (local_per_thread_ > stack)
       check(cudaDeviceSetLimit(cudaLimitStackSize, local_per_thread_), "cudaDeviceSetLimit(cudaLimitStackSize)");
     check(cudaMemGetInfo(&free_after, &total), "cudaMemGetInfo");
-    local_reserve_ = free_before > free_after ? free_before - free_after : 0;
+    local_reserve_ = measured_stack_reserve(device_, free_before > free_after ? free_before - free_after : 0);
     // The frame slots' buffers are outside the tree budget: an explicit budget leaves them 64 MiB each (a 1080p
     // frame with depth and normals takes 38 MiB).
     const std::size_t slots_allowance = static_cast<std::size_t>(kFramesInFlight) << 26;
@@ -375,6 +385,10 @@ DeviceInfo probe_device(int device) {
                ") cannot run this build's kernels (" + cudaGetErrorName(le) + ": " + cudaGetErrorString(le) + ")";
     cudaGetLastError();
     return info;
+  }
+  if (cudaDeviceGetLimit(&info.stack_limit_bytes, cudaLimitStackSize) != cudaSuccess) {
+    info.stack_limit_bytes = 0;
+    cudaGetLastError();
   }
   info.kernel_local_bytes = info.kernel_local_bytes_per_thread *
                             static_cast<std::size_t>(prop.maxThreadsPerMultiProcessor) *

@@ -310,8 +310,12 @@ RenderRequest read_render(const json& o, Reader& r, bool http) {
   }
   if (const json* v = Reader::find(o, "culling")) f.culling = r.boolean(*v, "culling");
   if (const json* v = Reader::find(o, "lod_bias")) f.lod_bias = r.number_in(*v, "lod_bias", 0, 100, true, false);
-  if (const json* v = Reader::find(o, "march_step"))
+  if (const json* v = Reader::find(o, "march_step")) {
     f.march_step_voxels = r.number_in(*v, "march_step", 0, kMaxMarchStepVoxels, true, false);
+    if (f.march_step_voxels < kMinServedMarchStepVoxels)
+      r.fail("march_step", "must be at least 1/64 voxel (0.015625): finer steps cost more than any picture needs",
+             ErrorCode::too_large);
+  }
   if (const json* v = Reader::find(o, "output")) {
     const std::string s = r.string(*v, "output");
     if (s == "depth" && http) q.output = Output::depth;

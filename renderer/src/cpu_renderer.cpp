@@ -134,7 +134,9 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
   kernel.normals = r.want_normals ? out.normals.data() : nullptr;
 
   auto render_tile = [&](std::size_t tile) {
-    // Checked per tile: a cancelled or late frame stops within one tile's time and reports what it did.
+    // Checked per tile and again per row of packets (per pixel row one ray at a time): a cancelled or late frame
+    // stops within one row's time, even when one tile of an expensive request takes long, and reports the tiles
+    // it finished (a tile left midway is not counted as done).
     if (control.should_stop()) return;
     const int tx = static_cast<int>(tile) % tiles_x, ty = static_cast<int>(tile) / tiles_x;
     const int x0 = tx * kPixelTile, y0 = ty * kPixelTile;
@@ -143,15 +145,21 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     const LevelView& view = views_[static_cast<std::size_t>(level)];
     TileStats ts;
     if (order_ == TraversalOrder::plain_stack) {  // the CUDA kernel's path (cuda_backend.cu, render_band)
-      for (int py = y0; py < y1; ++py)
+      for (int py = y0; py < y1; ++py) {
+        if (py > y0 && control.should_stop()) return;
         for (int px = x0; px < x1; ++px)
           kernel.template shade<D, TraversalOrder::plain_stack>(view, px, py, ts.counts);
+      }
     } else if (r.packets) {
-      for (int by = y0; by < y1; by += kPacketSide)
+      for (int by = y0; by < y1; by += kPacketSide) {
+        if (by > y0 && control.should_stop()) return;
         for (int bx = x0; bx < x1; bx += kPacketSide) render_packet<T, D>(kernel, view, bx, by, x1, y1, ts.counts);
+      }
     } else {
-      for (int py = y0; py < y1; ++py)
+      for (int py = y0; py < y1; ++py) {
+        if (py > y0 && control.should_stop()) return;
         for (int px = x0; px < x1; ++px) kernel.template shade<D>(view, px, py, ts.counts);
+      }
     }
     ts.level = level;
     ts.done = true;

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "iso/render_tree.h"
+#include "iso/server/admission.h"
 #include "iso/server/jpeg_encoder.h"
 #include "logging.h"
 
@@ -243,11 +244,24 @@ void RenderScheduler::render_one(std::uint64_t key, RenderJob job, std::shared_p
   }
   req.want_depth = job.request.output == proto::Output::depth;
   req.want_normals = false;
+  // Admission (admission.h): a frame that would hold the device for too long is refused before any work.
+  if (options_.max_frame_cost > 0) {
+    const FrameCost cost = estimate_frame_cost(req, tree->dims());
+    if (cost.total > options_.max_frame_cost) {
+      fail.code = proto::ErrorCode::too_large;
+      fail.field = cost.field;
+      fail.message = describe_refusal(req, cost, options_.max_frame_cost);
+      log::scheduler()->info("frame refused: session {} id {}: {}", key, job.request.id, fail.message);
+      finish(key, std::move(fail));
+      return;
+    }
+  }
   std::unique_ptr<Frame> frame = take_frame();
   FrameStats stats;
   try {
     RenderControl control;
     control.cancel = cancel.get();
+    if (options_.max_frame_ms > 0) control.deadline = started + std::chrono::milliseconds(options_.max_frame_ms);
     stats = backend_.render(tree, req, *frame, control);
   } catch (const std::invalid_argument& e) {
     give_frame(std::move(frame));
@@ -267,6 +281,15 @@ void RenderScheduler::render_one(std::uint64_t key, RenderJob job, std::shared_p
   }
   if (stats.cancelled) {
     give_frame(std::move(frame));
+    if (!cancel->load()) {  // not cancelled by anyone: its deadline stopped it
+      fail.code = proto::ErrorCode::too_large;
+      fail.message = "the frame was stopped after " + std::to_string(options_.max_frame_ms) +
+                     " ms (--max-frame-ms), with " + std::to_string(stats.tiles_done) + " of " +
+                     std::to_string(stats.tiles_total) + " tiles done: ask for fewer pixels or a cheaper finder";
+      log::scheduler()->info("frame stopped at its deadline: session {} id {}", key, job.request.id);
+      finish(key, std::move(fail));
+      return;
+    }
     log::scheduler()->debug("frame cancelled: session {} id {}", key, job.request.id);
     return;
   }

@@ -162,6 +162,8 @@ Service::Service(ServerConfig config)
   so.still_delay_ms = config_.still_delay_ms;
   so.interactive_jpeg_quality = config_.interactive_jpeg_quality;
   so.min_interactive_ratio = config_.min_interactive_ratio;
+  so.max_frame_cost = config_.max_frame_cost;
+  so.max_frame_ms = config_.max_frame_ms;
   scheduler_ = std::make_unique<RenderScheduler>(*backend_, metrics_, so);
   for (const auto& s : specs) {
     log::http()->info("dataset: {} = {}", s.name, s.path);

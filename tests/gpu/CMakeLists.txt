@@ -27,3 +27,14 @@ add_executable(iso_gpu_bench gpu_bench.cpp)
 target_link_libraries(iso_gpu_bench PRIVATE iso::cuda iso::renderer nlohmann_json::nlohmann_json)
 iso_set_warnings(iso_gpu_bench)
 iso_enable_sanitizers(iso_gpu_bench)
+
+# tests/gpu/stage.sh: the binaries run under compute-sanitizer and ncu carry their own libstdc++ and libgcc, so
+# the tools' injected libraries can load the (maybe newer) libstdc++ of the GPU machine's image beside them.
+option(ISO_GPU_TESTS_STATIC_LIBSTDCXX "Link the GPU test and benchmark binaries with -static-libstdc++" OFF)
+if(ISO_GPU_TESTS_STATIC_LIBSTDCXX)
+  foreach(t iso_gpu_tests iso_gpu_bench iso_gpu_tests_nofma)
+    if(TARGET ${t})
+      target_link_options(${t} PRIVATE -static-libstdc++ -static-libgcc)
+    endif()
+  endforeach()
+endif()

@@ -107,12 +107,18 @@ class Trees {
 nlohmann::json time_frames(Backend& b, const std::shared_ptr<const RenderTree>& tree, const FrameRequest& r,
                            int frames) {
   Frame f;
+  // The device's stack limit and free memory around the first frame: set once when the backend started, neither
+  // may change at a launch (a grown stack would take ~1.8 GB mid-frame).
+  const cuda::DeviceInfo before = cuda::probe_device();
   const auto t0 = Clock::now();
   const FrameStats first = b.render(tree, r, f);
   const double first_ms = ms_since(t0);
+  const cuda::DeviceInfo after = cuda::probe_device();
   std::vector<double> ms;
   for (int i = 0; i < frames; ++i) ms.push_back(b.render(tree, r, f).render_ms);
   return {{"first_frame_ms", first_ms},
+          {"stack_limit_bytes", {before.stack_limit_bytes, after.stack_limit_bytes}},
+          {"device_free_mib", {before.free_bytes >> 20, after.free_bytes >> 20}},
           {"median_ms", percentile(ms, 0.5)},
           {"p10_ms", percentile(ms, 0.1)},
           {"p90_ms", percentile(ms, 0.9)},
@@ -149,15 +155,22 @@ nlohmann::json depth_error_against_cpu(Backend& gpu, const std::shared_ptr<const
           {"median_voxels", d.median}, {"p99_voxels", d.p99}, {"max_voxels", d.max}};
 }
 
-/// frames_in_flight() threads rendering `total` frames between them at once: frames per second and latency.
+/// frames_in_flight() threads rendering `total` frames between them at once: frames per second and latency. Each
+/// thread renders one untimed frame first (its frame's pinned buffers are allocated then, a synchronising call).
 nlohmann::json throughput(Backend& b, const std::shared_ptr<const RenderTree>& tree, const FrameRequest& r, int total) {
   const int threads = b.frames_in_flight();
   std::vector<std::vector<double>> latency(static_cast<std::size_t>(threads));
+  std::vector<Frame> frames(static_cast<std::size_t>(threads));
+  {
+    std::vector<std::thread> warm;
+    for (int t = 0; t < threads; ++t) warm.emplace_back([&, t] { b.render(tree, r, frames[std::size_t(t)]); });
+    for (auto& th : warm) th.join();
+  }
   std::vector<std::thread> pool;
   const auto t0 = Clock::now();
   for (int t = 0; t < threads; ++t)
     pool.emplace_back([&, t] {
-      Frame f;
+      Frame& f = frames[static_cast<std::size_t>(t)];
       for (int i = t; i < total; i += threads) {
         const auto f0 = Clock::now();
         b.render(tree, r, f);

@@ -1,8 +1,8 @@
 #!/usr/bin/python3
-"""Builds report.md and gpu.json in OUT from what tests/gpu/run.sh has written there so far (steps.txt and logs/),
+"""Builds report.md and gpu.json in OUT from what tests/gpu/run.sh has written so far (OUT/steps.txt and the logs),
 so that a run cut short still leaves a report of what it did. run.sh calls it after every step.
 
-  gpu_report.py OUT STAGE
+  gpu_report.py OUT STAGE [LOGS]   (LOGS: default OUT/logs)
 Standard library only.
 """
 import json
@@ -42,16 +42,17 @@ def steps_of(out):
     return rows
 
 
-def gtest_summary(path):
+def gtest_summary(path, log_path):
     j = load_json(path, None)
     if j is None:
         return None
+    # This gtest puts no skip message in its JSON: the reason is the test's own "skipped: ..." line in the log.
+    reason = next((l.strip() for l in read(log_path).splitlines() if "skipped: " in l), "")
     tests = [t for s in j.get("testsuites", []) for t in s.get("testsuite", [])]
     failed = [f"{t.get('classname')}.{t.get('name')}" for t in tests if t.get("failures")]
     skipped = [f"{t.get('classname')}.{t.get('name')}" for t in tests if t.get("result") == "SKIPPED"]
     return {"tests": len(tests), "failures": len(failed), "skipped": len(skipped), "failed": failed,
-            "first_skip_reason": next((t.get("skipped", {}).get("message", "") for t in tests
-                                       if t.get("result") == "SKIPPED"), "")}
+            "first_skip_reason": reason}
 
 
 def sanitizer_summary(logs):
@@ -74,7 +75,8 @@ def ncu_summary(logs):
             lines.append(s)
         elif any(s.startswith(m) for m in NCU_METRICS):
             lines.append(re.sub(r"\s{2,}", "  ", s))
-    errors = [l.strip() for l in read(os.path.join(logs, "ncu.log")).splitlines() if "ERR" in l or "==ERROR==" in l]
+    errors = [l.strip() for l in read(os.path.join(logs, "ncu.log")).splitlines()
+              if "ERR" in l or "==ERROR==" in l or "==WARNING==" in l]
     return lines[:80], errors[:5]
 
 
@@ -103,7 +105,7 @@ def fmt(v, spec=".2f"):
 
 def main():
     out, stage = sys.argv[1], sys.argv[2]
-    logs = os.path.join(out, "logs")
+    logs = sys.argv[3] if len(sys.argv) > 3 else os.path.join(out, "logs")
     steps = steps_of(out)
     env = read(os.path.join(logs, "env.log"))
     gpu_line = next((l for l in env.splitlines() if re.search(r"(H100|H200|A100|NVIDIA).*, *\d+ *MiB", l)), "")
@@ -111,7 +113,7 @@ def main():
     stage_info = load_json(os.path.join(stage, "stage.json"), {})
     backends = load_json(os.path.join(logs, "backends.json"), [])
     cuda = next((b for b in backends if b.get("name") == "cuda"), {})
-    parity = gtest_summary(os.path.join(logs, "parity.json"))
+    parity = gtest_summary(os.path.join(logs, "parity.json"), os.path.join(logs, "parity.log"))
     each = [l.split() for l in read(os.path.join(logs, "parity_each.log")).splitlines() if len(l.split()) == 2]
     parity_lines = [l for l in read(os.path.join(logs, "parity.log")).splitlines() if l.startswith("parity ")]
     fmad_log = read(os.path.join(logs, "fmad.log"))

@@ -5,7 +5,7 @@ waits until it answers, POSTs one warm-up and then --frames 1920×1080 stills to
 object: the client's wall time per request and the server's render and encode figures (X-Isowave-* headers),
 median and p90. Standard library only (the GPU image has Python but maybe not numpy).
 
-  serve_still.py --bin ISOWAVE --shared DIR [--frames 15] [--web-root web]
+  serve_still.py --bin ISOWAVE --shared DIR [--frames 15] [--web-root web] [--log FILE]
 Exit status: 0 with the figures, 1 when the server did not start or a frame failed (its log is printed).
 """
 import argparse
@@ -34,10 +34,11 @@ def main():
     ap.add_argument("--frames", type=int, default=15)
     ap.add_argument("--web-root", default="web")
     ap.add_argument("--start-timeout", type=float, default=60)
+    ap.add_argument("--log", help="where the server's log goes (default: a temporary folder)")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="iso-serve-still-")
     port_file = os.path.join(tmp, "port")
-    log_path = os.path.join(tmp, "serve.log")
+    log_path = a.log or os.path.join(tmp, "serve.log")
     cmd = [a.bin, "serve", "--backend", "cuda", "--listen", "127.0.0.1:0", "--port-file", port_file,
            "--web-root", a.web_root, "--dataset", f"foot={os.path.join(a.shared, FOOT)},preload=3"]
     with open(log_path, "w") as log:

@@ -8,8 +8,10 @@
 #
 # The build: Release, sm_90 (the H100; ISO_STAGE_ARCH to change), -DISOWAVE_NATIVE=OFF (code for this CPU may
 # fault on another), -lineinfo (compute-sanitizer and ncu name source lines), ptxas' resource report in the
-# build log (the same figures cuobjdump prints there), an RPATH of $ORIGIN/../lib (so the staged libraries are
-# found without LD_LIBRARY_PATH, also under compute-sanitizer and ncu), into build-gpu-stage/ (ISO_STAGE_BUILD). Targets:
+# build log (the same figures cuobjdump prints there), libstdc++ and libgcc linked into the test and benchmark
+# binaries (compute-sanitizer's and ncu's injected libraries may need a newer libstdc++ than ours; isowave keeps
+# the shared one, which libspdlog needs too), an RPATH of $ORIGIN/../lib (the staged libraries are found without
+# LD_LIBRARY_PATH, also under the tools), into build-gpu-stage/ (ISO_STAGE_BUILD). Targets:
 # isowave, iso_gpu_tests, iso_gpu_tests_nofma (the same tests with --fmad=false device code) and iso_gpu_bench.
 #
 # The folder:
@@ -18,7 +20,8 @@
 #   glibc/    this machine's loader and glibc, for an image whose glibc is older than the binaries need (run.sh
 #             then starts them through glibc/ld-linux-x86-64.so.2)
 #   shared/   golden/, the volumes cases.json names, the 256³ foot and embryo (ISO_SHARED_DIR for the tests)
-#   stage.json  commit, flags, nvcc, sizes; ptxas.txt the resource report of both backend builds
+#   stage.json  commit, the sources' hash (tests/gpu/source_hash.sh; run.sh checks it), flags, nvcc, sizes;
+#   ptxas.txt   the resource report of both backend builds
 # Environment: ISO_SHARED_DIR (default ../shared beside the checkout), JOBS (default nproc).
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
@@ -45,7 +48,8 @@ echo "stage.sh: building sm_$arch binaries in $build"
 mkdir -p "$build"
 cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release -DISOWAVE_CUDA=ON -DISO_CUDA_ARCHITECTURES="$arch" \
   -DISOWAVE_NATIVE=OFF -DISO_CUDA_LINEINFO=ON -DCMAKE_CUDA_FLAGS="--resource-usage" -DISO_BUILD_TESTS=ON \
-  '-DCMAKE_BUILD_RPATH=$ORIGIN/../lib' -DCMAKE_EXE_LINKER_FLAGS=-Wl,--disable-new-dtags \
+  '-DCMAKE_BUILD_RPATH=$ORIGIN/../lib' -DCMAKE_EXE_LINKER_FLAGS=-Wl,--disable-new-dtags -DISO_GPU_TESTS_STATIC_LIBSTDCXX=ON \
+  -DISO_SANITIZE= \
   -DISO_SHARED_DIR="$shared" >"$build/stage-configure.log" 2>&1 || { tail -30 "$build/stage-configure.log"; exit 1; }
 # The CUDA objects are removed first so that their ptxas report is in this build's log even when nothing changed.
 find "$build/cuda" -name '*.cu.o' -delete 2>/dev/null || true
@@ -97,12 +101,14 @@ fi
 
 bytes=$(du -sb "$stage" | cut -f1)
 /usr/bin/python3 - "$stage" "$bytes" "$arch" "$(git -C "$repo" rev-parse HEAD 2>/dev/null || echo unknown)" \
-  "$(git -C "$repo" status --porcelain 2>/dev/null | wc -l)" "$(nvcc --version | tail -1)" <<'EOF'
+  "$(git -C "$repo" status --porcelain 2>/dev/null | wc -l)" "$(nvcc --version | tail -1)" \
+  "$("$repo/tests/gpu/source_hash.sh" "$repo")" <<'EOF'
 import json, os, sys
-stage, size, arch, commit, dirty, nvcc = sys.argv[1:]
+stage, size, arch, commit, dirty, nvcc, source_hash = sys.argv[1:]
 files = {os.path.relpath(os.path.join(d, f), stage): os.path.getsize(os.path.join(d, f))
          for d, _, fs in os.walk(stage) for f in fs if not d.startswith(os.path.join(stage, "shared"))}
-json.dump({"commit": commit, "uncommitted_changes": int(dirty), "arch": "sm_" + arch, "nvcc": nvcc,
+json.dump({"commit": commit, "uncommitted_changes": int(dirty), "source_hash": source_hash, "arch": "sm_" + arch,
+           "nvcc": nvcc,
            "flags": "Release, ISOWAVE_NATIVE=OFF, -lineinfo; iso_gpu_tests_nofma: --fmad=false",
            "bytes": int(size), "files": files}, open(os.path.join(stage, "stage.json"), "w"), indent=1)
 EOF

@@ -109,6 +109,7 @@ TEST(ProtoParse, BadInputsGiveTheirCodeFieldAndId) {
       {"culling yes", render(R"("culling":"yes")"), B, "culling", 7},
       {"lod_bias 0", render(R"("lod_bias":0)"), B, "lod_bias", 7},
       {"march_step 17", render(R"("march_step":17)"), B, "march_step", 7},
+      {"march_step under 1/64 voxel", render(R"("march_step":0.001)"), ErrorCode::too_large, "march_step", 7},
       {"depth output over WebSocket", render(R"("output":"depth")"), B, "output", 7},
       {"pick without x", R"({"type":"pick","id":8,"y":3})", B, "x", 8},
       {"pick x negative", R"({"type":"pick","id":8,"x":-1,"y":3})", B, "x", 8},

@@ -5,7 +5,7 @@ pkg_check_modules(ISO_SERVER_TEST_TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpe
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS headers)
 
 add_executable(iso_server_unit_tests scheduler_test.cpp registry_test.cpp config_test.cpp auth_throttle_test.cpp
-               browser_guard_test.cpp)
+               browser_guard_test.cpp admission_test.cpp)
 target_link_libraries(iso_server_unit_tests PRIVATE iso::server_core iso::proto iso::renderer GTest::gtest
                       GTest::gtest_main)
 target_compile_definitions(iso_server_unit_tests PRIVATE ISO_SHARED_DIR="${ISO_SHARED_DIR}")
@@ -49,6 +49,13 @@ if(TARGET isowave)
            COMMAND /usr/bin/python3 -m unittest -v tests/server/test_browser_security.py
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(server.browser_security PROPERTIES LABELS "server" TIMEOUT 180
+                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
+
+  # What one frame may cost: march step floor, --max-frame-cost, --max-frame-ms, a closed WebSocket's frame.
+  add_test(NAME server.frame_limits
+           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_frame_limits.py
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(server.frame_limits PROPERTIES LABELS "server" TIMEOUT 180
                        ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
 
   # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (real server, websockets client).

@@ -26,6 +26,8 @@ struct ServeArgs {
   double max_request_rate = 120;
   int idle_timeout = 300, frame_budget_ms = 40, still_delay_ms = 150, interactive_quality = 60;
   int request_timeout = 30, max_auth_failures = 10;
+  double max_frame_cost = 1e10;
+  int max_frame_ms = 10000;
   bool private_static = false;
 };
 
@@ -85,6 +87,8 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--idle-timeout")) c.idle_timeout_s = a.idle_timeout;
   if (given("--request-timeout")) c.request_timeout_s = a.request_timeout;
   if (given("--max-auth-failures")) c.max_auth_failures = a.max_auth_failures;
+  if (given("--max-frame-cost")) c.max_frame_cost = a.max_frame_cost;
+  if (given("--max-frame-ms")) c.max_frame_ms = a.max_frame_ms;
   if (given("--private-static")) c.private_static = a.private_static;
   if (given("--frame-budget-ms")) c.interactive_budget_ms = a.frame_budget_ms;
   if (given("--still-delay-ms")) c.still_delay_ms = a.still_delay_ms;
@@ -127,6 +131,13 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--max-request-rate", a->max_request_rate, "Render and pick requests per second per session")->check(CLI::Range(1.0, 100000.0))->capture_default_str();
   cmd->add_option("--idle-timeout", a->idle_timeout, "Seconds before a silent WebSocket (no pong) is closed")->check(CLI::Range(5, 86400))->capture_default_str();
   cmd->add_option("--request-timeout", a->request_timeout, "Seconds an HTTP request (headers and body) may take to arrive")->check(CLI::Range(1, 3600))->capture_default_str();
+  cmd->add_option("--max-frame-cost", a->max_frame_cost,
+                  "Refuse frames whose estimated cost (pixels x samples per ray, x2 in double) is over this (0: no limit)")
+      ->check(CLI::Range(0.0, 1e18))
+      ->capture_default_str();
+  cmd->add_option("--max-frame-ms", a->max_frame_ms, "Stop a frame still rendering after this long, with an error (0: no limit)")
+      ->check(CLI::Range(0, 3600000))
+      ->capture_default_str();
   cmd->add_option("--max-auth-failures", a->max_auth_failures, "Wrong tokens per address per minute before it gets 429 for the rest of that minute (0: no limit)")->check(CLI::Range(0, 1000000))->capture_default_str();
   cmd->add_flag("--private-static", a->private_static, "With a token: the web page's files need it too (the page sets a cookie)");
   cmd->add_option("--frame-budget-ms", a->frame_budget_ms, "Interactive frame-time budget the resolution adapts to")->check(CLI::Range(5, 10000))->capture_default_str();

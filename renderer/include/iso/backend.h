@@ -16,8 +16,9 @@ namespace iso {
 
 class RenderTree;
 
-/// How a caller stops a frame early: a flag it may set from any thread, and a deadline. Backends check both
-/// between tiles, so a stop takes effect within one tile's time; a stopped frame reports `cancelled`.
+/// How a caller stops a frame early: a flag it may set from any thread, and a deadline. The CPU backend checks
+/// both per row of packets within each tile, the CUDA backend between bands of tile rows; a stopped frame
+/// reports `cancelled`.
 struct RenderControl {
   const std::atomic<bool>* cancel = nullptr;
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();

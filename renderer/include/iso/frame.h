@@ -40,6 +40,9 @@ constexpr int kMaxIsosurfaces = 4;
 constexpr int kMaxImageSide = 8192;
 constexpr std::int64_t kMaxImagePixels = 16LL * 1024 * 1024;  ///< 16 MP
 constexpr double kMaxMarchStepVoxels = 16.0;
+/// The finest march step a client may ask for (the CLI allows finer, for studies on one's own machine): below
+/// it a ray costs more samples than any picture needs (1/64 voxel is 16× finer than the default).
+constexpr double kMinServedMarchStepVoxels = 1.0 / 64.0;
 
 /// Everything that changes per frame. Changing any of it costs one frame, never a rebuild.
 struct FrameRequest {

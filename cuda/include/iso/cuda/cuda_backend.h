@@ -32,6 +32,9 @@ struct DeviceInfo {
   /// that times the threads the device holds at once: what the backend sets aside when it sets the stack limit
   /// at start (computed; the backend's device() reports what the driver really took).
   std::size_t kernel_local_bytes_per_thread = 0, kernel_local_bytes = 0;
+  /// The device's stack limit now (cudaLimitStackSize): the backend sets it to the kernels' local size at start,
+  /// and a larger figure after a frame would mean a launch grew it (the benchmark records both).
+  std::size_t stack_limit_bytes = 0;
 };
 DeviceInfo probe_device(int device = 0);
 

@@ -56,6 +56,8 @@ struct ServerConfig {
   int idle_timeout_s = 300;
   int request_timeout_s = 30;        ///< an HTTP request (headers and body) must arrive within this
   int max_auth_failures = 10;        ///< wrong tokens per address per minute before it gets 429 (0: off)
+  double max_frame_cost = 1e10;      ///< estimated frame cost over which a frame is refused (admission.h; 0: off)
+  int max_frame_ms = 10000;          ///< a frame still rendering after this is stopped with an error (0: off)
   bool private_static = false;       ///< with a token: the web page's files need it too (a cookie after the first)
   // Interaction.
   int interactive_budget_ms = 40;

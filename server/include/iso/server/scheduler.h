@@ -64,6 +64,10 @@ struct SchedulerOptions {
   int interactive_jpeg_quality = 60;
   double min_interactive_ratio = 0.25;
   double initial_interactive_ratio = 0.5;
+  /// Frames estimated to cost more are refused before rendering (admission.h); 0: no limit.
+  double max_frame_cost = 1e10;
+  /// A frame still rendering this long after it started is stopped and answered with an error; 0: no limit.
+  int max_frame_ms = 10000;
 };
 
 class RenderScheduler {

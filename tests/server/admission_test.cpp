@@ -1,0 +1,58 @@
+// The frame cost estimate and its refusal (admission.h).
+#include "iso/server/admission.h"
+
+#include <gtest/gtest.h>
+
+namespace iso::server {
+namespace {
+
+FrameRequest request(int w, int h) {
+  FrameRequest r;
+  r.camera.width = w;
+  r.camera.height = h;
+  return r;
+}
+
+TEST(Admission, CostIsPixelsTimesSamplesPerRayDoubledInDouble) {
+  const std::array<int, 3> dims{49, 49, 49};  // a diagonal of sqrt(3)·48 = 83.1 voxels
+  FrameRequest r = request(640, 480);
+  FrameCost c = estimate_frame_cost(r, dims);
+  EXPECT_DOUBLE_EQ(c.total, 640.0 * 480.0) << "culling on: one sample per ray";
+  EXPECT_EQ(c.field, "width");
+  r.culling = false;
+  c = estimate_frame_cost(r, dims);
+  EXPECT_NEAR(c.samples_per_ray, 83.14, 0.01) << "culling off: every cell the ray crosses";
+  EXPECT_EQ(c.field, "culling");
+  r.roots = RootMethod::march;
+  r.march_step_voxels = 1.0 / 64;
+  c = estimate_frame_cost(r, dims);
+  EXPECT_NEAR(c.samples_per_ray, 83.14 * 64, 1.0);
+  EXPECT_EQ(c.field, "march_step");
+  r.precision = Precision::f64;
+  const FrameCost d = estimate_frame_cost(r, dims);
+  EXPECT_DOUBLE_EQ(d.total, 2 * c.total);
+  // The request that held a 2-core server for 26.7 s (march 0.001, double, no culling, 640×480) is counted at
+  // the finest step a client may ask for, and is over the default limit even so at 1080p.
+  r.march_step_voxels = 0.001;
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims).total, d.total);
+  FrameRequest big = r;
+  big.camera.width = 1920;
+  big.camera.height = 1080;
+  EXPECT_GT(estimate_frame_cost(big, dims).total, 1e10);
+}
+
+TEST(Admission, TheRefusalNamesTheLimitAndWhatToChange) {
+  FrameRequest r = request(4096, 4096);
+  r.roots = RootMethod::march;
+  r.march_step_voxels = 1.0 / 64;
+  r.precision = Precision::f64;
+  const FrameCost c = estimate_frame_cost(r, {256, 256, 256});
+  const std::string text = describe_refusal(r, c, 1e10);
+  EXPECT_NE(text.find("--max-frame-cost"), std::string::npos) << text;
+  EXPECT_NE(text.find("4096x4096"), std::string::npos) << text;
+  EXPECT_NE(text.find("x 2 for double"), std::string::npos) << text;
+  EXPECT_NE(text.find("march_step"), std::string::npos) << text;
+}
+
+}  // namespace
+}  // namespace iso::server
