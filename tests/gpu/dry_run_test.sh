@@ -108,8 +108,7 @@ for _ in $(seq 1 600); do  # up to 60 s for the steps before parity
   sleep 0.1
 done
 sleep 1
-kill -KILL -- "-$pid" 2>/dev/null
-wait "$pid" 2>/dev/null
+{ kill -KILL -- "-$pid"; wait "$pid"; } 2>/dev/null
 pkill -KILL -f 'slee[p] 100000' 2>/dev/null
 check "run 2: steps.txt already holds env, backends and smoke (got: $(steps_of "$work/killed"))" \
   test "$(steps_of "$work/killed")" = "env backends smoke"
