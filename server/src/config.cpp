@@ -193,6 +193,10 @@ void load_config_file(const std::string& path, ServerConfig& c) {
         }
       } else if (k == "data_dir") c.data_dir = v.get<std::string>();
       else if (k == "token") c.token = v.get<std::string>();
+      else if (k == "token_file") c.token = read_token_file(v.get<std::string>());
+      else if (k == "port_file") c.port_file = v.get<std::string>();
+      else if (k == "io_threads") c.io_threads = v.get<int>();
+      else if (k == "encoder_threads") c.encoder_threads = v.get<int>();
       else if (k == "backend") c.backend = v.get<std::string>();
       else if (k == "threads") c.threads = v.get<int>();
       else if (k == "memory_budget") c.memory_budget = v.is_string() ? parse_byte_size(v.get<std::string>()) : v.get<std::size_t>();
@@ -220,6 +224,16 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       throw std::invalid_argument("config file '" + path + "', key '" + k + "': " + e.what());
     }
   }
+}
+
+std::string read_token_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument("cannot read the token file '" + path + "'");
+  std::string token;
+  std::getline(in, token);
+  while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
+  if (token.empty()) throw std::invalid_argument("the token file '" + path + "' holds no token");
+  return token;
 }
 
 std::vector<DatasetSpec> scan_data_dir(const std::string& dir) {

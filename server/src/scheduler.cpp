@@ -125,7 +125,12 @@ void RenderScheduler::cancel(std::uint64_t key) {
   it->second.cancel->store(true);
 }
 
-void RenderScheduler::notify() { wake_.notify_all(); }
+void RenderScheduler::notify() {
+  // Through the mutex: a render thread that has just found nothing ready holds it until it waits, so a wakeup
+  // (a tree finished building) cannot fall between its check and its wait and be lost.
+  { std::lock_guard<std::mutex> lock(mutex_); }
+  wake_.notify_all();
+}
 
 std::size_t RenderScheduler::queue_depth() const {
   std::lock_guard<std::mutex> lock(mutex_);

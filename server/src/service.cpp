@@ -225,6 +225,12 @@ proto::Limits Service::limits() const {
   return l;
 }
 
+proto::Limits Service::http_limits() const {
+  proto::Limits l = limits();
+  l.max_message_bytes = config_.max_body_bytes;  // a body is one message; Beast refused larger ones already
+  return l;
+}
+
 namespace {
 constexpr const char* kTokenCookie = "isowave_token";
 
@@ -270,10 +276,17 @@ std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool acce
     return resp;
   }
   if (token_matches(r, accept_cookie)) return std::nullopt;
-  auth_throttle_.failed(r.remote_address);
   metrics_.error("unauthorized");
-  log::http()->info("unauthorized: {} {} from {}", r.method, target_path(r.target), r.remote_address);
-  return error_response(proto::ErrorCode::unauthorized, "a valid token is needed (Authorization: Bearer or ?token=)");
+  // Only a token that was tried counts against the address: a request with none (a page opened without its
+  // ?token=, a script that forgot it) guesses nothing, and must not lock out the right token after it.
+  const bool tried = r.headers.count("authorization") || query_param(r.target, "token") ||
+                     (accept_cookie && cookie_value(r.headers, kTokenCookie));
+  if (tried) auth_throttle_.failed(r.remote_address);
+  log::http()->info("unauthorized: {} {} from {} ({})", r.method, target_path(r.target), r.remote_address,
+                    tried ? "a wrong token" : "no token");
+  return error_response(proto::ErrorCode::unauthorized,
+                        tried ? "the token is wrong (--token of the server; Authorization: Bearer or ?token=)"
+                              : "a token is needed: Authorization: Bearer T or ?token=T (the server's --token)");
 }
 
 proto::DatasetInfo Service::to_info(const DatasetSummary& s) {
@@ -297,7 +310,15 @@ void Service::resolve_dataset(proto::RenderRequest& r, const std::string& defaul
   if (r.dataset.empty())
     throw proto::ProtocolError(proto::ErrorCode::bad_request, "dataset", "no dataset named (and no default)", r.id);
   if (!registry_->contains(r.dataset))
-    throw proto::ProtocolError(proto::ErrorCode::unknown_dataset, "dataset", "unknown dataset '" + r.dataset + "'", r.id);
+    throw proto::ProtocolError(proto::ErrorCode::unknown_dataset, "dataset", unknown_dataset_message(r.dataset), r.id);
+}
+
+std::string Service::unknown_dataset_message(const std::string& name) const {
+  const auto names = registry_->names();
+  std::string list;
+  for (std::size_t i = 0; i < names.size() && i < 20; ++i) list += (i ? ", " : "") + names[i];
+  if (names.size() > 20) list += ", … (" + std::to_string(names.size()) + " in all: GET /api/datasets)";
+  return "unknown dataset '" + name.substr(0, 100) + "' (served: " + (list.empty() ? "none" : list) + ")";
 }
 
 void Service::add_suggested_isovalue(proto::RenderRequest& r) const {
@@ -347,7 +368,7 @@ std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const s
     return json_response(503, proto::http_error_json(proto::ErrorCode::busy, "the server has its maximum of " +
                                                                                   std::to_string(config_.max_sessions) + " sessions"));
   if (auto ds = query_param(r.target, "dataset"); ds && !ds->empty() && !registry_->contains(*ds))
-    return error_response(proto::ErrorCode::unknown_dataset, "unknown dataset '" + *ds + "'", "dataset");
+    return error_response(proto::ErrorCode::unknown_dataset, unknown_dataset_message(*ds), "dataset");
   return std::nullopt;
 }
 
@@ -366,9 +387,13 @@ std::shared_ptr<WsSession> Service::open_ws(const HttpRequest& r, std::weak_ptr<
 
 void Service::handle_http(HttpRequest r, Respond respond) {
   const std::string path = target_path(r.target);
-  auto done = [this, respond](HttpResponse&& resp) {
+  auto done = [this, respond, method = r.method, path, from = r.remote_address](HttpResponse&& resp) {
     metrics_.http_request(resp.status);
     metrics_.bytes_sent(resp.body.size());
+    // One line per error answered (the body says what; client text is cut short).
+    if (resp.status >= 400)
+      log::http()->info("{} {} from {}: {} {}", method, path.substr(0, 200), from, resp.status,
+                        resp.content_type == "application/json" ? resp.body.substr(0, 300) : std::string());
     respond(std::move(resp));
   };
   if (path == "/api/health") {
@@ -452,7 +477,7 @@ void Service::handle_http(HttpRequest r, Respond respond) {
 void Service::http_render(const HttpRequest& r, Respond respond) {
   proto::RenderRequest req;
   try {
-    req = proto::parse_render_body(r.body, limits());
+    req = proto::parse_render_body(r.body, http_limits());
     req.quality = proto::Quality::still;  // scripts always get full quality
     resolve_dataset(req, {});
   } catch (const proto::ProtocolError& e) {
@@ -508,7 +533,7 @@ void Service::http_render(const HttpRequest& r, Respond respond) {
 void Service::http_pick(const HttpRequest& r, Respond respond) {
   proto::HttpPick pick;
   try {
-    pick = proto::parse_pick_body(r.body, limits());
+    pick = proto::parse_pick_body(r.body, http_limits());
     resolve_dataset(pick.render, {});
   } catch (const proto::ProtocolError& e) {
     metrics_.error(proto::to_string(e.code));

@@ -51,6 +51,13 @@ if(TARGET isowave)
   set_tests_properties(server.browser_security PROPERTIES LABELS "server" TIMEOUT 180
                        ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
 
+  # What a careless user trips over: dataset names, token-less requests, body limit, error logs, config keys.
+  add_test(NAME server.careless_clients
+           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_careless_clients.py
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(server.careless_clients PROPERTIES LABELS "server" TIMEOUT 180
+                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
+
   # What one frame may cost: march step floor, --max-frame-cost, --max-frame-ms, a closed WebSocket's frame.
   add_test(NAME server.frame_limits
            COMMAND /usr/bin/python3 -m unittest -v tests/server/test_frame_limits.py

@@ -97,6 +97,31 @@ TEST(Config, ConfigFileWithABadKeyNamesFileAndKey) {
   fs::remove_all(tmpl);
 }
 
+// Every flag has its key ('-' as '_'): the four below were refused as unknown keys before.
+TEST(Config, ConfigFileTakesTheFileAndThreadKeysOfTheFlags) {
+  const fs::path dir = fs::temp_directory_path() / ("iso-config-keys-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "token") << "s3cret  \n";
+  const fs::path file = dir / "keys.json";
+  std::ofstream(file) << R"({"token_file": ")" << (dir / "token").string()
+                      << R"(", "port_file": "/run/iso/port", "io_threads": 3, "encoder_threads": 2})";
+  ServerConfig c;
+  ASSERT_NO_THROW(load_config_file(file.string(), c));
+  EXPECT_EQ(c.token, "s3cret");
+  EXPECT_EQ(c.port_file, "/run/iso/port");
+  EXPECT_EQ(c.io_threads, 3);
+  EXPECT_EQ(c.encoder_threads, 2);
+  std::ofstream(file) << R"({"token_file": ")" << (dir / "missing").string() << R"("})";
+  try {
+    ServerConfig d;
+    load_config_file(file.string(), d);
+    ADD_FAILURE() << "a missing token file was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("token_file"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
+}
+
 class StaticFiles : public ::testing::Test {
  protected:
   void SetUp() override {

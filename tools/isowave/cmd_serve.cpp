@@ -57,11 +57,11 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--data-dir")) c.data_dir = a.data_dir;
   if (given("--token")) c.token = a.token;
   if (given("--token-file")) {
-    std::ifstream in(a.token_file);
-    if (!in) throw CLI::ValidationError("--token-file", "cannot read '" + a.token_file + "'");
-    std::getline(in, c.token);
-    while (!c.token.empty() && (c.token.back() == '\r' || c.token.back() == ' ')) c.token.pop_back();
-    if (c.token.empty()) throw CLI::ValidationError("--token-file", "'" + a.token_file + "' holds no token");
+    try {
+      c.token = server::read_token_file(a.token_file);
+    } catch (const std::invalid_argument& e) {
+      throw CLI::ValidationError("--token-file", e.what());
+    }
   }
   if (given("--backend")) c.backend = a.backend;
   if (given("--threads")) c.threads = a.threads;
@@ -105,7 +105,7 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--config", a->config_file, "JSON config file (keys as the flags, '_' for '-'); flags override it");
   cmd->add_option("--dataset", a->datasets,
                   "NAME=PATH[,spacing=sx,sy,sz][,dims=X,Y,Z][,dtype=T][,endian=E][,downsample=F][,mode=M]"
-                  "[,levels=L][,preload=1,2,3] (repeatable)");
+                  "[,levels=L][,cell_ranges=on|off][,preload=1,2,3] (repeatable)");
   cmd->add_option("--data-dir", a->data_dir, "Also serve every readable volume in this folder");
   auto* tok = cmd->add_option("--token", a->token, "Require this token on /ws, /api/* and /metrics");
   cmd->add_option("--token-file", a->token_file, "Read the token from this file (first line)")->excludes(tok);

@@ -75,6 +75,10 @@ DatasetSpec parse_dataset_spec(const std::string& text);
 /// {"name","path","spacing",...} objects). Throws std::invalid_argument naming the file and the key.
 void load_config_file(const std::string& path, ServerConfig& config);
 
+/// The token in the first line of `path` (trailing spaces and CR removed); throws std::invalid_argument when the
+/// file cannot be read or holds no token.
+std::string read_token_file(const std::string& path);
+
 /// "8GiB", "512MiB", "1.5G", "1000000" → bytes; throws std::invalid_argument.
 std::size_t parse_byte_size(const std::string& text);
 /// "auto" → 0 (the backend's default), else a size of at least 1 MiB; throws std::invalid_argument.

@@ -107,6 +107,8 @@ class Service {
 
   const ServerConfig& config() const { return config_; }
   proto::Limits limits() const;
+  /// The same for an HTTP body: its size limit is --max-body-bytes, not the WebSocket message limit.
+  proto::Limits http_limits() const;
   DatasetRegistry& registry() { return *registry_; }
   RenderScheduler& scheduler() { return *scheduler_; }
   Metrics& metrics() { return metrics_; }
@@ -124,6 +126,8 @@ class Service {
   /// which the tree build does); leaves it empty otherwise, and validation then names `iso`.
   void add_suggested_isovalue(proto::RenderRequest& request) const;
   static proto::DatasetInfo to_info(const DatasetSummary& s);
+  /// "unknown dataset 'Head' (served: head, foot)".
+  std::string unknown_dataset_message(const std::string& name) const;
   static proto::PickResult to_pick_result(const PickHit& hit, std::int64_t id);
 
  private:

@@ -1,0 +1,90 @@
+#!/usr/bin/python3
+"""What a careless user trips over, against a real `isowave serve` ($ISOWAVE_BIN): a misspelt dataset is answered
+with the names that exist; requests without a token do not lock the right token out (only wrong tokens count);
+an HTTP body over the WebSocket message limit but under --max-body-bytes is served; every HTTP error answered
+leaves a line in the log; a --config file takes the file and thread keys of the flags."""
+import json
+import os
+import socket
+import sys
+import tempfile
+import unittest
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "reliability"))
+from common import SPHERE, SPHERE_CAMERA, Server  # noqa: E402
+
+RENDER = {"dataset": "sphere", "camera": SPHERE_CAMERA, "iso": [{"value": 300}], "width": 64, "height": 48}
+
+
+def upgrade_status(port, target):
+    req = (f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+           "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(req.encode())
+        head = s.recv(65536)
+    return int(head.split(b" ")[1]), head.split(b"\r\n\r\n", 1)[-1]
+
+
+class CarelessClientTest(unittest.TestCase):
+    def test_a_misspelt_dataset_is_answered_with_the_names_served(self):
+        with Server(datasets=(SPHERE, "torus=synth:torus:24")) as server:
+            status, _, body = server.http("POST", "/api/render", json.dumps({**RENDER, "dataset": "Sphere"}))
+            self.assertEqual(status, 404, body[:200])
+            message = json.loads(body)["error"]["message"]
+            self.assertIn("'Sphere'", message)
+            self.assertIn("sphere", message.replace("'Sphere'", ""))
+            self.assertIn("torus", message)
+            status, body = upgrade_status(server.port, "/ws?dataset=Sphere")
+            self.assertEqual(status, 404)
+            self.assertIn(b"torus", body)
+
+    def test_requests_without_a_token_do_not_lock_the_right_token_out(self):
+        with Server("--token", "s3cret", "--max-auth-failures", "3") as server:
+            for _ in range(10):
+                status, _, body = server.http("GET", "/api/datasets")
+                self.assertEqual(status, 401)
+                self.assertIn("a token is needed", json.loads(body)["error"]["message"])
+            status, _, body = server.http("GET", "/api/datasets", headers={"Authorization": "Bearer s3cret"})
+            self.assertEqual(status, 200, body[:200])
+            # Wrong tokens still count: after three, even the right one waits.
+            for i in range(3):
+                self.assertEqual(server.http("GET", f"/api/datasets?token=guess{i}")[0], 401)
+            self.assertEqual(server.http("GET", "/api/datasets", headers={"Authorization": "Bearer s3cret"})[0], 429)
+
+    def test_a_body_over_64_KiB_within_the_body_limit_is_served(self):
+        with Server() as server:
+            big = json.dumps({**RENDER, "note": "x" * (200 * 1024)})
+            status, headers, body = server.http("POST", "/api/render", big)
+            self.assertEqual(status, 200, body[:200])
+            self.assertEqual(headers["Content-Type"], "image/jpeg")
+
+    def test_every_http_error_answered_is_logged(self):
+        with Server(log_level="info") as server:
+            server.http("POST", "/api/render", json.dumps({**RENDER, "width": 0}))
+            server.http("POST", "/api/render", "{}", headers={"Content-Type": "text/plain"})
+            server.http("GET", "/api/nothing")
+            log = server.stderr_tail(20000)
+            self.assertIn("POST /api/render from 127.0.0.1: 400", log)
+            self.assertIn("POST /api/render from 127.0.0.1: 415", log)
+            self.assertIn("GET /api/nothing from 127.0.0.1: 400", log)
+
+    def test_a_config_file_takes_the_port_file_token_file_and_thread_keys(self):
+        with tempfile.TemporaryDirectory() as d:
+            token = os.path.join(d, "token")
+            with open(token, "w") as f:
+                f.write("fromfile\n")
+            port_file = os.path.join(d, "port-from-config")
+            config = os.path.join(d, "isowave.json")
+            with open(config, "w") as f:
+                json.dump({"listen": "127.0.0.1:0", "token_file": token, "port_file": port_file, "io_threads": 2,
+                           "encoder_threads": 2}, f)
+            # Server() passes its own --port-file too, which overrides the config's; the config's must still be
+            # accepted, and the token must come from the file.
+            with Server("--config", config) as server:
+                self.assertEqual(server.http("GET", "/api/datasets")[0], 401)
+                status, _, _ = server.http("GET", "/api/datasets", headers={"Authorization": "Bearer fromfile"})
+                self.assertEqual(status, 200)
+
+
+if __name__ == "__main__":
+    unittest.main()
