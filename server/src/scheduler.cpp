@@ -103,13 +103,13 @@ void RenderScheduler::submit(std::uint64_t key, RenderJob job) {
       metrics_.dropped_request();  // latest wins: the older pending job is never answered
       ++s.counters.dropped;
     }
-    if (job.request.quality == proto::Quality::interactive) {
-      s.last_interactive = job;
-      s.still_due = job.submitted + std::chrono::milliseconds(options_.still_delay_ms);
-    } else {
-      s.last_interactive.reset();
-      s.still_due.reset();
-    }
+    // The still follow-up is armed when this interactive frame is delivered (encode_one), not now: counted from
+    // submission it would start the moment a slow interactive frame ends, and the next drag would wait for it.
+    if (job.request.quality == proto::Quality::interactive) s.last_interactive = job;
+    else s.last_interactive.reset();
+    s.still_due.reset();
+    // A follow-up still on the device is only worth finishing while nothing newer was asked for.
+    if (s.rendering && s.rendering_follow_up) s.cancel->store(true);
     s.pending = std::move(job);
   }
   wake_.notify_all();
@@ -171,6 +171,7 @@ std::optional<std::uint64_t> RenderScheduler::next_session(Clock::time_point now
     if (*s.still_due <= now && !s.pending && !s.rendering && s.last_interactive) {
       RenderJob still = *s.last_interactive;
       still.request.quality = proto::Quality::still;
+      still.follow_up = true;
       still.submitted = now;
       still.seq = s.next_seq++;
       s.pending = std::move(still);
@@ -182,7 +183,7 @@ std::optional<std::uint64_t> RenderScheduler::next_session(Clock::time_point now
   }
   // Round robin: the first eligible session after the one rendered last.
   auto eligible = [](const Session& s) {
-    if (!s.pending || s.rendering || s.closed || s.unsent > 0) return false;
+    if (!s.pending || s.rendering || s.encoding || s.closed || s.unsent > 0) return false;
     // A job without a tree is rendered at once so that render_one reports it as an error.
     return !s.pending->tree.valid() || s.pending->tree.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
   };
@@ -207,6 +208,7 @@ void RenderScheduler::render_loop() {
     RenderJob job = std::move(*s.pending);
     s.pending.reset();
     s.rendering = true;
+    s.rendering_follow_up = job.follow_up;
     s.cancel->store(false);
     rr_last_ = *key;
     auto cancel = s.cancel;
@@ -217,6 +219,7 @@ void RenderScheduler::render_loop() {
     auto it = sessions_.find(*key);
     if (it != sessions_.end()) {
       it->second.rendering = false;
+      it->second.rendering_follow_up = false;
       if (it->second.closed) sessions_.erase(it);
     }
   }
@@ -307,6 +310,7 @@ void RenderScheduler::render_one(std::uint64_t key, RenderJob job, std::shared_p
     auto it = sessions_.find(key);
     if (it != sessions_.end()) {
       Session& s = it->second;
+      s.encoding = true;  // until encode_done
       s.last_rendered = job;
       SessionCounters& c = s.counters;
       c.mean_render_ms = (c.mean_render_ms * double(c.frames) + stats.render_ms) / double(c.frames + 1);
@@ -357,8 +361,19 @@ void RenderScheduler::encode_loop() {
         finish(task->session, std::move(fail));
       }
     }
+    if (task) encode_done(task->session);
     if (task && task->frame) give_frame(std::move(task->frame));
   }
+}
+
+void RenderScheduler::encode_done(std::uint64_t key) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = sessions_.find(key);
+    if (it == sessions_.end()) return;
+    it->second.encoding = false;
+  }
+  wake_.notify_all();
 }
 
 void RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
@@ -411,6 +426,10 @@ void RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
     if (it == sessions_.end() || it->second.closed || !it->second.deliver) return;
     if (t.job.seq <= it->second.delivered_seq) return;
     it->second.delivered_seq = t.job.seq;
+    // The newest interactive frame is on its way: its still follow-up is due still_delay_ms from now.
+    const auto& last = it->second.last_interactive;
+    if (rq.quality == proto::Quality::interactive && last && last->seq == t.job.seq)
+      it->second.still_due = Clock::now() + std::chrono::milliseconds(options_.still_delay_ms);
     if (it->second.paced) ++it->second.unsent;
     deliver = it->second.deliver;
   }

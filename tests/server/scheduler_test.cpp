@@ -88,10 +88,10 @@ class FakeBackend final : public Backend {
     std::lock_guard<std::mutex> lock(mutex_);
     return calls_;
   }
-  /// Waits until a render of `id` has started.
-  bool wait_started(std::int64_t id, std::chrono::milliseconds timeout) {
+  /// Waits until `times` renders of `id` have started.
+  bool wait_started(std::int64_t id, std::chrono::milliseconds timeout, int times = 1) {
     std::unique_lock<std::mutex> lock(mutex_);
-    return cv_.wait_for(lock, timeout, [&] { return std::count(started_.begin(), started_.end(), id) > 0; });
+    return cv_.wait_for(lock, timeout, [&] { return std::count(started_.begin(), started_.end(), id) >= times; });
   }
   /// Waits until a render of `id` has returned; true and the call when it did.
   std::optional<Call> wait_returned(std::int64_t id, std::chrono::milliseconds timeout) {
@@ -289,6 +289,47 @@ TEST(Scheduler, InteractiveIsSmallerThenAStillOfTheSameIdFollows) {
   EXPECT_EQ(calls[1].width, 200);
 }
 
+// The follow-up still counts its delay from the interactive frame's delivery: a slow interactive frame (200 ms
+// here) must not be followed at once by the full-size still, which the next drag request would wait behind.
+TEST(Scheduler, TheStillFollowUpIsDueItsDelayAfterTheInteractiveFrameWasDelivered) {
+  FakeBackend backend(200ms);
+  Metrics metrics;
+  RenderScheduler sched(backend, metrics, options());  // still_delay_ms 150
+  Inbox inbox;
+  const auto s = sched.open_session(inbox.deliver());
+  sched.submit(s, job(7, 200, 100, proto::Quality::interactive));
+  ASSERT_TRUE(inbox.wait_for(7, 3s, 1));
+  const auto delivered = Clock::now();
+  ASSERT_TRUE(inbox.wait_for(7, 3s, 2)) << "no still follow-up";
+  sched.stop();
+  std::lock_guard<std::mutex> lock(inbox.mutex);
+  // The follow-up renders for 200 ms; it may start no earlier than 150 ms after the interactive frame arrived.
+  const double gap_ms = std::chrono::duration<double, std::milli>(inbox.times[1] - delivered).count();
+  EXPECT_GE(gap_ms, 150 + 200 - 20) << "the still started before still_delay_ms had passed since the delivery";
+}
+
+// A newer request stops a follow-up still that is rendering: the next drag does not wait for it.
+TEST(Scheduler, ANewerRequestCancelsTheFollowUpStillOnTheDevice) {
+  FakeBackend backend(600ms);  // frames under 40 pixels wide take 5 ms: the interactive ones here
+  Metrics metrics;
+  RenderScheduler sched(backend, metrics, options());
+  Inbox inbox;
+  const auto s = sched.open_session(inbox.deliver());
+  sched.submit(s, job(8, 64, 48, proto::Quality::interactive));  // rendered at 32×24, then the still at 64×48
+  ASSERT_TRUE(inbox.wait_for(8, 2s, 1));
+  ASSERT_TRUE(backend.wait_started(8, 2s, 2)) << "the follow-up (the second render of id 8) did not start";
+  std::this_thread::sleep_for(100ms);  // well into its 600 ms
+  const auto asked = Clock::now();
+  sched.submit(s, job(9, 64, 48, proto::Quality::interactive));
+  ASSERT_TRUE(inbox.wait_for(9, 2s, 1));
+  const double waited_ms = std::chrono::duration<double, std::milli>(Clock::now() - asked).count();
+  sched.stop();
+  EXPECT_LT(waited_ms, 300) << "the drag waited for the follow-up still to finish";
+  bool follow_up_cancelled = false;
+  for (const auto& c : backend.calls()) follow_up_cancelled |= c.id == 8 && c.width == 64 && c.cancelled;
+  EXPECT_TRUE(follow_up_cancelled) << "the follow-up still was not stopped";
+}
+
 TEST(Scheduler, CloseSessionCancelsTheFrameInFlightAndDeliversNothing) {
   FakeBackend backend(2000ms);
   Metrics metrics;
@@ -332,6 +373,28 @@ TEST(Scheduler, CancelDropsThePendingJobAndStopsTheOneInFlight) {
   std::lock_guard<std::mutex> lock(inbox.mutex);
   ASSERT_EQ(inbox.outcomes.size(), 1u) << "the cancelled frame in flight must not be delivered";
   EXPECT_EQ(inbox.outcomes[0].id, 3);
+}
+
+// A session's frame is in flight from its render until it is delivered: a client that sends without waiting
+// gets no second render while its first frame waits for the encoder, so the encode queue holds one frame per
+// session (16 MP frames take tens of ms to encode; the fake renders them in a millisecond).
+TEST(Scheduler, ASessionRendersNothingNewWhileItsFrameIsEncoded) {
+  FakeBackend backend(1ms);
+  Metrics metrics;
+  RenderScheduler sched(backend, metrics, options());
+  Inbox inbox;
+  const auto s = sched.open_session(inbox.deliver());
+  sched.submit(s, job(1, 4096, 4096));
+  ASSERT_TRUE(backend.wait_returned(1, 5s));
+  sched.submit(s, job(2, 4096, 4096));  // at once, while frame 1 is in the encoder
+  ASSERT_TRUE(backend.wait_started(2, 10s));
+  const auto render2 = Clock::now();
+  ASSERT_TRUE(inbox.wait_for(2, 10s));
+  sched.stop();
+  std::lock_guard<std::mutex> lock(inbox.mutex);
+  ASSERT_GE(inbox.outcomes.size(), 2u);
+  EXPECT_EQ(inbox.outcomes[0].id, 1);
+  EXPECT_LE(inbox.times[0], render2) << "job 2 was rendered while frame 1 was still being encoded";
 }
 
 TEST(Scheduler, PacedSessionRendersNothingNewUntilItsFrameWasSent) {

@@ -44,6 +44,7 @@ struct RenderJob {
   TreeFuture tree;
   Clock::time_point submitted = Clock::now();
   std::uint64_t seq = 0;  ///< set by submit: frames of a session are delivered in this order, older ones dropped
+  bool follow_up = false;  ///< the still the scheduler renders after an interactive frame (any newer request stops it)
 };
 
 /// What comes back for a job: a frame (header + JPEG, or depth), or an error.
@@ -115,9 +116,13 @@ class RenderScheduler {
     Deliver deliver;
     std::optional<RenderJob> pending;
     std::optional<RenderJob> last_interactive;  ///< re-rendered as still when the follow-up fires
+    bool rendering_follow_up = false;           ///< the job on the device is a follow-up still
     std::optional<RenderJob> last_rendered;
     std::optional<Clock::time_point> still_due;
     bool rendering = false;
+    /// Its frame is waiting for or in an encoder: the session renders nothing new until it is delivered, so the
+    /// encode queue holds at most one frame per session (a client that sends without waiting cannot fill it).
+    bool encoding = false;
     bool closed = false;
     bool paced = false;
     int unsent = 0;  ///< paced: frames delivered and not yet reported sent
@@ -142,6 +147,8 @@ class RenderScheduler {
   std::optional<std::uint64_t> next_session(Clock::time_point now, Clock::time_point& wake_at);
   void render_one(std::uint64_t key, RenderJob job, std::shared_ptr<std::atomic<bool>> cancel, double ratio);
   void encode_one(EncodeTask& task, class JpegEncoder& encoder);
+  /// The session's frame left the encoder (delivered, dropped or failed): it may render again.
+  void encode_done(std::uint64_t session);
   void finish(std::uint64_t key, RenderOutcome&& outcome);
   std::unique_ptr<Frame> take_frame();
   void give_frame(std::unique_ptr<Frame> frame);
