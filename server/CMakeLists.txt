@@ -10,6 +10,7 @@ add_library(iso_server_core STATIC
   src/admission.cpp
   src/auth_throttle.cpp
   src/browser_guard.cpp
+  src/client_address.cpp
   src/config.cpp
   src/dataset_registry.cpp
   src/jpeg_encoder.cpp

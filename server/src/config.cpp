@@ -207,6 +207,7 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       else if (k == "web_root") c.web_root = v.get<std::string>();
       else if (k == "allow_origin") c.allow_origins = v.get<std::vector<std::string>>();
       else if (k == "allow_host") c.allow_hosts = v.get<std::vector<std::string>>();
+      else if (k == "trusted_proxy") c.trusted_proxies = v.get<std::vector<std::string>>();
       else if (k == "max_message_bytes") c.max_message_bytes = v.get<std::size_t>();
       else if (k == "max_body_bytes") c.max_body_bytes = v.get<std::size_t>();
       else if (k == "max_request_rate") c.max_request_rate = v.get<double>();

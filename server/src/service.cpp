@@ -143,6 +143,11 @@ Service::Service(ServerConfig config)
                   [](char c) { return c <= ' ' || c >= 127 || c == ';' || c == ',' || c == '"' || c == '\\'; }))
     throw std::invalid_argument("--private-static: the token must be printable ASCII without spaces, ';', ',', '\"' or '\\'");
   if (config_.web_root.empty()) config_.web_root = ISOWAVE_WEB_ROOT;
+  for (const auto& p : config_.trusted_proxies) {
+    auto net = parse_network(p);
+    if (!net) throw std::invalid_argument("--trusted-proxy '" + p + "' is neither an address nor a CIDR (10.0.0.0/8)");
+    trusted_proxies_.push_back(*net);
+  }
   std::vector<DatasetSpec> specs = config_.datasets;
   if (!config_.data_dir.empty()) {
     for (auto& s : scan_data_dir(config_.data_dir)) {
@@ -251,6 +256,12 @@ std::optional<std::string> cookie_value(const std::map<std::string, std::string>
 }
 }  // namespace
 
+std::string Service::client_of(const HttpRequest& r) const {
+  const auto xff = r.headers.find("x-forwarded-for");
+  return client_address(r.remote_address, xff == r.headers.end() ? std::string_view() : std::string_view(xff->second),
+                        trusted_proxies_);
+}
+
 bool Service::token_matches(const HttpRequest& r, bool accept_cookie) const {
   auto it = r.headers.find("authorization");
   if (it != r.headers.end()) {
@@ -268,7 +279,9 @@ bool Service::token_matches(const HttpRequest& r, bool accept_cookie) const {
 std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool accept_cookie) {
   if (config_.token.empty()) return std::nullopt;
   // A throttled address is refused before its token is looked at: guessing gets no answer either way.
-  if (const int wait_s = auth_throttle_.blocked_for(r.remote_address); wait_s > 0) {
+  const std::string client = client_of(r);
+  const std::string key = throttle_key(client);
+  if (const int wait_s = auth_throttle_.blocked_for(key); wait_s > 0) {
     metrics_.error("busy");
     HttpResponse resp = error_response(
         proto::ErrorCode::busy, "too many wrong tokens from this address; retry in " + std::to_string(wait_s) + " s");
@@ -281,8 +294,8 @@ std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool acce
   // ?token=, a script that forgot it) guesses nothing, and must not lock out the right token after it.
   const bool tried = r.headers.count("authorization") || query_param(r.target, "token") ||
                      (accept_cookie && cookie_value(r.headers, kTokenCookie));
-  if (tried) auth_throttle_.failed(r.remote_address);
-  log::http()->info("unauthorized: {} {} from {} ({})", r.method, target_path(r.target), r.remote_address,
+  if (tried) auth_throttle_.failed(key);
+  log::http()->info("unauthorized: {} {} from {} ({})", r.method, target_path(r.target), client,
                     tried ? "a wrong token" : "no token");
   return error_response(proto::ErrorCode::unauthorized,
                         tried ? "the token is wrong (--token of the server; Authorization: Bearer or ?token=)"

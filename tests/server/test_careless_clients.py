@@ -2,7 +2,8 @@
 """What a careless user trips over, against a real `isowave serve` ($ISOWAVE_BIN): a misspelt dataset is answered
 with the names that exist; requests without a token do not lock the right token out (only wrong tokens count);
 an HTTP body over the WebSocket message limit but under --max-body-bytes is served; every HTTP error answered
-leaves a line in the log; a --config file takes the file and thread keys of the flags."""
+leaves a line in the log; a --config file takes the file and thread keys of the flags; behind a trusted proxy the
+throttle counts each forwarded client apart (and believes X-Forwarded-For from no one else)."""
 import json
 import os
 import socket
@@ -84,6 +85,41 @@ class CarelessClientTest(unittest.TestCase):
                 self.assertEqual(server.http("GET", "/api/datasets")[0], 401)
                 status, _, _ = server.http("GET", "/api/datasets", headers={"Authorization": "Bearer fromfile"})
                 self.assertEqual(status, 200)
+
+
+class TrustedProxyTest(unittest.TestCase):
+    """Every test connection comes from 127.0.0.1: with --trusted-proxy 127.0.0.1 it plays the reverse proxy."""
+
+    def flood(self, server, forwarded_for, n=4):
+        for i in range(n):
+            server.http("GET", f"/api/datasets?token=guess{i}", headers={"X-Forwarded-For": forwarded_for})
+
+    def right_token(self, server, forwarded_for):
+        return server.http("GET", "/api/datasets", headers={"Authorization": "Bearer s3cret",
+                                                            "X-Forwarded-For": forwarded_for})[0]
+
+    def test_a_wrong_token_flood_from_one_forwarded_client_does_not_lock_out_another(self):
+        with Server("--token", "s3cret", "--max-auth-failures", "3", "--trusted-proxy", "127.0.0.1") as server:
+            self.flood(server, "203.0.113.7")
+            self.assertEqual(self.right_token(server, "203.0.113.7"), 429, "the flooding client is throttled")
+            self.assertEqual(self.right_token(server, "198.51.100.9"), 200, "another client behind the proxy is not")
+            # A spoofed entry in front of the proxy's own does not help the flooder.
+            self.assertEqual(self.right_token(server, "198.51.100.9, 203.0.113.7"), 429)
+            # IPv6 clients share their /64.
+            self.flood(server, "2001:db8:1:2::10")
+            self.assertEqual(self.right_token(server, "2001:db8:1:2::99"), 429)
+            self.assertEqual(self.right_token(server, "2001:db8:1:3::99"), 200)
+
+    def test_without_a_trusted_proxy_the_header_is_ignored(self):
+        with Server("--token", "s3cret", "--max-auth-failures", "3") as server:
+            self.flood(server, "203.0.113.7")
+            # The flood came from 127.0.0.1, whatever it claimed: 127.0.0.1 is throttled.
+            self.assertEqual(self.right_token(server, "198.51.100.9"), 429)
+
+    def test_a_bad_trusted_proxy_is_refused_at_start(self):
+        with self.assertRaises(RuntimeError) as refused:
+            Server("--trusted-proxy", "10.0.0.0/33")
+        self.assertIn("--trusted-proxy", str(refused.exception))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ struct ServeArgs {
   std::string port_file, web_root;
   std::vector<std::string> allow_origin;
   std::vector<std::string> allow_host;
+  std::vector<std::string> trusted_proxy;
   int threads = 0, max_sessions = 64, io_threads = 2, encoder_threads = 1;
   std::size_t max_message_bytes = 64 * 1024, max_body_bytes = 1024 * 1024;
   double max_request_rate = 120;
@@ -79,6 +80,7 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--web-root")) c.web_root = a.web_root;
   if (given("--allow-origin")) c.allow_origins = a.allow_origin;
   if (given("--allow-host")) c.allow_hosts = a.allow_host;
+  if (given("--trusted-proxy")) c.trusted_proxies = a.trusted_proxy;
   if (given("--io-threads")) c.io_threads = a.io_threads;
   if (given("--encoder-threads")) c.encoder_threads = a.encoder_threads;
   if (given("--max-message-bytes")) c.max_message_bytes = a.max_message_bytes;
@@ -123,6 +125,9 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--web-root", a->web_root, "Folder of the static web client (default: the source tree's web/)");
   cmd->add_option("--allow-origin", a->allow_origin,
                   "Origins allowed to use the WebSocket and the API (default: the server's own; * for any)");
+  cmd->add_option("--trusted-proxy", a->trusted_proxy,
+                  "A reverse proxy (address or CIDR) whose X-Forwarded-For names the client for the wrong-token "
+                  "throttle (repeatable)");
   cmd->add_option("--allow-host", a->allow_host,
                   "Host names requests may carry besides IP literals, localhost and the --listen host (against DNS "
                   "rebinding; * for any)");

@@ -49,6 +49,8 @@ struct ServerConfig {
   /// Host names requests may carry besides IP literals, localhost and the listen host ("*": any): against DNS
   /// rebinding (browser_guard.h).
   std::vector<std::string> allow_hosts;
+  /// Reverse proxies (addresses or CIDRs) whose X-Forwarded-For names the client (client_address.h).
+  std::vector<std::string> trusted_proxies;
   // Limits a client cannot exceed (each a flag).
   std::size_t max_message_bytes = 64 * 1024;
   std::size_t max_body_bytes = 1024 * 1024;

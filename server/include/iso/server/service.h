@@ -19,6 +19,7 @@
 #include "iso/backend.h"
 #include "iso/proto/messages.h"
 #include "iso/server/auth_throttle.h"
+#include "iso/server/client_address.h"
 #include "iso/server/config.h"
 #include "iso/server/dataset_registry.h"
 #include "iso/server/metrics.h"
@@ -133,6 +134,8 @@ class Service {
  private:
   friend class WsSession;
   bool token_matches(const HttpRequest& request, bool accept_cookie) const;
+  /// The client behind the request: its peer, or the address a trusted proxy forwards (client_address.h).
+  std::string client_of(const HttpRequest& request) const;
   /// nullopt when the request's Host is this server's (browser_guard.h); else 403 `forbidden`.
   std::optional<HttpResponse> check_host(const HttpRequest& request);
   /// nullopt when the request has no Origin or an allowed one; else 403 `forbidden` naming --allow-origin.
@@ -147,6 +150,7 @@ class Service {
   ServerConfig config_;
   Metrics metrics_;
   AuthThrottle auth_throttle_;
+  std::vector<IpNetwork> trusted_proxies_;
   std::unique_ptr<ThreadPool> pool_;  ///< only with --threads; else the process-wide pool
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<DatasetRegistry> registry_;
