@@ -290,19 +290,25 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   Service& service_;
 };
 
+/// The listening socket, bound before anything else is set up: a port that is taken fails at once, not after
+/// the default dataset's tree was built.
+tcp::acceptor bind_acceptor(net::io_context& ioc, const tcp::endpoint& endpoint) {
+  tcp::acceptor acceptor(net::make_strand(ioc));
+  beast::error_code ec;
+  acceptor.open(endpoint.protocol(), ec);
+  if (!ec) acceptor.set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) acceptor.bind(endpoint, ec);
+  if (!ec) acceptor.listen(net::socket_base::max_listen_connections, ec);
+  if (ec)
+    throw std::runtime_error("cannot listen on " + endpoint.address().to_string() + ":" +
+                             std::to_string(endpoint.port()) + ": " + ec.message());
+  return acceptor;
+}
+
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
-  Listener(net::io_context& ioc, tcp::endpoint endpoint, Service& service)
-      : ioc_(ioc), acceptor_(net::make_strand(ioc)), service_(service) {
-    beast::error_code ec;
-    acceptor_.open(endpoint.protocol(), ec);
-    if (!ec) acceptor_.set_option(net::socket_base::reuse_address(true), ec);
-    if (!ec) acceptor_.bind(endpoint, ec);
-    if (!ec) acceptor_.listen(net::socket_base::max_listen_connections, ec);
-    if (ec)
-      throw std::runtime_error("cannot listen on " + endpoint.address().to_string() + ":" +
-                               std::to_string(endpoint.port()) + ": " + ec.message());
-  }
+  Listener(net::io_context& ioc, tcp::acceptor acceptor, Service& service)
+      : ioc_(ioc), acceptor_(std::move(acceptor)), service_(service) {}
   unsigned short port() const { return acceptor_.local_endpoint().port(); }
   void run() { accept(); }
   void stop() {
@@ -345,15 +351,18 @@ class Listener : public std::enable_shared_from_this<Listener> {
 }  // namespace
 
 int run_server(const ServerConfig& config) {
-  Service service(config);
   const int io_threads = std::max(1, config.io_threads);
-  net::io_context ioc{io_threads};
   beast::error_code ec;
   const auto address = net::ip::make_address(config.listen_host, ec);
   if (ec) throw std::invalid_argument("--listen: '" + config.listen_host + "' is not an IP address");
   if (config.listen_port < 0 || config.listen_port > 65535)
     throw std::invalid_argument("--listen: port " + std::to_string(config.listen_port) + " is outside 0..65535");
-  auto listener = std::make_shared<Listener>(ioc, tcp::endpoint{address, static_cast<unsigned short>(config.listen_port)}, service);
+  // The order of these three is the order of teardown, reversed: the Service (its scheduler's sessions hold
+  // connections whose sockets belong to the io_context) is destroyed before the io_context it uses.
+  net::io_context ioc{io_threads};
+  tcp::acceptor acceptor = bind_acceptor(ioc, tcp::endpoint{address, static_cast<unsigned short>(config.listen_port)});
+  Service service(config);
+  auto listener = std::make_shared<Listener>(ioc, std::move(acceptor), service);
   listener->run();
   const unsigned short port = listener->port();
   if (!config.port_file.empty()) {

@@ -2,8 +2,10 @@
 #include "iso/server/service.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cstring>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
 
@@ -41,22 +43,25 @@ std::string target_path(std::string_view target) {
   return std::string(target.substr(0, q));
 }
 
+/// Every field of the frame header (the WebSocket frame's JSON, proto::frame_header_json) but `type`, as
+/// `X-Isowave-Field-Name`: level_min → X-Isowave-Level-Min. Derived from the JSON so that no field is left out.
 void add_frame_headers(HttpResponse& r, const proto::FrameHeader& h) {
-  auto num = [](double v) {
-    std::ostringstream os;
-    os.precision(4);
-    os << std::fixed << v;
-    return os.str();
-  };
-  r.headers.emplace_back("X-Isowave-Id", std::to_string(h.id));
-  r.headers.emplace_back("X-Isowave-Width", std::to_string(h.width));
-  r.headers.emplace_back("X-Isowave-Height", std::to_string(h.height));
-  r.headers.emplace_back("X-Isowave-Level-Min", std::to_string(h.level_min));
-  r.headers.emplace_back("X-Isowave-Level-Max", std::to_string(h.level_max));
-  r.headers.emplace_back("X-Isowave-Render-Ms", num(h.render_ms));
-  r.headers.emplace_back("X-Isowave-Encode-Ms", num(h.encode_ms));
-  r.headers.emplace_back("X-Isowave-Queue-Ms", num(h.queue_ms));
-  r.headers.emplace_back("X-Isowave-Hit-Pixels", std::to_string(h.hit_pixels));
+  const nlohmann::json j = nlohmann::json::parse(proto::frame_header_json(h));
+  for (const auto& [key, value] : j.items()) {
+    if (key == "type") continue;
+    std::string name = "X-Isowave-";
+    bool upper = true;
+    for (char c : key) {
+      if (c == '_') {
+        name += '-';
+        upper = true;
+      } else {
+        name += upper ? static_cast<char>(std::toupper(static_cast<unsigned char>(c))) : c;
+        upper = false;
+      }
+    }
+    r.headers.emplace_back(name, value.is_string() ? value.get<std::string>() : value.dump());
+  }
 }
 
 /// cpu; cuda (a usable device or a clear error); auto (cuda when there is a device, else cpu with a warning).

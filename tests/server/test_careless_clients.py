@@ -7,12 +7,14 @@ throttle counts each forwarded client apart (and believes X-Forwarded-For from n
 import json
 import os
 import socket
+import subprocess
 import sys
 import tempfile
+import time
 import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "reliability"))
-from common import SPHERE, SPHERE_CAMERA, Server  # noqa: E402
+from common import BIN, SPHERE, SPHERE_CAMERA, Server  # noqa: E402
 
 RENDER = {"dataset": "sphere", "camera": SPHERE_CAMERA, "iso": [{"value": 300}], "width": 64, "height": 48}
 
@@ -85,6 +87,51 @@ class CarelessClientTest(unittest.TestCase):
                 self.assertEqual(server.http("GET", "/api/datasets")[0], 401)
                 status, _, _ = server.http("GET", "/api/datasets", headers={"Authorization": "Bearer fromfile"})
                 self.assertEqual(status, 200)
+
+
+class FrameHeadersTest(unittest.TestCase):
+    def test_an_http_frame_carries_every_field_of_the_websocket_frame_header(self):
+        import asyncio
+        import struct
+        import websockets
+        from common import render_msg
+        with Server() as server:
+            async def ws_header():
+                async with websockets.connect(f"ws://127.0.0.1:{server.port}/ws?dataset=sphere", max_size=None) as ws:
+                    await ws.recv()  # hello
+                    await ws.send(render_msg(1, width=64, height=48, quality="still"))
+                    while True:
+                        m = await asyncio.wait_for(ws.recv(), 20)
+                        if isinstance(m, bytes):
+                            n = struct.unpack("<I", m[:4])[0]
+                            return json.loads(m[4:4 + n])
+            header = asyncio.run(ws_header())
+            status, headers, body = server.http("POST", "/api/render", json.dumps(RENDER))
+            self.assertEqual(status, 200, body[:200])
+            for key, value in header.items():
+                if key == "type":
+                    continue
+                name = "X-Isowave-" + "-".join(part.capitalize() for part in key.split("_"))
+                self.assertIn(name, headers, f"{key} has no {name} header")
+            self.assertEqual(headers["X-Isowave-Dataset"], "sphere")
+            self.assertEqual(headers["X-Isowave-Quality"], "still")
+            self.assertEqual(int(headers["X-Isowave-Bytes"]), len(body))
+
+
+class StartUpTest(unittest.TestCase):
+    def test_a_taken_port_fails_at_once_before_any_tree_is_built(self):
+        with socket.socket() as taken:
+            taken.bind(("127.0.0.1", 0))
+            taken.listen()
+            port = taken.getsockname()[1]
+            t0 = time.monotonic()
+            r = subprocess.run([BIN, "serve", "--listen", f"127.0.0.1:{port}", "--dataset",
+                                "big=synth:marschner-lobb:160,preload=3"], capture_output=True, text=True, timeout=60)
+            elapsed = time.monotonic() - t0
+        self.assertNotEqual(r.returncode, 0)
+        self.assertIn(f"cannot listen on 127.0.0.1:{port}", r.stderr)
+        self.assertNotIn("build progress", r.stderr, "the tree was built before the port was tried")
+        self.assertLess(elapsed, 2.0)
 
 
 class TrustedProxyTest(unittest.TestCase):
