@@ -257,6 +257,50 @@ class OfflineTest(unittest.TestCase):
             self.client.datasets()
         self.assertEqual((cm.exception.code, cm.exception.field, cm.exception.status), ("unauthorized", None, 401))
 
+    def run_cli(self, *argv):
+        """The client's command line against the canned server: (exit status, stderr)."""
+        import contextlib
+        import io as _io
+        err = _io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(_io.StringIO()):
+            try:
+                rc = ic.main(["--url", f"http://127.0.0.1:{self.server.server_address[1]}", *argv])
+            except SystemExit as e:
+                rc = e.code
+        return rc, err.getvalue()
+
+    def test_cli_mistakes_are_named_before_any_request(self):
+        rc, err = self.run_cli("render", "foot", "--level", "fine", "--out", "/tmp/x.jpg")
+        self.assertEqual(rc, 2)
+        self.assertIn("'fine' is not 'auto' or a level number", err)
+        rc, err = self.run_cli("render", "foot", "--iso", "60:1,0.8", "--out", "/tmp/x.jpg")
+        self.assertEqual(rc, 2)
+        self.assertIn("V[:r,g,b[:opacity]]", err)
+        rc, err = self.run_cli("render", "foot", "--out", "/no/such/folder/x.jpg")
+        self.assertEqual(rc, 2)
+        self.assertIn("does not exist", err)
+        self.assertEqual(self.server.seen, [], "a request went out before the mistakes were found")
+
+    def test_cli_iso_takes_colour_and_opacity_as_the_isowave_cli(self):
+        self.assertEqual(ic._iso("60"), {"value": 60.0})
+        self.assertEqual(ic._iso("60:1,0.8,0.6:0.4"), {"value": 60.0, "color": [1.0, 0.8, 0.6], "opacity": 0.4})
+        self.route("/api/render", 200, "image/jpeg", jpeg_bytes(64, 48))
+        with tempfile.TemporaryDirectory() as d:
+            rc, err = self.run_cli("render", "foot", "--eye", "1,2,3", "--target", "0,0,0", "--size", "64x48",
+                                   "--iso", "60:1,0.8,0.6:0.4", "--iso", "90", "--level", "2",
+                                   "--out", os.path.join(d, "x.jpg"))
+        self.assertEqual(rc, 0, err)
+        sent = json.loads(self.server.seen[-1][3])
+        self.assertEqual(sent["iso"], [{"value": 60.0, "color": [1.0, 0.8, 0.6], "opacity": 0.4}, {"value": 90.0}])
+        self.assertEqual(sent["level"], 2)
+
+    def test_cli_401_names_the_token_flag(self):
+        self.route("/api/datasets", 401, "application/json",
+                   b'{"error":{"code":"unauthorized","message":"a token is needed"}}')
+        rc, err = self.run_cli("datasets")
+        self.assertEqual(rc, 1)
+        self.assertIn("--token", err)
+
     def test_render_jpeg_and_headers(self):
         self.route("/api/render", 200, "image/jpeg", jpeg_bytes(64, 48), **{"X-Isowave-Render-Ms": "3.5"})
         data = self.client.render("foot", CAM, None, 64, 48, level=1)

@@ -19,6 +19,7 @@ import argparse
 import io
 import json
 import math
+import os
 import struct
 import sys
 import urllib.error
@@ -370,6 +371,37 @@ def _size(text):
         raise argparse.ArgumentTypeError(f"{text!r} is not WxH") from None
 
 
+def _level(text):
+    if text == "auto":
+        return text
+    try:
+        level = int(text)
+    except ValueError:
+        level = -1
+    if level < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not 'auto' or a level number (0 = finest)")
+    return level
+
+
+def _iso(text):
+    """V[:r,g,b[:opacity]], as the isowave CLI's --iso: 60, 60:1,0.8,0.6 or 60:1,0.8,0.6:0.4."""
+    parts = text.split(":")
+    try:
+        if len(parts) > 3:
+            raise ValueError
+        surface = {"value": float(parts[0])}
+        if len(parts) >= 2:
+            color = [float(c) for c in parts[1].split(",")]
+            if len(color) != 3:
+                raise ValueError
+            surface["color"] = color
+        if len(parts) == 3:
+            surface["opacity"] = float(parts[2])
+        return surface
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not V[:r,g,b[:opacity]] (e.g. 60 or 60:1,0.8,0.6:0.5)") from None
+
+
 def _camera_args(client, args):
     if args.eye or args.target:
         if not (args.eye and args.target):
@@ -389,12 +421,13 @@ def main(argv=None):
         s = sub.add_parser(name)
         s.add_argument("dataset")
         s.add_argument("--size", type=_size, default=(800, 600), help="WxH (default 800x600)")
-        s.add_argument("--iso", type=float, action="append", help="isovalue (repeat for more surfaces)")
+        s.add_argument("--iso", type=_iso, action="append",
+                       help="isosurface V[:r,g,b[:opacity]] (repeat for more surfaces; default: the suggested one)")
         s.add_argument("--eye", type=_vec)
         s.add_argument("--target", type=_vec)
         s.add_argument("--up", type=_vec)
         s.add_argument("--fovy", type=float, default=40.0)
-        s.add_argument("--level", default="auto")
+        s.add_argument("--level", type=_level, default="auto", help="'auto' or a level (0 = finest)")
         s.add_argument("--degree", type=int, default=3)
         if name == "render":
             s.add_argument("--jpeg-quality", type=int, default=90)
@@ -404,6 +437,9 @@ def main(argv=None):
             s.add_argument("--x", type=int)
             s.add_argument("--y", type=int)
     args = p.parse_args(argv)
+    out = getattr(args, "out", None)
+    if out and not os.path.isdir(os.path.dirname(os.path.abspath(out))):
+        p.error(f"--out {out}: the folder {os.path.dirname(os.path.abspath(out))} does not exist")
     c = Client(args.url, args.token)
     try:
         if args.cmd == "datasets":
@@ -416,8 +452,7 @@ def main(argv=None):
             return 0
         cam = _camera_args(c, args)
         w, h = args.size
-        level = args.level if args.level == "auto" else int(args.level)
-        opts = {"level": level, "degree": args.degree}
+        opts = {"level": args.level, "degree": args.degree}
         if args.cmd == "render":
             n = c.render_to_file(args.out, args.dataset, cam, args.iso, w, h, jpeg_quality=args.jpeg_quality, **opts)
             print(f"{args.out}: {n} bytes, render {c.last_headers.get('x-isowave-render-ms', '?')} ms")
@@ -430,7 +465,10 @@ def main(argv=None):
             print(json.dumps(c.pick(args.dataset, cam, args.iso, w, h, args.x, args.y, **opts)))
         return 0
     except IsowaveError as e:
-        print(f"error: {e}", file=sys.stderr)
+        hint = ""
+        if e.code == "unauthorized":
+            hint = " (the server wants its token: --token T)" if not args.token else " (is --token the server's?)"
+        print(f"error: {e}{hint}", file=sys.stderr)
         return 1
 
 
