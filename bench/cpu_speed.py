@@ -58,7 +58,7 @@ def main():
     ap.add_argument("new")
     ap.add_argument("--prev", help="an intermediate build, shown between old and new")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--out", default=str(ROOT / "bench/results"))
+    ap.add_argument("--out", default=str(ROOT / "out/bench"))  # bench/results holds the committed figures
     a = ap.parse_args()
     rows, builds = [], []
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """Benchmarks of `isowave serve` over localhost (issue 7 §8), with a real WebSocket client.
 
-Starts its own server per scenario, measures, prints a markdown table and writes bench/results/serve.json.
+Starts its own server per scenario, measures, prints a markdown table and writes serve.json to --out (default
+out/bench; the committed figures are in bench/results).
 Every figure is a median over repeated frames with its spread (min–max or p10–p90), measured on this machine.
 
   /usr/bin/python3 bench/serve_bench.py [--bin build/isowave] [--out bench/results] [--quick]
@@ -186,7 +187,7 @@ def dataset_bytes(metrics_text):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--bin", default="build/isowave")
-    ap.add_argument("--out", default="bench/results")
+    ap.add_argument("--out", default="out/bench")  # bench/results holds the committed figures
     ap.add_argument("--quick", action="store_true", help="fewer frames (a smoke run, not for the README)")
     ap.add_argument("--only", default="", help="comma-separated scenarios")
     ap.add_argument("--serve-arg", action="append", default=[],

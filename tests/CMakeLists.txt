@@ -36,6 +36,9 @@ if(TARGET isowave)
   # The command-line tool, end to end, on a synthetic field (no ../shared needed).
   add_test(NAME cli.info_synthetic COMMAND isowave info synth:sphere:32 --degree 3 --levels 2)
   set_tests_properties(cli.info_synthetic PROPERTIES LABELS "unit")
+  # `bench` without --out must not overwrite the committed figures in bench/results.
+  add_test(NAME cli.bench_default_out COMMAND isowave bench --help)
+  set_tests_properties(cli.bench_default_out PROPERTIES LABELS "unit" PASS_REGULAR_EXPRESSION "--out TEXT=out/bench ")
 endif()
 
 if(TARGET iso::image_io)

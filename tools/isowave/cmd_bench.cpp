@@ -68,7 +68,7 @@ struct BenchArgs {
   std::optional<double> iso;
   std::string size;
   std::optional<int> frames;
-  std::string out = "bench/results";
+  std::string out = "out/bench";  // not bench/results: a run must not overwrite the committed figures unasked
 };
 
 // ------------------------------------------------------------------------------------------ parsing the lists
