@@ -163,6 +163,23 @@ void RenderScheduler::post_cpu_task(std::function<void()> task) {
   encode_wake_.notify_one();
 }
 
+bool RenderScheduler::post_pick(std::function<void()> task) {
+  {
+    std::lock_guard<std::mutex> lock(encode_mutex_);
+    if (pending_picks_ >= kMaxPendingPicks) return false;
+    ++pending_picks_;
+    cpu_tasks_.push_back([this, task = std::move(task)] {
+      {
+        std::lock_guard<std::mutex> picks(encode_mutex_);
+        --pending_picks_;
+      }
+      task();
+    });
+  }
+  encode_wake_.notify_one();
+  return true;
+}
+
 std::optional<std::uint64_t> RenderScheduler::next_session(Clock::time_point now, Clock::time_point& wake_at) {
   wake_at = Clock::time_point::max();
   // Still follow-ups that are due become pending jobs (only when nothing newer is waiting).

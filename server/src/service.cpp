@@ -565,7 +565,7 @@ void Service::http_pick(const HttpRequest& r, Respond respond) {
   }
   auto sched = scheduler_.get();
   registry_->tree(pick.render.dataset, pick.render.degree, [this, sched, tf, pick, respond]() mutable {
-    sched->post_cpu_task([this, tf, pick, respond]() mutable {
+    const bool posted = sched->post_pick([this, tf, pick, respond]() mutable {
       try {
         TreePtr tree = tf.get();
         if (pick.render.frame.isos.empty()) add_suggested_isovalue(pick.render);
@@ -577,6 +577,9 @@ void Service::http_pick(const HttpRequest& r, Respond respond) {
         respond(error_response(proto::ErrorCode::internal, e.what()));
       }
     });
+    if (!posted)
+      respond(error_response(proto::ErrorCode::busy, "too many picks are waiting (" +
+                                                         std::to_string(RenderScheduler::kMaxPendingPicks) + "); retry"));
   });
 }
 

@@ -199,18 +199,25 @@ void WsSession::handle_pick(const proto::PickRequest& pick) {
   auto last = service_.scheduler().last_rendered(key_);
   if (!last) return send_error(proto::ErrorCode::bad_request, "nothing rendered yet to pick from", pick.id);
   std::weak_ptr<ClientConnection> weak = connection_;
-  service_.scheduler().post_cpu_task([weak, job = std::move(*last), pick]() {
+  const auto& cam = last->request.frame.camera;
+  // Which coordinate is off (pick_pixel's error names the pixel, not the field).
+  const std::string field = pick.x < 0 || pick.x >= cam.width ? "x" : (pick.y < 0 || pick.y >= cam.height ? "y" : "");
+  const bool posted = service_.scheduler().post_pick([weak, job = std::move(*last), pick, field]() {
     auto c = weak.lock();
     if (!c) return;
     try {
       const PickHit h = pick_pixel(*job.tree.get(), job.request.frame, pick.x, pick.y);
       c->send_text(proto::pick_json(Service::to_pick_result(h, pick.id)));
     } catch (const std::invalid_argument& e) {
-      c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, "x"));
+      c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, field));
     } catch (const std::exception& e) {
       c->send_text(proto::error_json(proto::ErrorCode::internal, e.what(), pick.id));
     }
   });
+  if (!posted)
+    send_error(proto::ErrorCode::busy, "too many picks are waiting (" + std::to_string(RenderScheduler::kMaxPendingPicks) +
+                                           "); retry once they are answered",
+               pick.id);
 }
 
 }  // namespace iso::server

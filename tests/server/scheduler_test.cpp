@@ -397,6 +397,31 @@ TEST(Scheduler, ASessionRendersNothingNewWhileItsFrameIsEncoded) {
   EXPECT_LE(inbox.times[0], render2) << "job 2 was rendered while frame 1 was still being encoded";
 }
 
+// Picks wait for an encoder thread in a bounded queue: past kMaxPendingPicks a pick is refused (the caller answers
+// busy), and the queue takes picks again once they have run.
+TEST(Scheduler, PicksWaitInABoundedQueue) {
+  FakeBackend backend(1ms);
+  Metrics metrics;
+  RenderScheduler sched(backend, metrics, options());  // one encoder thread
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  std::promise<void> blocking;
+  sched.post_cpu_task([released, &blocking] {
+    blocking.set_value();
+    released.wait();
+  });
+  blocking.get_future().wait();  // the encoder thread is held
+  std::atomic<int> ran{0};
+  int accepted = 0;
+  for (int i = 0; i < RenderScheduler::kMaxPendingPicks + 5; ++i) accepted += sched.post_pick([&ran] { ++ran; });
+  EXPECT_EQ(accepted, RenderScheduler::kMaxPendingPicks);
+  release.set_value();
+  for (int i = 0; i < 200 && ran < accepted; ++i) std::this_thread::sleep_for(5ms);
+  EXPECT_EQ(ran.load(), accepted);
+  EXPECT_TRUE(sched.post_pick([&ran] { ++ran; })) << "the queue must take picks again once they have run";
+  sched.stop();
+}
+
 TEST(Scheduler, PacedSessionRendersNothingNewUntilItsFrameWasSent) {
   FakeBackend backend(5ms);
   Metrics metrics;

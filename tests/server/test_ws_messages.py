@@ -80,6 +80,11 @@ class MessagesTest(ServerCase):
                 await ws.send(json.dumps({"type": "pick", "id": 4, "x": 0, "y": 0}))
                 miss = await until(ws, lambda k, m: k == "text" and m.get("id") == 4)
                 self.assertFalse(miss["hit"], "the corner ray misses the sphere")
+                # A pixel outside the 160×120 frame: the error names the coordinate that is off.
+                for id_, x, y, field in ((5, 10, 500, "y"), (6, 500, 10, "x")):
+                    await ws.send(json.dumps({"type": "pick", "id": id_, "x": x, "y": y}))
+                    err = await until(ws, lambda k, m, i=id_: k == "text" and m.get("id") == i)
+                    self.assertEqual((err["type"], err["code"], err.get("field")), ("error", "bad_request", field))
         self.run_async(go())
 
     def test_stats_count_frames_and_dropped_requests(self):

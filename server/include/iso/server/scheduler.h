@@ -91,8 +91,13 @@ class RenderScheduler {
   void submit(std::uint64_t session, RenderJob job);
   /// Drops the pending job, cancels the one on the device and disarms the still follow-up.
   void cancel(std::uint64_t session);
-  /// Runs `task` on an encoder thread (short CPU work that must not run on IO threads, e.g. a pick).
+  /// Runs `task` on an encoder thread (short CPU work that must not run on IO threads).
   void post_cpu_task(std::function<void()> task);
+  /// The same for a pick, at most kMaxPendingPicks waiting: false (and nothing queued) when that many are, for
+  /// the caller to answer `busy` (a client sending picks without waiting cannot grow the queue or starve the
+  /// encoders).
+  bool post_pick(std::function<void()> task);
+  static constexpr int kMaxPendingPicks = 16;
   /// Wakes the render threads (a tree became ready).
   void notify();
 
@@ -170,6 +175,7 @@ class RenderScheduler {
   std::condition_variable encode_wake_;
   std::deque<EncodeTask> encode_queue_;
   std::deque<std::function<void()>> cpu_tasks_;
+  int pending_picks_ = 0;  ///< picks in cpu_tasks_ (encode_mutex_)
   bool encoders_stop_ = false;  ///< set once the render threads have ended (encode_mutex_)
 
   std::mutex frames_mutex_;
