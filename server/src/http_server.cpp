@@ -157,7 +157,10 @@ class WebSocketConnection : public ClientConnection, public std::enable_shared_f
 
 
   void on_accept(beast::error_code ec) {
-    if (ec) return fail(ec, "ws accept");
+    if (ec) {
+      service_.give_session_slot();  // no session was opened
+      return fail(ec, "ws accept");
+    }
     open_ = true;
     logic_ = service_.open_ws(request_, weak_from_this());
     read();
@@ -248,13 +251,14 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (websocket::is_upgrade(req)) {
       HttpRequest r = to_request(req, stream_.socket());
       const std::string host(req[http::field::host]);
-      if (auto refusal = service_.check_upgrade(r, host)) return write(std::move(*refusal), req.version(), false, false);
       if (r.target.rfind("/ws", 0) != 0 || (r.target.size() > 3 && r.target[3] != '?')) {
         HttpResponse nf;
         nf.status = 404;
         nf.body = proto::http_error_json(proto::ErrorCode::bad_request, "WebSocket endpoint is /ws");
         return write(std::move(nf), req.version(), false, false);
       }
+      // Allowed: a session slot is taken (given back below if the handshake fails, else when the session ends).
+      if (auto refusal = service_.check_upgrade(r, host)) return write(std::move(*refusal), req.version(), false, false);
       stream_.expires_never();
       std::make_shared<WebSocketConnection>(stream_.release_socket(), service_)->run(std::move(req), std::move(r));
       return;

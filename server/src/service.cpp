@@ -382,13 +382,26 @@ std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const s
   if (auto refusal = check_host(r)) return refusal;
   if (auto refusal = check_origin(r)) return refusal;
   if (auto refusal = check_token(r)) return refusal;
-  if (metrics_.sessions() >= config_.max_sessions)
-    return json_response(503, proto::http_error_json(proto::ErrorCode::busy, "the server has its maximum of " +
-                                                                                  std::to_string(config_.max_sessions) + " sessions"));
   if (auto ds = query_param(r.target, "dataset"); ds && !ds->empty() && !registry_->contains(*ds))
     return error_response(proto::ErrorCode::unknown_dataset, unknown_dataset_message(*ds), "dataset");
+  // Last, so that nothing after it can refuse the upgrade and leave its slot taken.
+  if (!take_session_slot())
+    return json_response(503, proto::http_error_json(proto::ErrorCode::busy, "the server has its maximum of " +
+                                                                                  std::to_string(config_.max_sessions) + " sessions"));
   return std::nullopt;
 }
+
+bool Service::take_session_slot() {
+  // Taken when the upgrade is allowed, not when the session opens after the handshake: a burst of upgrades that
+  // all pass the check before any handshake ends must not exceed --max-sessions.
+  int used = session_slots_.load();
+  do {
+    if (used >= config_.max_sessions) return false;
+  } while (!session_slots_.compare_exchange_weak(used, used + 1));
+  return true;
+}
+
+void Service::give_session_slot() { session_slots_.fetch_sub(1); }
 
 std::shared_ptr<WsSession> Service::open_ws(const HttpRequest& r, std::weak_ptr<ClientConnection> connection) {
   std::string dataset;

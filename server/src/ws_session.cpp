@@ -64,6 +64,7 @@ void WsSession::on_close() {
   }
   service_.scheduler().close_session(key_);
   service_.metrics().sessions_delta(-1);
+  service_.give_session_slot();
   log::session()->info("session close: {} after {} frames, {} errors", key_, frames_sent_, errors_sent_);
 }
 

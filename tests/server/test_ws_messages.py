@@ -159,7 +159,35 @@ class RateLimitTest(ServerCase):
 
 
 class SessionLimitTest(ServerCase):
-    extra_args = ("--max-sessions", "2")
+    extra_args = ("--max-sessions", "2", "--io-threads", "4")
+
+    def test_a_burst_of_upgrades_gets_no_more_sessions_than_the_limit(self):
+        # Twelve upgrades sent at once, before any handshake is answered: the limit holds for all of them.
+        import socket
+        req = (f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode()
+        socks = [socket.create_connection(("127.0.0.1", self.port), timeout=10) for _ in range(12)]
+        try:
+            for s in socks:
+                s.sendall(req)
+            statuses = [int(s.recv(4096).split(b" ")[1]) for s in socks]
+        finally:
+            for s in socks:
+                s.close()
+        self.assertEqual(statuses.count(101), 2, statuses)
+        self.assertEqual(statuses.count(503), 10, statuses)
+        # The slots come back when those sessions end.
+        async def again():
+            for _ in range(50):
+                try:
+                    async with websockets.connect(self.ws_url) as a, websockets.connect(self.ws_url) as b:
+                        await until(a, lambda k, m: k == "text" and m["type"] == "hello")
+                        await until(b, lambda k, m: k == "text" and m["type"] == "hello")
+                        return
+                except websockets.exceptions.InvalidStatusCode:
+                    await asyncio.sleep(0.05)
+            self.fail("the burst's slots were never given back")
+        self.run_async(again())
 
     def test_a_third_session_is_refused_with_503(self):
         async def go():

@@ -5,6 +5,7 @@
 /// (http_server.cpp) only moves bytes between sockets and these calls, so this part compiles fast and is tested
 /// without sockets.
 
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -102,7 +103,11 @@ class Service {
   /// nullopt when the upgrade may go on; else the response that refuses it: 403 (Host, Origin), 401 (token),
   /// 404 (dataset), 503 (sessions).
   std::optional<HttpResponse> check_upgrade(const HttpRequest& request, const std::string& host);
+  /// Opens the session whose upgrade check_upgrade allowed (it holds a session slot from then on, given back when
+  /// the session closes).
   std::shared_ptr<WsSession> open_ws(const HttpRequest& request, std::weak_ptr<ClientConnection> connection);
+  /// Gives back the slot of an allowed upgrade whose handshake then failed (no session was opened).
+  void give_session_slot();
   /// Stops the scheduler and closes every WebSocket with 1001 (going away).
   void shutdown();
 
@@ -146,6 +151,7 @@ class Service {
   void http_render(const HttpRequest& request, Respond respond);
   void http_pick(const HttpRequest& request, Respond respond);
   void register_connection(const std::shared_ptr<ClientConnection>& c);
+  bool take_session_slot();
 
   ServerConfig config_;
   Metrics metrics_;
@@ -159,6 +165,7 @@ class Service {
   std::mutex connections_mutex_;
   std::vector<std::weak_ptr<ClientConnection>> connections_;
   bool shut_down_ = false;
+  std::atomic<int> session_slots_{0};  ///< sessions open plus upgrades allowed and still in their handshake
 };
 
 /// Compares two strings in time that depends only on their lengths (tokens).
