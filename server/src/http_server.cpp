@@ -312,13 +312,14 @@ tcp::acceptor bind_acceptor(net::io_context& ioc, const tcp::endpoint& endpoint)
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
   Listener(net::io_context& ioc, tcp::acceptor acceptor, Service& service)
-      : ioc_(ioc), acceptor_(std::move(acceptor)), service_(service) {}
+      : ioc_(ioc), acceptor_(std::move(acceptor)), retry_(acceptor_.get_executor()), service_(service) {}
   unsigned short port() const { return acceptor_.local_endpoint().port(); }
   void run() { accept(); }
   void stop() {
     net::post(acceptor_.get_executor(), [self = shared_from_this()] {
       beast::error_code ec;
       self->acceptor_.close(ec);
+      self->retry_.cancel();
     });
   }
 
@@ -329,7 +330,19 @@ class Listener : public std::enable_shared_from_this<Listener> {
   void on_accept(beast::error_code ec, tcp::socket socket) {
     if (ec) {
       if (ec == net::error::operation_aborted) return;
-      fail(ec, "accept");
+      // Out of file descriptors (EMFILE, ENFILE) or memory: the connection stays in the backlog and a new accept
+      // fails again at once, so re-arming now would spin a core and flood the log. Wait 100 ms instead, and log
+      // once a second.
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_accept_error_ >= std::chrono::seconds(1)) {
+        log::http()->warn("accept: {} (retrying every 100 ms)", ec.message());
+        last_accept_error_ = now;
+      }
+      retry_.expires_after(std::chrono::milliseconds(100));
+      retry_.async_wait([self = shared_from_this()](beast::error_code wait_ec) {
+        if (!wait_ec) self->accept();
+      });
+      return;
     } else {
       // Frames are latency-bound: without TCP_NODELAY, Nagle plus the peer's delayed ACK add ~40 ms to a
       // small write that follows another.
@@ -349,6 +362,8 @@ class Listener : public std::enable_shared_from_this<Listener> {
 
   net::io_context& ioc_;
   tcp::acceptor acceptor_;
+  net::steady_timer retry_;  ///< the accept after a failed one
+  std::chrono::steady_clock::time_point last_accept_error_{};
   Service& service_;
 };
 

@@ -134,6 +134,59 @@ class StartUpTest(unittest.TestCase):
         self.assertLess(elapsed, 2.0)
 
 
+class FileDescriptorTest(unittest.TestCase):
+    def test_out_of_file_descriptors_the_server_waits_instead_of_spinning_and_recovers(self):
+        with tempfile.TemporaryDirectory() as d:
+            port_file, log_path = os.path.join(d, "port"), os.path.join(d, "log")
+            with open(log_path, "wb") as log:
+                proc = subprocess.Popen(["prlimit", "--nofile=24:24", BIN, "serve", "--listen", "127.0.0.1:0",
+                                         "--port-file", port_file, "--dataset", SPHERE, "--log-level", "warn"],
+                                        stdout=subprocess.DEVNULL, stderr=log)
+            socks = []
+            try:
+                for _ in range(300):
+                    if os.path.exists(port_file):
+                        break
+                    time.sleep(0.05)
+                port = int(open(port_file).read())
+                # More connections than descriptors: the ones past the limit stay in the backlog.
+                socks = [socket.create_connection(("127.0.0.1", port), timeout=5) for _ in range(40)]
+                time.sleep(0.5)
+
+                def cpu_ticks():
+                    with open(f"/proc/{proc.pid}/stat") as f:
+                        fields = f.read().rsplit(")", 1)[1].split()
+                    return int(fields[11]) + int(fields[12])  # utime + stime
+                before = cpu_ticks()
+                time.sleep(1.0)
+                used = cpu_ticks() - before
+                print(f"\nout of descriptors: {used} CPU ticks in 1 s", file=sys.stderr)
+                self.assertLess(used, 30, "the accept loop spins while out of descriptors")
+                for s in socks:
+                    s.close()
+                socks = []
+                deadline = time.monotonic() + 5
+                while True:  # served again once descriptors are free
+                    try:
+                        c = socket.create_connection(("127.0.0.1", port), timeout=2)
+                        c.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+                        if b" 200 " in c.recv(4096):
+                            c.close()
+                            break
+                        c.close()
+                    except OSError:
+                        pass
+                    self.assertLess(time.monotonic(), deadline, "not served again after descriptors came back")
+                    time.sleep(0.1)
+            finally:
+                for s in socks:
+                    s.close()
+                proc.terminate()
+                proc.wait(10)
+            warnings = open(log_path, errors="replace").read().count("accept: ")
+            self.assertLessEqual(warnings, 5, "the log is flooded with accept errors")
+
+
 class TrustedProxyTest(unittest.TestCase):
     """Every test connection comes from 127.0.0.1: with --trusted-proxy 127.0.0.1 it plays the reverse proxy."""
 
