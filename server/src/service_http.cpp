@@ -1,0 +1,223 @@
+// The HTTP routes of the service: health, metrics, datasets, render and pick for scripts, and the web client's
+// static files, with the browser rules and the token checked first (service_access.cpp). No Beast here.
+#include <cctype>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "iso/pick.h"
+#include "iso/server/browser_guard.h"
+#include "iso/server/service.h"
+#include "iso/server/static_files.h"
+#include "logging.h"
+#include "service_detail.h"
+
+namespace iso::server {
+using namespace detail;
+namespace {
+
+/// Every field of the frame header (the WebSocket frame's JSON, proto::frame_header_json) but `type`, as
+/// `X-Isowave-Field-Name`: level_min → X-Isowave-Level-Min. Derived from the JSON so that no field is left out.
+void add_frame_headers(HttpResponse& r, const proto::FrameHeader& h) {
+  const nlohmann::json j = nlohmann::json::parse(proto::frame_header_json(h));
+  for (const auto& [key, value] : j.items()) {
+    if (key == "type") continue;
+    std::string name = "X-Isowave-";
+    bool upper = true;
+    for (char c : key) {
+      if (c == '_') {
+        name += '-';
+        upper = true;
+      } else {
+        name += upper ? static_cast<char>(std::toupper(static_cast<unsigned char>(c))) : c;
+        upper = false;
+      }
+    }
+    r.headers.emplace_back(name, value.is_string() ? value.get<std::string>() : value.dump());
+  }
+}
+
+}  // namespace
+
+void Service::handle_http(HttpRequest r, Respond respond) {
+  const std::string path = target_path(r.target);
+  auto done = [this, respond, method = r.method, path, from = r.remote_address](HttpResponse&& resp) {
+    metrics_.http_request(resp.status);
+    metrics_.bytes_sent(resp.body.size());
+    // One line per error answered (the body says what; client text is cut short).
+    if (resp.status >= 400)
+      log::http()->info("{} {} from {}: {} {}", method, path.substr(0, 200), from, resp.status,
+                        resp.content_type == "application/json" ? resp.body.substr(0, 300) : std::string());
+    respond(std::move(resp));
+  };
+  if (path == "/api/health") {
+    return done(json_response(200, proto::health_json(server_info(), registry_->names().size(), uptime_s())));
+  }
+  // Browsers first (browser_guard.h): a rebound name or another site's page gets nothing, and is not counted
+  // against the address as a wrong token would be.
+  if (auto refusal = check_host(r)) return done(std::move(*refusal));
+  const bool api = path.rfind("/api/", 0) == 0 || path == "/metrics";
+  if (api) {
+    if (auto refusal = check_origin(r)) return done(std::move(*refusal));
+    if (r.method == "POST") {
+      const auto ct = r.headers.find("content-type");
+      if (ct == r.headers.end() || !is_json_content_type(ct->second)) {
+        metrics_.error("bad_request");
+        HttpResponse resp = error_response(proto::ErrorCode::bad_request,
+                                           "the body must be JSON sent as Content-Type: application/json, not '" +
+                                               (ct == r.headers.end() ? std::string() : ct->second.substr(0, 100)) + "'");
+        resp.status = 415;
+        return done(std::move(resp));
+      }
+    }
+    if (auto refusal = check_token(r)) return done(std::move(*refusal));
+  }
+  if (path == "/metrics") {
+    Metrics::Gauges g;
+    g.queue_depth = scheduler_->queue_depth();
+    g.dataset_bytes = registry_->resident_bytes_by_dataset();
+    g.device_bytes[backend_->name()] = backend_->resident_bytes();
+    HttpResponse resp = json_response(200, metrics_.render_text(g));
+    resp.content_type = "text/plain; version=0.0.4";
+    return done(std::move(resp));
+  }
+  if (path == "/api/datasets") {
+    if (r.method != "GET") return done(error_response(proto::ErrorCode::bad_request, "use GET for /api/datasets"));
+    registry_->describe_async([done](std::vector<DatasetSummary> all) {
+      std::vector<proto::DatasetInfo> infos;
+      for (const auto& s : all) infos.push_back(to_info(s));
+      done(json_response(200, proto::datasets_json(infos, std::nullopt)));
+    });
+    return;
+  }
+  if (path == "/api/render") {
+    if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/render"));
+    return http_render(r, done);
+  }
+  if (path == "/api/pick") {
+    if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/pick"));
+    return http_pick(r, done);
+  }
+  if (api) return done(error_response(proto::ErrorCode::bad_request, "no such endpoint: " + path));
+  if (r.method != "GET" && r.method != "HEAD") {
+    HttpResponse resp = error_response(proto::ErrorCode::bad_request, "static files answer GET and HEAD only");
+    resp.status = 405;
+    return done(std::move(resp));
+  }
+  // Private static files: the page's first request carries ?token=; the cookie set with it lets the browser
+  // fetch the scripts and styles the page names (HttpOnly: page scripts never see it; Strict: no other site's).
+  const bool private_static = config_.private_static;  // the constructor refused it without a token
+  if (private_static)
+    if (auto refusal = check_token(r, /*accept_cookie=*/true)) return done(std::move(*refusal));
+  auto file = resolve_static_path(config_.web_root, r.target);
+  if (!file) {
+    HttpResponse resp = json_response(404, proto::http_error_json(proto::ErrorCode::bad_request, "not found: " + path));
+    return done(std::move(resp));
+  }
+  std::ifstream in(*file, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  HttpResponse resp;
+  resp.content_type = content_type_for(*file);
+  resp.body = ss.str();
+  resp.headers.emplace_back("Cache-Control", "no-cache");
+  resp.headers.emplace_back("X-Content-Type-Options", "nosniff");
+  if (private_static && query_param(r.target, "token"))
+    resp.headers.emplace_back("Set-Cookie", std::string(kTokenCookie) + "=" + config_.token +
+                                                "; Path=/; HttpOnly; SameSite=Strict");
+  done(std::move(resp));
+}
+
+void Service::http_render(const HttpRequest& r, Respond respond) {
+  proto::RenderRequest req;
+  try {
+    req = proto::parse_render_body(r.body, http_limits());
+    req.quality = proto::Quality::still;  // scripts always get full quality
+    resolve_dataset(req, {});
+  } catch (const proto::ProtocolError& e) {
+    metrics_.error(proto::to_string(e.code));
+    return respond(error_response(e.code, e.what(), e.field));
+  }
+  // A one-shot scheduler session: scripts take their turn in the same round robin as the browsers.
+  auto key = std::make_shared<std::uint64_t>(0);
+  auto sched = scheduler_.get();
+  const bool depth = req.output == proto::Output::depth;
+  *key = scheduler_->open_session([respond, key, sched, depth](RenderOutcome&& out) {
+    HttpResponse resp;
+    if (!out.ok) {
+      resp = error_response(out.code, out.message, out.field);
+    } else if (depth) {
+      resp.content_type = "application/x-npy";
+      resp.body = npy_float32(out.depth, out.header.height, out.header.width);
+      add_frame_headers(resp, out.header);
+    } else {
+      resp.content_type = "image/jpeg";
+      resp.body.assign(reinterpret_cast<const char*>(out.jpeg.data()), out.jpeg.size());
+      add_frame_headers(resp, out.header);
+    }
+    respond(std::move(resp));
+    sched->post_cpu_task([sched, key] { sched->close_session(*key); });
+  });
+  const std::string dataset = req.dataset;
+  const int degree = req.degree;
+  const std::uint64_t k = *key;
+  RenderJob job;
+  try {
+    job.tree = registry_->tree(dataset, degree, [sched] { sched->notify(); });
+  } catch (const std::exception& e) {
+    scheduler_->close_session(k);
+    return respond(error_response(proto::ErrorCode::bad_request, e.what(), "degree"));
+  }
+  // Isovalue default: the dataset's suggestion, known once its volume is loaded (the tree build loads it).
+  if (req.frame.isos.empty()) {
+    TreeFuture tf = job.tree;
+    registry_->tree(dataset, degree, [this, k, req, tf, dataset]() mutable {
+      add_suggested_isovalue(req);
+      RenderJob j;
+      j.request = std::move(req);
+      j.tree = tf;
+      scheduler_->submit(k, std::move(j));
+    });
+    return;
+  }
+  job.request = std::move(req);
+  scheduler_->submit(k, std::move(job));
+}
+
+void Service::http_pick(const HttpRequest& r, Respond respond) {
+  proto::HttpPick pick;
+  try {
+    pick = proto::parse_pick_body(r.body, http_limits());
+    resolve_dataset(pick.render, {});
+  } catch (const proto::ProtocolError& e) {
+    metrics_.error(proto::to_string(e.code));
+    return respond(error_response(e.code, e.what(), e.field));
+  }
+  TreeFuture tf;
+  try {
+    tf = registry_->tree(pick.render.dataset, pick.render.degree);
+  } catch (const std::exception& e) {
+    return respond(error_response(proto::ErrorCode::bad_request, e.what(), "degree"));
+  }
+  auto sched = scheduler_.get();
+  registry_->tree(pick.render.dataset, pick.render.degree, [this, sched, tf, pick, respond]() mutable {
+    const bool posted = sched->post_pick([this, tf, pick, respond]() mutable {
+      try {
+        TreePtr tree = tf.get();
+        if (pick.render.frame.isos.empty()) add_suggested_isovalue(pick.render);
+        const PickHit h = pick_pixel(*tree, pick.render.frame, pick.x, pick.y);
+        respond(json_response(200, proto::pick_json(to_pick_result(h, pick.render.id))));
+      } catch (const std::invalid_argument& e) {
+        respond(error_response(proto::ErrorCode::bad_request, e.what()));
+      } catch (const std::exception& e) {
+        respond(error_response(proto::ErrorCode::internal, e.what()));
+      }
+    });
+    if (!posted)
+      respond(error_response(proto::ErrorCode::busy, "too many picks are waiting (" +
+                                                         std::to_string(RenderScheduler::kMaxPendingPicks) + "); retry"));
+  });
+}
+
+}  // namespace iso::server
