@@ -11,6 +11,7 @@
 #include "iso/packet_raycast.h"
 #include "iso/synthetic.h"
 #include "iso/traverse.h"
+#include "support/frame_expect.h"
 #include "support/test_support.h"
 
 namespace iso {
@@ -148,17 +149,6 @@ FrameRequest view(std::vector<IsoSurface> isos, Vec3<double> eye, Vec3<double> t
   return r;
 }
 
-void expect_same(const Frame& a, const FrameStats& sa, const Frame& b, const FrameStats& sb, const std::string& what) {
-  EXPECT_EQ(a.depth, b.depth) << what;
-  EXPECT_EQ(a.normals, b.normals) << what;
-  EXPECT_EQ(a.rgb, b.rgb) << what;
-  EXPECT_EQ(sa.hit_pixels, sb.hit_pixels) << what;
-  EXPECT_EQ(sa.nodes, sb.nodes) << what;
-  EXPECT_EQ(sa.cells, sb.cells) << what;
-  EXPECT_EQ(sa.polys, sb.polys) << what;
-  EXPECT_EQ(sa.roots, sb.roots) << what;
-}
-
 // Packets on and off give the same frame, bit for bit, and count the same work; so does the CUDA kernel's path
 // (one ray at a time through the plain-stack traversal, TraversalOrder::plain_stack). Image sizes that are not
 // multiples of 4 leave partial packets; cameras whose view holds an axis direction (the eye inside the volume,
@@ -177,8 +167,8 @@ void expect_same_frames(const std::shared_ptr<const RenderTree>& tree, const std
       Frame a, b, d;
       const FrameStats sa = renderer.render(on, a), sb = renderer.render(off, b), sd = device_path.render(on, d);
       const std::string what = std::string(c.name) + (prec == Precision::f64 ? " (double)" : " (float)");
-      expect_same(a, sa, b, sb, what + ", one ray at a time");
-      expect_same(a, sa, d, sd, what + ", the GPU's plain-stack traversal");
+      test::expect_same_frame(a, sa, b, sb, what + ", one ray at a time");
+      test::expect_same_frame(a, sa, d, sd, what + ", the GPU's plain-stack traversal");
       EXPECT_GT(sa.hit_pixels, 0u) << what << ": a case that hits nothing tests nothing";
     }
   }

@@ -11,6 +11,7 @@
 
 #include "iso/cpu_renderer.h"
 #include "iso/synthetic.h"
+#include "support/frame_expect.h"
 #include "support/golden_cases.h"
 #include "support/test_support.h"
 
@@ -31,16 +32,7 @@ void expect_same_frame_both_orders(const std::shared_ptr<const RenderTree>& tree
     const FrameStats sa = cpu.render(req, a), sb = device_path.render(req, b);
     const std::string name = what + " " + to_string(precision);
     ASSERT_GT(sa.hit_pixels, 0u) << name << ": a frame that hits nothing tests nothing";
-    EXPECT_EQ(a.rgb, b.rgb) << name;
-    EXPECT_EQ(a.depth, b.depth) << name;
-    EXPECT_EQ(a.normals, b.normals) << name;
-    EXPECT_EQ(sa.hit_pixels, sb.hit_pixels) << name;
-    EXPECT_EQ(sa.nodes, sb.nodes) << name;
-    EXPECT_EQ(sa.cells, sb.cells) << name;
-    EXPECT_EQ(sa.polys, sb.polys) << name;
-    EXPECT_EQ(sa.roots, sb.roots) << name;
-    EXPECT_EQ(sa.level_min, sb.level_min) << name;
-    EXPECT_EQ(sa.level_max, sb.level_max) << name;
+    test::expect_same_frame(a, sa, b, sb, name);
   }
 }
 

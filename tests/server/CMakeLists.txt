@@ -43,32 +43,21 @@ if(TARGET isowave)
   set_tests_properties(server.python_client PROPERTIES LABELS "server" TIMEOUT 180
                        ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
 
+  # The live Python suites: each starts its own `isowave serve` (ISOWAVE_BIN) on 127.0.0.1.
+  function(iso_python_server_test name file)
+    add_test(NAME server.${name} COMMAND /usr/bin/python3 -m unittest -v ${file}
+             WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    set_tests_properties(server.${name} PROPERTIES LABELS "server" TIMEOUT 180
+                         ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
+  endfunction()
   # CSRF and DNS rebinding: Content-Type, Origin and Host rules on the API, the WebSocket and the page; `isowave
-  # token` and a misspelt command (real server, raw sockets and http.client).
-  add_test(NAME server.browser_security
-           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_browser_security.py
-           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(server.browser_security PROPERTIES LABELS "server" TIMEOUT 180
-                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
-
-  # What a careless user trips over: dataset names, token-less requests, body limit, error logs, config keys.
-  add_test(NAME server.careless_clients
-           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_careless_clients.py
-           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(server.careless_clients PROPERTIES LABELS "server" TIMEOUT 180
-                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
-
+  # token` and a misspelt command (raw sockets and http.client).
+  iso_python_server_test(browser_security tests/server/test_browser_security.py)
+  # What a careless user trips over: dataset names, token-less requests, body limit, error logs, config keys,
+  # the port taken, frame headers, running out of descriptors, trusted proxies.
+  iso_python_server_test(careless_clients tests/server/test_careless_clients.py)
   # What one frame may cost: march step floor, --max-frame-cost, --max-frame-ms, a closed WebSocket's frame.
-  add_test(NAME server.frame_limits
-           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_frame_limits.py
-           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(server.frame_limits PROPERTIES LABELS "server" TIMEOUT 180
-                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
-
-  # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (real server, websockets client).
-  add_test(NAME server.ws_messages
-           COMMAND /usr/bin/python3 -m unittest -v tests/server/test_ws_messages.py
-           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(server.ws_messages PROPERTIES LABELS "server" TIMEOUT 180
-                       ENVIRONMENT "ISOWAVE_BIN=$<TARGET_FILE:isowave>")
+  iso_python_server_test(frame_limits tests/server/test_frame_limits.py)
+  # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (websockets client).
+  iso_python_server_test(ws_messages tests/server/test_ws_messages.py)
 endif()
