@@ -148,7 +148,8 @@ class FileDescriptorTest(unittest.TestCase):
                     if os.path.exists(port_file):
                         break
                     time.sleep(0.05)
-                port = int(open(port_file).read())
+                with open(port_file) as f:
+                    port = int(f.read())
                 # More connections than descriptors: the ones past the limit stay in the backlog.
                 socks = [socket.create_connection(("127.0.0.1", port), timeout=5) for _ in range(40)]
                 time.sleep(0.5)
@@ -165,10 +166,13 @@ class FileDescriptorTest(unittest.TestCase):
                 for s in socks:
                     s.close()
                 socks = []
-                deadline = time.monotonic() + 5
-                while True:  # served again once descriptors are free
+                # Served again once descriptors are free: the backlog's closed connections are accepted and
+                # dropped first, 100 ms apart whenever the limit is hit again (generous: the sanitizer build runs
+                # this beside other suites).
+                deadline = time.monotonic() + 20
+                while True:
                     try:
-                        c = socket.create_connection(("127.0.0.1", port), timeout=2)
+                        c = socket.create_connection(("127.0.0.1", port), timeout=1)
                         c.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
                         if b" 200 " in c.recv(4096):
                             c.close()
