@@ -135,6 +135,11 @@ class StartUpTest(unittest.TestCase):
 
 
 class FileDescriptorTest(unittest.TestCase):
+    # Not in the sanitizer build (deploy/sanitize.sh sets ASAN_OPTIONS): UBSan's vptr check opens a pipe to probe
+    # memory, which an exhausted descriptor table cannot give, and then reports valid objects as invalid (seen:
+    # "object has invalid vptr" on asio's strand and on Boost's error category, with "Can't create a socket
+    # pair", errno 24). The release suite runs it.
+    @unittest.skipIf(os.environ.get("ASAN_OPTIONS"), "out of descriptors, UBSan's own memory probe fails")
     def test_out_of_file_descriptors_the_server_waits_instead_of_spinning_and_recovers(self):
         with tempfile.TemporaryDirectory() as d:
             port_file, log_path = os.path.join(d, "port"), os.path.join(d, "log")
