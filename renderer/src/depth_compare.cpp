@@ -18,6 +18,18 @@ std::size_t DepthComparison::over(double voxels) const {
   return static_cast<std::size_t>(errors.end() - std::upper_bound(errors.begin(), errors.end(), voxels));
 }
 
+std::vector<double> voxels_per_unit(const Camera& camera, const std::array<double, 3>& spacing) {
+  const CameraFrame<double> fr = make_frame<double>(camera);
+  std::vector<double> out(static_cast<std::size_t>(camera.width) * static_cast<std::size_t>(camera.height));
+  for (int py = 0; py < camera.height; ++py)
+    for (int px = 0; px < camera.width; ++px) {
+      const Vec3<double> d = pixel_ray(fr, static_cast<double>(px), static_cast<double>(py)).dir;
+      out[static_cast<std::size_t>(py) * static_cast<std::size_t>(camera.width) + static_cast<std::size_t>(px)] =
+          length(Vec3<double>{d.x / spacing[0], d.y / spacing[1], d.z / spacing[2]});
+    }
+  return out;
+}
+
 DepthComparison compare_depth_maps(const DepthCompareInput& in) {
   const std::size_t n = in.depth.size();
   if (in.reference.size() != n || in.voxels_per_unit.size() != n || (!in.ignore.empty() && in.ignore.size() != n))

@@ -139,13 +139,8 @@ nlohmann::json depth_error_against_cpu(Backend& gpu, const std::shared_ptr<const
   ref.precision = Precision::f64;
   CpuRenderer cpu;
   cpu.render(tree, ref, c);
-  const CameraFrame<double> fr = make_frame<double>(r.camera);
-  const auto sp = tree->spacing();
-  std::vector<double> reference(c.depth.begin(), c.depth.end()), vpu(c.depth.size());
-  for (std::size_t i = 0; i < vpu.size(); ++i) {
-    const Ray<double> ray = pixel_ray(fr, double(i % std::size_t(r.camera.width)), double(i / std::size_t(r.camera.width)));
-    vpu[i] = std::sqrt(std::pow(ray.dir.x / sp[0], 2) + std::pow(ray.dir.y / sp[1], 2) + std::pow(ray.dir.z / sp[2], 2));
-  }
+  const std::vector<double> reference(c.depth.begin(), c.depth.end());
+  const std::vector<double> vpu = voxels_per_unit(r.camera, tree->spacing());
   DepthCompareInput in;
   in.depth = g.depth;
   in.reference = reference;

@@ -238,17 +238,6 @@ struct Reference {
   double ms = 0;
 };
 
-std::vector<double> voxels_per_unit(const Camera& camera, const std::array<double, 3>& spacing) {
-  const CameraFrame<double> fr = make_frame<double>(camera);
-  std::vector<double> out(static_cast<std::size_t>(camera.width) * static_cast<std::size_t>(camera.height));
-  for (int py = 0; py < camera.height; ++py)
-    for (int px = 0; px < camera.width; ++px) {
-      const Vec3<double> d = pixel_ray(fr, static_cast<double>(px), static_cast<double>(py)).dir;
-      out[static_cast<std::size_t>(py) * static_cast<std::size_t>(camera.width) + static_cast<std::size_t>(px)] =
-          length(Vec3<double>{d.x / spacing[0], d.y / spacing[1], d.z / spacing[2]});
-    }
-  return out;
-}
 
 /// The float32 depth buffer's own resolution: median (nearest rank) over the pixels where both hit of
 /// ulp(s_ref)·|dir ⊘ spacing|. Errors within a few of these are rounding of the stored depth, not the finder.

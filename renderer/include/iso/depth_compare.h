@@ -3,11 +3,14 @@
 /// The one comparison of a rendered depth map against a reference (the golden tests and `isowave bench` both
 /// use it): depth errors in voxels along each pixel's ray, their median/p99/max, holes and false hits.
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <span>
 #include <vector>
+
+#include "iso/camera.h"
 
 namespace iso {
 
@@ -40,6 +43,9 @@ struct DepthComparison {
   /// Compared pixels whose error exceeds `voxels`.
   std::size_t over(double voxels) const;
 };
+
+/// Per pixel of `camera`'s image, |dir ⊘ spacing|: turns a depth difference along the pixel's ray into voxels.
+std::vector<double> voxels_per_unit(const Camera& camera, const std::array<double, 3>& spacing);
 
 /// Compares pixel by pixel; the spans must have the same length (throws std::invalid_argument otherwise).
 DepthComparison compare_depth_maps(const DepthCompareInput& in);
