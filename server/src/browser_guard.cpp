@@ -1,10 +1,10 @@
 // Host, Origin and Content-Type rules against DNS rebinding and cross-site requests (browser_guard.h).
 #include "iso/server/browser_guard.h"
 
-#include <arpa/inet.h>
-
 #include <algorithm>
 #include <cctype>
+
+#include "iso/server/client_address.h"
 
 namespace iso::server {
 namespace {
@@ -50,18 +50,12 @@ std::string host_name(std::string_view h) {
   return lower(name);
 }
 
-bool is_ip_literal(std::string_view name) {
-  const std::string s(name);
-  unsigned char buf[16];
-  return inet_pton(AF_INET, s.c_str(), buf) == 1 || inet_pton(AF_INET6, s.c_str(), buf) == 1;
-}
-
 bool host_allowed(std::string_view host_header, const std::string& listen_host,
                   const std::vector<std::string>& allow_hosts) {
   if (std::find(allow_hosts.begin(), allow_hosts.end(), "*") != allow_hosts.end()) return true;
   const std::string name = host_name(host_header);
   if (name.empty()) return false;
-  if (is_ip_literal(name) || name == "localhost" || has_suffix(name, ".localhost")) return true;
+  if (is_ip_address(name) || name == "localhost" || has_suffix(name, ".localhost")) return true;
   if (name == lower(listen_host)) return true;
   return std::any_of(allow_hosts.begin(), allow_hosts.end(), [&](const std::string& a) { return lower(a) == name; });
 }

@@ -33,6 +33,12 @@ bool parse_address(std::string_view text, bool& v6, std::array<unsigned char, 16
 
 }  // namespace
 
+bool is_ip_address(std::string_view text) {
+  bool v6 = false;
+  std::array<unsigned char, 16> bytes{};
+  return parse_address(text, v6, bytes);
+}
+
 std::optional<IpNetwork> parse_network(std::string_view text) {
   IpNetwork n;
   const auto slash = text.find('/');
@@ -81,9 +87,7 @@ std::string client_address(const std::string& remote, std::string_view forwarded
     rest = comma == std::string_view::npos ? std::string_view() : rest.substr(0, comma);
     while (!item.empty() && item.front() == ' ') item.remove_prefix(1);
     while (!item.empty() && item.back() == ' ') item.remove_suffix(1);
-    bool v6 = false;
-    std::array<unsigned char, 16> bytes{};
-    if (!parse_address(item, v6, bytes)) return remote;  // garbage: attribute it to the proxy, not to a name
+    if (!is_ip_address(item)) return remote;  // garbage: attribute it to the proxy, not to a name
     if (!is_trusted(item)) return std::string(item);
   }
   return remote;

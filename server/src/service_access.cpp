@@ -16,18 +16,26 @@ std::string Service::client_of(const HttpRequest& r) const {
                         trusted_proxies_);
 }
 
-bool Service::token_matches(const HttpRequest& r, bool accept_cookie) const {
+Service::TokenSeen Service::token_seen(const HttpRequest& r, bool accept_cookie) const {
+  bool given = false;
   auto it = r.headers.find("authorization");
   if (it != r.headers.end()) {
+    given = true;
     const std::string prefix = "Bearer ";
     if (it->second.compare(0, prefix.size(), prefix) == 0 &&
         constant_time_equal(std::string_view(it->second).substr(prefix.size()), config_.token))
-      return true;
+      return TokenSeen::right;
   }
-  if (auto q = query_param(r.target, "token"); q && constant_time_equal(*q, config_.token)) return true;
+  if (auto q = query_param(r.target, "token")) {
+    given = true;
+    if (constant_time_equal(*q, config_.token)) return TokenSeen::right;
+  }
   if (accept_cookie)
-    if (auto c = cookie_value(r.headers, kTokenCookie); c && constant_time_equal(*c, config_.token)) return true;
-  return false;
+    if (auto c = cookie_value(r.headers, kTokenCookie)) {
+      given = true;
+      if (constant_time_equal(*c, config_.token)) return TokenSeen::right;
+    }
+  return given ? TokenSeen::wrong : TokenSeen::none;
 }
 
 std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool accept_cookie) {
@@ -42,12 +50,12 @@ std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool acce
     resp.headers.emplace_back("Retry-After", std::to_string(wait_s));
     return resp;
   }
-  if (token_matches(r, accept_cookie)) return std::nullopt;
+  const TokenSeen seen = token_seen(r, accept_cookie);
+  if (seen == TokenSeen::right) return std::nullopt;
   metrics_.error("unauthorized");
   // Only a token that was tried counts against the address: a request with none (a page opened without its
   // ?token=, a script that forgot it) guesses nothing, and must not lock out the right token after it.
-  const bool tried = r.headers.count("authorization") || query_param(r.target, "token") ||
-                     (accept_cookie && cookie_value(r.headers, kTokenCookie));
+  const bool tried = seen == TokenSeen::wrong;
   if (tried) auth_throttle_.failed(key);
   log::http()->info("unauthorized: {} {} from {} ({})", r.method, target_path(r.target), client,
                     tried ? "a wrong token" : "no token");

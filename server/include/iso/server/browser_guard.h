@@ -18,10 +18,8 @@ namespace iso::server {
 /// when the value is malformed (an unclosed '[', a non-numeric port, characters no host name has).
 std::string host_name(std::string_view host_header);
 
-/// A numeric IPv4 or IPv6 address ("127.0.0.1", "::1"). DNS rebinding needs a name, so an IP literal is safe.
-bool is_ip_literal(std::string_view name);
-
-/// Whether a request with this Host may be served: IP literals, `localhost` and `*.localhost`, the listen host,
+/// Whether a request with this Host may be served: IP literals (DNS rebinding needs a name, so they are safe),
+/// `localhost` and `*.localhost`, the listen host,
 /// and the names in `allow_hosts` (`--allow-host`; "*" allows any). An empty or malformed Host is refused.
 bool host_allowed(std::string_view host_header, const std::string& listen_host,
                   const std::vector<std::string>& allow_hosts);

@@ -20,6 +20,8 @@ struct IpNetwork {
   std::array<unsigned char, 16> bytes{};  ///< the first 4 for IPv4
   int prefix = 0;
 };
+/// A numeric IPv4 or IPv6 address ("127.0.0.1", "::1", "[::1]").
+bool is_ip_address(std::string_view text);
 /// Parses a CIDR or a single address; nullopt when it is neither (or the prefix is out of range).
 std::optional<IpNetwork> parse_network(std::string_view text);
 /// Whether the numeric address `address` lies in `network` (IPv4-mapped IPv6 addresses count as IPv4).

@@ -138,7 +138,10 @@ class Service {
 
  private:
   friend class WsSession;
-  bool token_matches(const HttpRequest& request, bool accept_cookie) const;
+  /// The request's token against --token: none given (no header, query or, with `accept_cookie`, cookie), a wrong
+  /// one, or the right one.
+  enum class TokenSeen { none, wrong, right };
+  TokenSeen token_seen(const HttpRequest& request, bool accept_cookie) const;
   /// The client behind the request: its peer, or the address a trusted proxy forwards (client_address.h).
   std::string client_of(const HttpRequest& request) const;
   /// nullopt when the request's Host is this server's (browser_guard.h); else 403 `forbidden`.
