@@ -191,7 +191,11 @@ class FileDescriptorTest(unittest.TestCase):
                 for s in socks:
                     s.close()
                 proc.terminate()
-                proc.wait(10)
+                try:
+                    proc.wait(10)
+                except subprocess.TimeoutExpired:  # stopped here whatever happened above
+                    proc.kill()
+                    proc.wait(10)
             warnings = open(log_path, errors="replace").read().count("accept: ")
             self.assertLessEqual(warnings, 5, "the log is flooded with accept errors")
 
