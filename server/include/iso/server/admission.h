@@ -15,7 +15,7 @@ namespace iso::server {
 /// The estimate: pixels × samples per ray × 2 in double. A ray's samples: with `march`, the volume's diagonal
 /// over the step; with culling off, the cells it crosses (each one's polynomial is solved); with culling on,
 /// one (the min/max pyramid keeps a ray to the few cells near its surface). A coarse model, but monotone in
-/// every factor a client controls; on the project's 2-core VM the CPU does about 2e9 of these units a second.
+/// every factor a client controls; on the project's 2-core VM the CPU does about 1.2e9 of these units a second (march, double).
 struct FrameCost {
   double pixels = 0, samples_per_ray = 0, precision_factor = 1, total = 0;
   std::string field;  ///< the factor that dominates, named in the refusal: "march_step", "culling" or "width"
