@@ -234,6 +234,7 @@ class CudaBackend final : public Backend {
       use.emplace(*trees_, tree_ptr, r.level, fs.stream, control);
     } catch (const FrameCancelled&) {  // stopped while waiting for device memory: nothing rendered
       st.cancelled = true;
+      st.next_tile = control.first_tile;
       st.render_ms = elapsed_ms();
       return st;
     }
@@ -250,24 +251,33 @@ class CudaBackend final : public Backend {
     counters->level_min = INT_MAX;
     check(cudaMemcpyAsync(fs.counters.get(), counters, sizeof(DeviceCounters), cudaMemcpyHostToDevice, fs.stream),
           "counters");
-    const int rows_done = dispatch_degree(tree.degree(), [&](auto deg) {
+    // A slice (backend.h) starts at the beginning of its first tile's row: bands are whole tile rows.
+    const int row_first = static_cast<int>(std::min<std::size_t>(control.first_tile / static_cast<std::size_t>(tiles_x),
+                                                                 static_cast<std::size_t>(tiles_y)));
+    const int row_end = dispatch_degree(tree.degree(), [&](auto deg) {
       constexpr int D = decltype(deg)::value;
-      if (r.precision == Precision::f64) return launch<double, D>(tree, r, use->views(), fs, tiles_x, tiles_y, control);
-      return launch<float, D>(tree, r, use->views(), fs, tiles_x, tiles_y, control);
+      if (r.precision == Precision::f64)
+        return launch<double, D>(tree, r, use->views(), fs, tiles_x, tiles_y, row_first, control);
+      return launch<float, D>(tree, r, use->views(), fs, tiles_x, tiles_y, row_first, control);
     });
-    // Readback straight into the caller's pinned frame: only the tile rows rendered (a cancelled frame's other
-    // rows keep what they held, and the scheduler drops cancelled frames anyway).
-    const std::size_t done = std::min(pixels, static_cast<std::size_t>(rows_done) * kPixelTile *
-                                                  static_cast<std::size_t>(r.camera.width));
+    // Readback straight into the caller's pinned frame: only the tile rows this call rendered (the others keep
+    // what earlier slices wrote; a stopped frame's are partial, and the scheduler drops stopped frames).
+    const std::size_t row_pixels = static_cast<std::size_t>(kPixelTile) * static_cast<std::size_t>(r.camera.width);
+    const std::size_t begin = std::min(pixels, static_cast<std::size_t>(row_first) * row_pixels);
+    const std::size_t end = std::min(pixels, static_cast<std::size_t>(row_end) * row_pixels);
+    const std::size_t done = end - begin;
     check(cudaMemcpyAsync(counters, fs.counters.get(), sizeof(DeviceCounters), cudaMemcpyDeviceToHost, fs.stream),
           "counters");
-    check(cudaMemcpyAsync(out.rgb.data(), fs.rgb.get(), done * 3, cudaMemcpyDeviceToHost, fs.stream), "rgb readback");
+    check(cudaMemcpyAsync(out.rgb.data() + begin * 3, static_cast<const std::uint8_t*>(fs.rgb.get()) + begin * 3,
+                          done * 3, cudaMemcpyDeviceToHost, fs.stream),
+          "rgb readback");
     if (r.want_depth)
-      check(cudaMemcpyAsync(out.depth.data(), fs.depth.get(), done * sizeof(float), cudaMemcpyDeviceToHost, fs.stream),
+      check(cudaMemcpyAsync(out.depth.data() + begin, static_cast<const float*>(fs.depth.get()) + begin,
+                            done * sizeof(float), cudaMemcpyDeviceToHost, fs.stream),
             "depth readback");
     if (r.want_normals)
-      check(cudaMemcpyAsync(out.normals.data(), fs.normals.get(), done * 3 * sizeof(float), cudaMemcpyDeviceToHost,
-                            fs.stream),
+      check(cudaMemcpyAsync(out.normals.data() + begin * 3, static_cast<const float*>(fs.normals.get()) + begin * 3,
+                            done * 3 * sizeof(float), cudaMemcpyDeviceToHost, fs.stream),
             "normals readback");
     check(cudaStreamSynchronize(fs.stream), "frame");
 
@@ -279,7 +289,8 @@ class CudaBackend final : public Backend {
     st.tiles_done = counters->tiles_done;
     st.level_min = st.tiles_done ? counters->level_min : 0;
     st.level_max = counters->level_max;
-    st.cancelled = st.tiles_done < st.tiles_total;
+    st.next_tile = std::min(st.tiles_total, static_cast<std::size_t>(row_end) * static_cast<std::size_t>(tiles_x));
+    st.cancelled = !st.complete() && control.should_stop();
     st.render_ms = elapsed_ms();
     return st;
   }
@@ -313,19 +324,20 @@ class CudaBackend final : public Backend {
     slot_free_.notify_one();
   }
 
-  /// Renders band after band on the slot's stream; returns the tile rows finished (all of them unless stopped).
+  /// Renders band after band on the slot's stream from tile row `row0`; returns the row after the last one
+  /// finished (tiles_y unless stopped or the slice's time ran out; a slice renders one band at least).
   template <class T, int D>
   int launch(const RenderTree& tree, const FrameRequest& r, const LevelView* views, FrameSlot& fs, int tiles_x,
-             int tiles_y, const RenderControl& control) {
+             int tiles_y, int row0, const RenderControl& control) {
     PixelKernel<T> k = make_pixel_kernel<T>(tree, r);
     k.rgb = static_cast<std::uint8_t*>(fs.rgb.get());
     k.depth = r.want_depth ? static_cast<float*>(fs.depth.get()) : nullptr;
     k.normals = r.want_normals ? static_cast<float*>(fs.normals.get()) : nullptr;
     const dim3 block(kPixelTile, kPixelTile);
-    int row0 = 0;
+    const int first_row = row0;
     for (; row0 < tiles_y; row0 += kBandTileRows) {
       // Checked per band against finished work (the band before was synchronised): a stop lands within a band.
-      if (control.should_stop()) break;
+      if (control.should_stop() || (row0 > first_row && control.slice_over())) break;
       const int rows = std::min(kBandTileRows, tiles_y - row0);
       const dim3 grid(static_cast<unsigned>(tiles_x), static_cast<unsigned>(rows));
       cudaGetLastError();  // so that the check below reports this launch only

@@ -51,22 +51,31 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
   const auto t0 = std::chrono::steady_clock::now();
   const int w = r.camera.width, h = r.camera.height;
   prepare_frame(r, out);
-  const int tiles = ((w + kPixelTile - 1) / kPixelTile) * ((h + kPixelTile - 1) / kPixelTile);
-  tile_stats_.assign(static_cast<std::size_t>(tiles), TileStats{});
+  const std::size_t tiles = static_cast<std::size_t>((w + kPixelTile - 1) / kPixelTile) *
+                            static_cast<std::size_t>((h + kPixelTile - 1) / kPixelTile);
+  const std::size_t first = std::min(control.first_tile, tiles);
+  // Only this slice's tiles are reset: a 16 MP frame has 65 536, and a slice may render a handful.
+  tile_stats_.resize(tiles);
+  std::fill(tile_stats_.begin() + static_cast<std::ptrdiff_t>(first), tile_stats_.end(), TileStats{});
   views_.clear();
   for (int j = 0; j < tree.level_count(); ++j) views_.push_back(tree.view(j));
   dispatch_degree(tree.degree(), [&](auto deg) {
     constexpr int D = decltype(deg)::value;
-    if (r.precision == Precision::f64) render_typed<double, D>(tree, r, out, control);
-    else render_typed<float, D>(tree, r, out, control);
+    if (r.precision == Precision::f64) render_typed<double, D>(tree, r, out, control, first);
+    else render_typed<float, D>(tree, r, out, control, first);
   });
   FrameStats st;
   st.rays = static_cast<std::size_t>(w) * h;
   st.level_min = std::numeric_limits<int>::max();
   st.level_max = 0;
-  st.tiles_total = tile_stats_.size();
-  for (const auto& t : tile_stats_) {
-    if (!t.done) continue;
+  st.tiles_total = tiles;
+  // The slice ends at its first tile not done: tiles are handed out in order and a started one finishes unless
+  // the frame is stopped, so only a stop (or a thread that found the slice over just before starting its tile)
+  // leaves a gap. Tiles done past it are not counted; the next slice renders them again.
+  st.next_tile = first;
+  while (st.next_tile < tiles && tile_stats_[st.next_tile].done) ++st.next_tile;
+  for (std::size_t i = first; i < st.next_tile; ++i) {
+    const TileStats& t = tile_stats_[i];
     ++st.tiles_done;
     st.hit_pixels += t.counts.hits;
     st.nodes += t.counts.nodes;
@@ -77,7 +86,7 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
     st.level_max = std::max(st.level_max, t.level);
   }
   if (st.tiles_done == 0) st.level_min = 0;
-  st.cancelled = st.tiles_done < st.tiles_total;
+  st.cancelled = !st.complete() && control.should_stop();
   st.render_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return st;
 }
@@ -125,7 +134,7 @@ void render_packet(const PixelKernel<T>& kernel, const LevelView& view, int bx, 
 
 template <class T, int D>
 void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Frame& out,
-                               const RenderControl& control) {
+                               const RenderControl& control, std::size_t first_tile) {
   const int w = r.camera.width, h = r.camera.height;
   const int tiles_x = (w + kPixelTile - 1) / kPixelTile;
   PixelKernel<T> kernel = make_pixel_kernel<T>(tree, r);
@@ -137,7 +146,8 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     // Checked per tile and again per row of packets (per pixel row one ray at a time): a cancelled or late frame
     // stops within one row's time, even when one tile of an expensive request takes long, and reports the tiles
     // it finished (a tile left midway is not counted as done).
-    if (control.should_stop()) return;
+    // A new slice's first tile always runs (unless stopped), so every slice makes progress.
+    if (control.should_stop() || (tile > first_tile && control.slice_over())) return;
     const int tx = static_cast<int>(tile) % tiles_x, ty = static_cast<int>(tile) / tiles_x;
     const int x0 = tx * kPixelTile, y0 = ty * kPixelTile;
     const int x1 = std::min(w, x0 + kPixelTile), y1 = std::min(h, y0 + kPixelTile);
@@ -166,7 +176,7 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     tile_stats_[tile] = ts;
   };
   // A reference wrapper fits std::function's small buffer: no allocation per frame.
-  pool_->parallel_for(0, tile_stats_.size(), 1, std::ref(render_tile));
+  pool_->parallel_for(first_tile, tile_stats_.size(), 1, std::ref(render_tile));
 }
 
 }  // namespace iso

@@ -1,6 +1,7 @@
 // The frame types' names and the request checks every backend shares (frame.h).
 #include "iso/frame.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <stdexcept>
@@ -95,6 +96,24 @@ void Frame::use_memory(std::pmr::memory_resource* memory) {
   renew(rgb);
   renew(depth);
   renew(normals);
+}
+
+void add_slice(FrameStats& total, const FrameStats& slice) {
+  if (slice.tiles_done > 0) {
+    total.level_min = total.tiles_done > 0 ? std::min(total.level_min, slice.level_min) : slice.level_min;
+    total.level_max = total.tiles_done > 0 ? std::max(total.level_max, slice.level_max) : slice.level_max;
+  }
+  total.render_ms += slice.render_ms;
+  total.rays = slice.rays;
+  total.hit_pixels += slice.hit_pixels;
+  total.nodes += slice.nodes;
+  total.cells += slice.cells;
+  total.polys += slice.polys;
+  total.roots += slice.roots;
+  total.tiles_done += slice.tiles_done;
+  total.tiles_total = slice.tiles_total;
+  total.next_tile = slice.next_tile;
+  total.cancelled = slice.cancelled;
 }
 
 void prepare_frame(const FrameRequest& r, Frame& out) {

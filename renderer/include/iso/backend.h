@@ -16,17 +16,29 @@ namespace iso {
 
 class RenderTree;
 
-/// How a caller stops a frame early: a flag it may set from any thread, and a deadline. The CPU backend checks
-/// both per row of packets within each tile, the CUDA backend between bands of tile rows; a stopped frame
-/// reports `cancelled`.
+/// How a caller stops a frame early, and how it renders a frame in slices.
+///
+/// Stopping: a flag it may set from any thread, and a deadline. The CPU backend checks both per row of packets
+/// within each tile, the CUDA backend between bands of tile rows; a stopped frame reports `cancelled`.
+///
+/// Slices (the scheduler interleaves frames of different clients this way, so that one long frame delays the
+/// others by one slice, not by its whole length): a call renders the frame's 16×16 tiles, in row-major order, from
+/// `first_tile` on, and starts no tile once `slice_end` has passed; the tiles it started finish. FrameStats then
+/// says where the next call starts (`next_tile`) and counts only the tiles this call rendered. The next call
+/// passes the same request and frame: the pixels of earlier slices are left as they are.
 struct RenderControl {
+  using time_point = std::chrono::steady_clock::time_point;
   const std::atomic<bool>* cancel = nullptr;
-  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+  time_point deadline = time_point::max();
+  std::size_t first_tile = 0;
+  time_point slice_end = time_point::max();
 
   bool should_stop() const {
     if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) return true;
-    return deadline != std::chrono::steady_clock::time_point::max() && std::chrono::steady_clock::now() >= deadline;
+    return deadline != time_point::max() && std::chrono::steady_clock::now() >= deadline;
   }
+  /// The slice's time is up: start no further tile (a backend always renders at least one, unless stopped).
+  bool slice_over() const { return slice_end != time_point::max() && std::chrono::steady_clock::now() >= slice_end; }
 };
 
 class Backend {

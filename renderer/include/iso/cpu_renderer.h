@@ -52,7 +52,8 @@ class CpuRenderer final : public Backend {
 
  private:
   template <class T, int D>
-  void render_typed(const RenderTree& tree, const FrameRequest& request, Frame& out, const RenderControl& control);
+  void render_typed(const RenderTree& tree, const FrameRequest& request, Frame& out, const RenderControl& control,
+                    std::size_t first_tile);
 
   std::shared_ptr<const RenderTree> bound_;
   ThreadPool* pool_;

@@ -83,8 +83,15 @@ struct FrameStats {
   int level_min = 0, level_max = 0;
   /// The frame was stopped (cancel flag or deadline) before every tile was rendered; its pixels are partial.
   bool cancelled = false;
-  std::size_t tiles_done = 0, tiles_total = 0;
+  /// Tiles this call rendered, of the frame's tiles_total. The frame is complete once next_tile == tiles_total:
+  /// next_tile is the first tile not rendered, where the next slice starts (backend.h, RenderControl).
+  std::size_t tiles_done = 0, tiles_total = 0, next_tile = 0;
+  bool complete() const { return next_tile >= tiles_total; }
 };
+
+/// Adds one slice's stats to a frame's running total (render time, counts, tiles and levels; next_tile and
+/// cancelled are the slice's), for callers that render a frame in slices (backend.h, RenderControl).
+void add_slice(FrameStats& total, const FrameStats& slice);
 
 /// Validates a request against a tree's levels; throws std::invalid_argument naming the field and the value.
 void validate_request(const FrameRequest& request, const RenderTree& tree);

@@ -1,0 +1,105 @@
+// Frames rendered in slices (backend.h, RenderControl::first_tile and slice_end), as the scheduler interleaves
+// frames of different clients: whatever the slices, the frame and its counters must be those of one whole
+// render, every slice must make progress, and a stop must still land within a slice.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <string>
+
+#include "iso/cpu_renderer.h"
+#include "iso/synthetic.h"
+#include "support/frame_expect.h"
+#include "support/test_support.h"
+
+namespace iso {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+FrameRequest sphere_view(int w, int h) {
+  FrameRequest r;
+  r.isos = {IsoSurface{100.0}};
+  r.camera.eye = {60, -40, 30};
+  r.camera.target = {15.5, 15.5, 15.5};
+  r.camera.width = w;
+  r.camera.height = h;
+  r.level = kAutoLevel;
+  r.want_depth = true;
+  r.want_normals = true;
+  return r;
+}
+
+/// Renders `r` slice after slice, each given `slice` of time (zero: one tile each), into `out`; returns the
+/// summed stats and the number of slices.
+FrameStats render_in_slices(CpuRenderer& cpu, const FrameRequest& r, Frame& out, Clock::duration slice, int& slices) {
+  FrameStats total;
+  slices = 0;
+  RenderControl control;
+  do {
+    control.slice_end = Clock::now() + slice;
+    const FrameStats s = cpu.render(r, out, control);
+    EXPECT_GT(s.next_tile, control.first_tile) << "slice " << slices << " made no progress";
+    EXPECT_FALSE(s.cancelled);
+    add_slice(total, s);
+    control.first_tile = s.next_tile;
+    ++slices;
+  } while (!total.complete() && slices < 100000);
+  return total;
+}
+
+TEST(FrameSlices, SlicedFramesEqualTheWholeFrameOnEveryPath) {
+  auto tree = test::build_tree(make_sphere(32), 3, 2);
+  CpuRenderer cpu(tree);
+  for (const auto& [name, packets, order] :
+       {std::tuple{"packets", true, TraversalOrder::nearest_in_place},
+        std::tuple{"one ray at a time", false, TraversalOrder::nearest_in_place},
+        std::tuple{"plain stack", false, TraversalOrder::plain_stack}}) {
+    cpu.set_traversal_order(order);
+    FrameRequest r = sphere_view(83, 61);  // 6 × 4 tiles, the last column and row partial
+    r.packets = packets;
+    Frame whole, sliced;
+    const FrameStats sw = cpu.render(r, whole);
+    ASSERT_TRUE(sw.complete());
+    ASSERT_GT(sw.hit_pixels, 300u);
+    for (auto slice : {Clock::duration::zero(), Clock::duration(std::chrono::microseconds(200))}) {
+      sliced = Frame{};
+      // Stale pixels from an unrelated frame of the same size must all be overwritten by the slices.
+      FrameRequest other = r;
+      other.isos = {IsoSurface{40.0}};
+      cpu.render(other, sliced);
+      int slices = 0;
+      const FrameStats ss = render_in_slices(cpu, r, sliced, slice, slices);
+      const std::string what = std::string(name) + ", slices of " +
+                               std::to_string(std::chrono::duration<double, std::micro>(slice).count()) + " us";
+      test::expect_same_frame(whole, sw, sliced, ss, what);
+      EXPECT_EQ(ss.tiles_done, sw.tiles_total) << what;
+      if (slice == Clock::duration::zero()) EXPECT_GE(slices, 12) << what << ": a zero slice renders about one tile";
+      else EXPECT_GE(slices, 1) << what;
+    }
+  }
+}
+
+TEST(FrameSlices, AStopWithinASliceIsReportedAndTheNextTileIsWhereItStopped) {
+  auto tree = test::build_tree(make_sphere(32), 3, 2);
+  CpuRenderer cpu(tree);
+  FrameRequest r = sphere_view(160, 120);
+  Frame f;
+  RenderControl control;
+  std::atomic<bool> cancel{true};
+  control.cancel = &cancel;
+  control.first_tile = 7;
+  const FrameStats s = cpu.render(r, f, control);
+  EXPECT_TRUE(s.cancelled);
+  EXPECT_FALSE(s.complete());
+  EXPECT_EQ(s.next_tile, 7u) << "a stopped slice renders nothing more";
+  EXPECT_EQ(s.tiles_done, 0u);
+  cancel = false;
+  const FrameStats rest = cpu.render(r, f, control);
+  EXPECT_TRUE(rest.complete());
+  EXPECT_FALSE(rest.cancelled);
+  EXPECT_EQ(rest.tiles_done, rest.tiles_total - 7);
+}
+
+}  // namespace
+}  // namespace iso
