@@ -17,6 +17,7 @@ add_library(iso_server_core STATIC
   src/logging.cpp
   src/metrics.cpp
   src/scheduler.cpp
+  src/scheduler_render.cpp
   src/service.cpp
   src/service_access.cpp
   src/service_http.cpp

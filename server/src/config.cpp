@@ -203,6 +203,8 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       else if (k == "gpu_memory_budget")
         c.gpu_memory_budget = v.is_string() ? parse_gpu_budget(v.get<std::string>()) : v.get<std::size_t>();
       else if (k == "max_sessions") c.max_sessions = v.get<int>();
+      else if (k == "max_sessions_per_client") c.max_sessions_per_client = v.get<int>();
+      else if (k == "slice_ms") c.slice_ms = v.get<int>();
       else if (k == "log_level") c.log_level = v.get<std::string>();
       else if (k == "web_root") c.web_root = v.get<std::string>();
       else if (k == "allow_origin") c.allow_origins = v.get<std::vector<std::string>>();

@@ -158,7 +158,7 @@ class WebSocketConnection : public ClientConnection, public std::enable_shared_f
 
   void on_accept(beast::error_code ec) {
     if (ec) {
-      service_.give_session_slot();  // no session was opened
+      service_.give_session_slot(service_.client_key(request_));  // no session was opened
       return fail(ec, "ws accept");
     }
     open_ = true;
@@ -267,11 +267,33 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     const bool keep_alive = req.keep_alive();
     const bool head = req.method() == http::verb::head;
     // The response may come from a scheduler or encoder thread: hop back onto this connection's strand.
-    service_.handle_http(to_request(req, stream_.socket()), [self = shared_from_this(), version, keep_alive, head](HttpResponse&& resp) {
+    answered_ = false;
+    Abandon abandon = service_.handle_http(to_request(req, stream_.socket()), [self = shared_from_this(), version, keep_alive, head](HttpResponse&& resp) {
       net::post(self->stream_.get_executor(), [self, version, keep_alive, head, r = std::move(resp)]() mutable {
+        self->answered_ = true;
+        beast::error_code ignored;
+        self->stream_.socket().cancel(ignored);  // ends watch_for_hangup's wait
         self->write(std::move(r), version, keep_alive, head);
       });
     });
+    if (abandon) watch_for_hangup(std::move(abandon));
+  }
+
+  /// While a render is made for this connection, waits for the socket to become readable: a peer that closed it
+  /// (EOF, a reset) has gone, and its render is abandoned at once rather than finished for nobody. Bytes that
+  /// arrive instead (a pipelined request) are left in the socket for the next read.
+  void watch_for_hangup(Abandon abandon) {
+    stream_.expires_never();  // the request timeout is for reading requests, not for waiting for renders
+    stream_.socket().async_wait(
+        tcp::socket::wait_read, [self = shared_from_this(), abandon = std::move(abandon)](beast::error_code ec) {
+          if (self->answered_) return;
+          char byte;
+          const ssize_t n = ec ? -1 : ::recv(self->stream_.socket().native_handle(), &byte, 1, MSG_PEEK | MSG_DONTWAIT);
+          if (n > 0) return;  // a pipelined request: not a hang-up
+          if (n < 0 && !ec && (errno == EAGAIN || errno == EWOULDBLOCK)) return self->watch_for_hangup(abandon);
+          log::http()->debug("http client went away before its answer");
+          abandon();
+        });
   }
 
   void write(HttpResponse&& r, unsigned version, bool keep_alive, bool head) {
@@ -292,6 +314,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   Service& service_;
+  bool answered_ = false;  ///< the answer to the request being served was posted (strand only)
 };
 
 /// The listening socket, bound before anything else is set up: a port that is taken fails at once, not after

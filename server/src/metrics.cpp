@@ -38,9 +38,13 @@ void Histogram::write(std::string& out, const std::string& name, const std::stri
   out += name + "_count" + braces + " " + std::to_string(count_) + "\n";
 }
 
-void Metrics::frame(const std::string& quality, double render_s, double encode_s, double queue_s) {
+void Metrics::frame_sent(const std::string& quality) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++frames_[quality];
+}
+
+void Metrics::frame(const std::string& quality, double render_s, double encode_s, double queue_s) {
+  std::lock_guard<std::mutex> lock(mutex_);
   render_[quality].observe(render_s);
   encode_[quality].observe(encode_s);
   queue_[quality].observe(queue_s);

@@ -135,6 +135,7 @@ Service::Service(ServerConfig config)
   so.min_interactive_ratio = config_.min_interactive_ratio;
   so.max_frame_cost = config_.max_frame_cost;
   so.max_frame_ms = config_.max_frame_ms;
+  so.slice_ms = config_.slice_ms;
   scheduler_ = std::make_unique<RenderScheduler>(*backend_, metrics_, so);
   for (const auto& s : specs) {
     log::http()->info("dataset: {} = {}", s.name, s.path);
@@ -254,23 +255,59 @@ std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const s
   if (auto ds = query_param(r.target, "dataset"); ds && !ds->empty() && !registry_->contains(*ds))
     return error_response(proto::ErrorCode::unknown_dataset, unknown_dataset_message(*ds), "dataset");
   // Last, so that nothing after it can refuse the upgrade and leave its slot taken.
-  if (!take_session_slot())
-    return json_response(503, proto::http_error_json(proto::ErrorCode::busy, "the server has its maximum of " +
-                                                                                  std::to_string(config_.max_sessions) + " sessions"));
+  HttpResponse why;
+  if (!take_session_slot(client_key(r), why)) {
+    metrics_.error("busy");
+    return why;
+  }
   return std::nullopt;
 }
 
-bool Service::take_session_slot() {
+std::string Service::client_key(const HttpRequest& r) const { return throttle_key(client_of(r)); }
+
+bool Service::take_client_slot(const std::string& client) {
+  std::lock_guard<std::mutex> lock(clients_mutex_);
+  int& n = client_slots_[client];
+  if (n >= config_.max_sessions_per_client) {
+    if (n == 0) client_slots_.erase(client);
+    return false;
+  }
+  ++n;
+  return true;
+}
+
+void Service::give_client_slot(const std::string& client) {
+  std::lock_guard<std::mutex> lock(clients_mutex_);
+  auto it = client_slots_.find(client);
+  if (it != client_slots_.end() && --it->second <= 0) client_slots_.erase(it);
+}
+
+bool Service::take_session_slot(const std::string& client, HttpResponse& why) {
   // Taken when the upgrade is allowed, not when the session opens after the handshake: a burst of upgrades that
   // all pass the check before any handshake ends must not exceed --max-sessions.
   int used = session_slots_.load();
   do {
-    if (used >= config_.max_sessions) return false;
+    if (used >= config_.max_sessions) {
+      why = json_response(503, proto::http_error_json(proto::ErrorCode::busy, "the server has its maximum of " +
+                                                                                  std::to_string(config_.max_sessions) + " sessions"));
+      return false;
+    }
   } while (!session_slots_.compare_exchange_weak(used, used + 1));
+  if (!take_client_slot(client)) {
+    session_slots_.fetch_sub(1);
+    why = json_response(429, proto::http_error_json(
+                                 proto::ErrorCode::busy,
+                                 "this client already has " + std::to_string(config_.max_sessions_per_client) +
+                                     " sessions and HTTP renders in progress (--max-sessions-per-client); close one"));
+    return false;
+  }
   return true;
 }
 
-void Service::give_session_slot() { session_slots_.fetch_sub(1); }
+void Service::give_session_slot(const std::string& client) {
+  give_client_slot(client);
+  session_slots_.fetch_sub(1);
+}
 
 std::shared_ptr<WsSession> Service::open_ws(const HttpRequest& r, std::weak_ptr<ClientConnection> connection) {
   std::string dataset;
@@ -280,7 +317,7 @@ std::shared_ptr<WsSession> Service::open_ws(const HttpRequest& r, std::weak_ptr<
     if (names.size() >= 1) dataset = config_.datasets.empty() ? names.front() : config_.datasets.front().name;
   }
   if (auto c = connection.lock()) register_connection(c);
-  auto s = std::make_shared<WsSession>(*this, std::move(connection), dataset);
+  auto s = std::make_shared<WsSession>(*this, std::move(connection), dataset, client_key(r));
   s->start();
   return s;
 }

@@ -40,9 +40,10 @@ void add_frame_headers(HttpResponse& r, const proto::FrameHeader& h) {
 
 }  // namespace
 
-void Service::handle_http(HttpRequest r, Respond respond) {
+Abandon Service::handle_http(HttpRequest r, Respond respond) {
   const std::string path = target_path(r.target);
-  auto done = [this, respond, method = r.method, path, from = r.remote_address](HttpResponse&& resp) {
+  // Returns an empty Abandon, so that `return done(...)` answers and ends the route in one.
+  auto done = [this, respond, method = r.method, path, from = r.remote_address](HttpResponse&& resp) -> Abandon {
     metrics_.http_request(resp.status);
     metrics_.bytes_sent(resp.body.size());
     // One line per error answered (the body says what; client text is cut short).
@@ -50,6 +51,7 @@ void Service::handle_http(HttpRequest r, Respond respond) {
       log::http()->info("{} {} from {}: {} {}", method, path.substr(0, 200), from, resp.status,
                         resp.content_type == "application/json" ? resp.body.substr(0, 300) : std::string());
     respond(std::move(resp));
+    return {};
   };
   if (path == "/api/health") {
     return done(json_response(200, proto::health_json(server_info(), registry_->names().size(), uptime_s())));
@@ -89,7 +91,7 @@ void Service::handle_http(HttpRequest r, Respond respond) {
       for (const auto& s : all) infos.push_back(to_info(s));
       done(json_response(200, proto::datasets_json(infos, std::nullopt)));
     });
-    return;
+    return {};
   }
   if (path == "/api/render") {
     if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/render"));
@@ -97,7 +99,8 @@ void Service::handle_http(HttpRequest r, Respond respond) {
   }
   if (path == "/api/pick") {
     if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/pick"));
-    return http_pick(r, done);
+    http_pick(r, done);
+    return {};
   }
   if (api) return done(error_response(proto::ErrorCode::bad_request, "no such endpoint: " + path));
   if (r.method != "GET" && r.method != "HEAD") {
@@ -126,10 +129,10 @@ void Service::handle_http(HttpRequest r, Respond respond) {
   if (private_static && query_param(r.target, "token"))
     resp.headers.emplace_back("Set-Cookie", std::string(kTokenCookie) + "=" + config_.token +
                                                 "; Path=/; HttpOnly; SameSite=Strict");
-  done(std::move(resp));
+  return done(std::move(resp));
 }
 
-void Service::http_render(const HttpRequest& r, Respond respond) {
+Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   proto::RenderRequest req;
   try {
     req = proto::parse_render_body(r.body, http_limits());
@@ -137,37 +140,68 @@ void Service::http_render(const HttpRequest& r, Respond respond) {
     resolve_dataset(req, {});
   } catch (const proto::ProtocolError& e) {
     metrics_.error(proto::to_string(e.code));
-    return respond(error_response(e.code, e.what(), e.field));
+    respond(error_response(e.code, e.what(), e.field));
+    return {};
   }
-  // A one-shot scheduler session: scripts take their turn in the same round robin as the browsers.
+  // Fair share: every HTTP render of one client takes its turns in one share of the round robin, and a client
+  // holds at most --max-sessions-per-client sessions and renders at once.
+  const std::string client = client_key(r);
+  if (!take_client_slot(client)) {
+    metrics_.error("busy");
+    respond(error_response(proto::ErrorCode::busy,
+                           "this client already has " + std::to_string(config_.max_sessions_per_client) +
+                               " sessions and HTTP renders in progress (--max-sessions-per-client); wait for one"));
+    return {};
+  }
+  // The slot goes back once: when the answer is made, or when the client went away first.
+  auto slot_held = std::make_shared<std::atomic<bool>>(true);
+  auto release = [this, client, slot_held] {
+    if (slot_held->exchange(false)) give_client_slot(client);
+  };
+  // A one-shot scheduler session: it ends with its answer, or when the client goes away (Abandon).
   auto key = std::make_shared<std::uint64_t>(0);
   auto sched = scheduler_.get();
   const bool depth = req.output == proto::Output::depth;
-  *key = scheduler_->open_session([respond, key, sched, depth](RenderOutcome&& out) {
-    HttpResponse resp;
-    if (!out.ok) {
-      resp = error_response(out.code, out.message, out.field);
-    } else if (depth) {
-      resp.content_type = "application/x-npy";
-      resp.body = npy_float32(out.depth, out.header.height, out.header.width);
-      add_frame_headers(resp, out.header);
-    } else {
-      resp.content_type = "image/jpeg";
-      resp.body.assign(reinterpret_cast<const char*>(out.jpeg.data()), out.jpeg.size());
-      add_frame_headers(resp, out.header);
-    }
-    respond(std::move(resp));
-    sched->post_cpu_task([sched, key] { sched->close_session(*key); });
-  });
+  Metrics* metrics = &metrics_;
+  SessionOptions share;
+  share.share = "http " + client;
+  *key = scheduler_->open_session(
+      [respond, key, sched, depth, metrics, release](RenderOutcome&& out) {
+        HttpResponse resp;
+        if (!out.ok) {
+          metrics->error(proto::to_string(out.code));
+          resp = error_response(out.code, out.message, out.field);
+        } else if (depth) {
+          resp.content_type = "application/x-npy";
+          resp.body = npy_float32(out.depth, out.header.height, out.header.width);
+          add_frame_headers(resp, out.header);
+        } else {
+          resp.content_type = "image/jpeg";
+          resp.body.assign(reinterpret_cast<const char*>(out.jpeg.data()), out.jpeg.size());
+          add_frame_headers(resp, out.header);
+        }
+        if (out.ok) metrics->frame_sent(proto::to_string(out.header.quality));
+        release();
+        respond(std::move(resp));
+        sched->post_cpu_task([sched, key] { sched->close_session(*key); });
+      },
+      share);
+  const std::uint64_t k = *key;
+  Abandon abandon = [sched, k, release] {
+    log::http()->debug("render abandoned: the client of scheduler session {} went away", k);
+    sched->close_session(k);  // cancels the frame on the device within one row of packets
+    release();
+  };
   const std::string dataset = req.dataset;
   const int degree = req.degree;
-  const std::uint64_t k = *key;
   RenderJob job;
   try {
     job.tree = registry_->tree(dataset, degree, [sched] { sched->notify(); });
   } catch (const std::exception& e) {
     scheduler_->close_session(k);
-    return respond(error_response(proto::ErrorCode::bad_request, e.what(), "degree"));
+    release();
+    respond(error_response(proto::ErrorCode::bad_request, e.what(), "degree"));
+    return {};
   }
   // Isovalue default: the dataset's suggestion, known once its volume is loaded (the tree build loads it).
   if (req.frame.isos.empty()) {
@@ -179,10 +213,11 @@ void Service::http_render(const HttpRequest& r, Respond respond) {
       j.tree = tf;
       scheduler_->submit(k, std::move(j));
     });
-    return;
+    return abandon;
   }
   job.request = std::move(req);
   scheduler_->submit(k, std::move(job));
+  return abandon;
 }
 
 void Service::http_pick(const HttpRequest& r, Respond respond) {

@@ -7,10 +7,12 @@
 
 namespace iso::server {
 
-WsSession::WsSession(Service& service, std::weak_ptr<ClientConnection> connection, std::string default_dataset)
+WsSession::WsSession(Service& service, std::weak_ptr<ClientConnection> connection, std::string default_dataset,
+                     std::string client)
     : service_(service),
       connection_(std::move(connection)),
       default_dataset_(std::move(default_dataset)),
+      client_(std::move(client)),
       tokens_(service.config().max_request_rate),
       refill_(std::chrono::steady_clock::now()) {}
 
@@ -37,10 +39,12 @@ void WsSession::start() {
           std::lock_guard<std::mutex> lock(self->mutex_);
           ++self->frames_sent_;
         }
-        c->send_frame(std::move(message), [weak, sched, metrics, key = self->key_](std::size_t written) {
-          // Bytes count when they were written: a frame replaced or dropped unsent adds nothing.
+        const std::string quality = proto::to_string(out.header.quality);
+        c->send_frame(std::move(message), [weak, sched, metrics, quality, key = self->key_](std::size_t written) {
+          // Bytes and frames count when they were written: a frame replaced or dropped unsent adds nothing.
           if (written > 0) {
             metrics->bytes_sent(written);
+            metrics->frame_sent(quality);
             if (auto s = weak.lock()) {
               std::lock_guard<std::mutex> lock(s->mutex_);
               s->bytes_sent_ += written;
@@ -64,7 +68,7 @@ void WsSession::on_close() {
   }
   service_.scheduler().close_session(key_);
   service_.metrics().sessions_delta(-1);
-  service_.give_session_slot();
+  service_.give_session_slot(client_);
   log::session()->info("session close: {} after {} frames, {} errors", key_, frames_sent_, errors_sent_);
 }
 

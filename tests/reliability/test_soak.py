@@ -1,5 +1,6 @@
 #!/usr/bin/python3
-"""Soak: 64 WebSocket sessions (the default --max-sessions) each sending interactive renders in a closed loop (the
+"""Soak: 64 WebSocket sessions (the default --max-sessions), from 4 client addresses (127.0.0.2-5, 16 each: the
+default --max-sessions-per-client), each sending interactive renders in a closed loop (the
 next request when its frame arrives) for RELIABILITY_SOAK_S seconds (60 by default). Passes when no session saw an
 error or a close, every session got frames, and the server's RSS after the warm-up (the first third of the run,
 at least 5 s) grew by at most 5%."""
@@ -20,9 +21,18 @@ SECONDS = float(os.environ.get("RELIABILITY_SOAK_S", "60"))
 MAX_GROWTH = 0.05
 
 
+CLIENT_ADDRESSES = 4
+
+
+def client_address(index):
+    """The source address of session `index`: any of 127.0.0.0/8 can be bound, so four clients share the load."""
+    return f"127.0.0.{2 + index % CLIENT_ADDRESSES}"
+
+
 async def session(url, index, stop_at, stats):
     frames = errors = 0
-    async with websockets.connect(url, max_size=None, open_timeout=30, ping_interval=None) as ws:
+    async with websockets.connect(url, max_size=None, open_timeout=30, ping_interval=None,
+                                  local_addr=(client_address(index), 0)) as ws:
         hello = json.loads(await asyncio.wait_for(ws.recv(), 30))
         assert hello["type"] == "hello", hello
         rid = 0

@@ -22,7 +22,8 @@ struct ServeArgs {
   std::vector<std::string> allow_origin;
   std::vector<std::string> allow_host;
   std::vector<std::string> trusted_proxy;
-  int threads = 0, max_sessions = 64, io_threads = 2, encoder_threads = 1;
+  int threads = 0, max_sessions = 64, max_sessions_per_client = 16, io_threads = 2, encoder_threads = 1;
+  int slice_ms = 20;
   std::size_t max_message_bytes = 64 * 1024, max_body_bytes = 1024 * 1024;
   double max_request_rate = 120;
   int idle_timeout = 300, frame_budget_ms = 40, still_delay_ms = 150, interactive_quality = 60;
@@ -75,6 +76,8 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
     }
   }
   if (given("--max-sessions")) c.max_sessions = a.max_sessions;
+  if (given("--max-sessions-per-client")) c.max_sessions_per_client = a.max_sessions_per_client;
+  if (given("--slice-ms")) c.slice_ms = a.slice_ms;
   if (given("--log-level")) c.log_level = a.log_level;
   if (given("--port-file")) c.port_file = a.port_file;
   if (given("--web-root")) c.web_root = a.web_root;
@@ -120,6 +123,14 @@ void register_serve(CLI::App& app) {
                   "Device memory for render trees on the GPU (auto: 80% of its free memory, less the kernels' "
                   "local memory); the least recently used trees go first")->capture_default_str();
   cmd->add_option("--max-sessions", a->max_sessions, "Concurrent WebSocket sessions")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--max-sessions-per-client", a->max_sessions_per_client,
+                  "WebSocket sessions plus HTTP renders in progress of one client address (IPv6: its /64)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  cmd->add_option("--slice-ms", a->slice_ms,
+                  "How long one frame holds the device before the scheduler turns to another client's")
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
   cmd->add_option("--log-level", a->log_level, "trace, debug, info, warn, error or off")->capture_default_str();
   cmd->add_option("--port-file", a->port_file, "Write the bound port to this file once listening");
   cmd->add_option("--web-root", a->web_root, "Folder of the static web client (default: the source tree's web/)");
@@ -140,7 +151,7 @@ void register_serve(CLI::App& app) {
                   "Refuse frames whose estimated cost (pixels x samples per ray, x2 in double) is over this (0: no limit)")
       ->check(CLI::Range(0.0, 1e18))
       ->capture_default_str();
-  cmd->add_option("--max-frame-ms", a->max_frame_ms, "Stop a frame still rendering after this long, with an error (0: no limit)")
+  cmd->add_option("--max-frame-ms", a->max_frame_ms, "Stop a frame that has rendered this long (its slices' time), with an error (0: no limit)")
       ->check(CLI::Range(0, 3600000))
       ->capture_default_str();
   cmd->add_option("--max-auth-failures", a->max_auth_failures, "Wrong tokens per address per minute before it gets 429 for the rest of that minute (0: no limit)")->check(CLI::Range(0, 1000000))->capture_default_str();

@@ -43,6 +43,9 @@ struct ServerConfig {
   /// what the kernels' local memory takes.
   std::size_t gpu_memory_budget = 0;
   int max_sessions = 64;
+  /// WebSocket sessions plus HTTP renders in progress of one client (its address, the forwarded one behind a
+  /// trusted proxy, IPv6 by /64): one shared token is common, so a token is not a client.
+  int max_sessions_per_client = 16;
   std::string log_level = "info";
   std::string web_root;              ///< static files (default: web/ next to the binary's source tree)
   std::vector<std::string> allow_origins;  ///< empty: same host only
@@ -59,7 +62,8 @@ struct ServerConfig {
   int request_timeout_s = 30;        ///< an HTTP request (headers and body) must arrive within this
   int max_auth_failures = 10;        ///< wrong tokens per address per minute before it gets 429 (0: off)
   double max_frame_cost = 1e10;      ///< estimated frame cost over which a frame is refused (admission.h; 0: off)
-  int max_frame_ms = 10000;          ///< a frame still rendering after this is stopped with an error (0: off)
+  int max_frame_ms = 10000;          ///< a frame that has rendered this long is stopped with an error (0: off)
+  int slice_ms = 20;                 ///< a frame holds the device this long before the scheduler picks again
   bool private_static = false;       ///< with a token: the web page's files need it too (a cookie after the first)
   // Interaction.
   int interactive_budget_ms = 40;

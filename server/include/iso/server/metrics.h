@@ -30,7 +30,10 @@ class Histogram {
 
 class Metrics {
  public:
+  /// A frame handed to its client: its render, encode and queue times.
   void frame(const std::string& quality, double render_s, double encode_s, double queue_s);
+  /// A frame written to its client (isowave_frames_total): one dropped unsent, replaced or stale, is not counted.
+  void frame_sent(const std::string& quality);
   void dropped_request() { dropped_.fetch_add(1, std::memory_order_relaxed); }
   void error(const std::string& code);
   void http_request(int status);

@@ -1,19 +1,33 @@
 #pragma once
 /// \file scheduler.h
-/// The render scheduler of one device. Sessions submit render jobs; the scheduler renders them, taking sessions in
-/// round-robin order, and hands each frame to an encoder thread (TurboJPEG), so encoding overlaps the next render.
-/// It keeps the backend's frames_in_flight() frames on the device at once (one render thread each; 1 on the CPU,
-/// whose frames use every core), never two of one session.
+/// The render scheduler of one device. Sessions submit render jobs; the scheduler renders them in time slices and
+/// hands each finished frame to an encoder thread (TurboJPEG), so encoding overlaps the next render. It keeps the
+/// backend's frames_in_flight() frames on the device at once (one render thread each; 1 on the CPU, whose frames
+/// use every core), never two of one session.
 ///
-/// Latest wins: a session has at most one job on the device and one pending; a newer job replaces the pending
+/// Slices and shares. A frame is rendered a slice (`slice_ms` of tiles) at a time, and between slices the
+/// scheduler picks again: interactive frames before stills (stills still get a slice after 4 slices' worth of
+/// interactive time, so they never starve), and within each class round robin over shares, then over the
+/// sessions of a share. A WebSocket session is a share of its own; all HTTP requests of one client are one share
+/// together (SessionOptions::share), so parallel requests get one share, not one each. One long frame thus
+/// delays another client's frame by at most one slice, whatever its size.
+///
+/// One pipeline stage per session (idle → rendering → encoding → sending → idle): a frame is in flight from its
+/// first slice until it was written (paced sessions) or handed over (others), or dropped; nothing new renders
+/// meanwhile, so the encode queue holds at most one frame per session.
+///
+/// Latest wins: a session has at most one frame in flight and one job pending; a newer job replaces the pending
 /// one, which is dropped unanswered. Interactive jobs render at a reduced resolution (the session's ratio,
-/// adapted to hold the frame-time budget) and JPEG quality; `still_delay` after a session's last interactive job
-/// the scheduler renders that view once more at full quality, unless something newer came.
+/// adapted to hold the frame-time budget) and JPEG quality; `still_delay` after a session's last interactive
+/// frame was delivered, the scheduler renders that view once more at full quality, unless something newer came
+/// (which also stops a follow-up already rendering).
 ///
 /// Paced sessions (WebSocket clients) get their next frame rendered only once the previous one has left the
-/// process (`frame_sent`): a client that stops reading holds at most two frames in the server (one being written,
-/// one rendered while that one was encoding) and costs no device time; its newest request waits, latest wins,
-/// until its socket drains.
+/// process (`frame_sent`): a client that stops reading holds one frame in the server and costs no device time;
+/// its newest request waits, latest wins, until its socket drains.
+///
+/// Limits (admission.h): a frame estimated to cost more than `max_frame_cost` is refused before any work, and one
+/// that has rendered for `max_frame_ms` (its slices' time, not its waits) is stopped and answered with an error.
 
 #include <atomic>
 #include <chrono>
@@ -58,6 +72,19 @@ struct RenderOutcome {
   std::vector<float> depth;  ///< Output::depth: H × W at the requested size
 };
 
+/// How a session takes its turns.
+struct SessionOptions {
+  /// Every delivered frame must be answered by one `frame_sent` before the session renders again.
+  bool paced = false;
+  /// Sessions naming the same share split one share of the device (all HTTP requests of one client); empty: a
+  /// share of its own (a WebSocket session).
+  std::string share;
+};
+
+/// Where a session's frame is: the one pipeline state (scheduler.h).
+enum class Stage { idle, rendering, encoding, sending };
+const char* to_string(Stage stage);
+
 struct SchedulerOptions {
   int encoder_threads = 1;
   int interactive_budget_ms = 40;
@@ -67,8 +94,10 @@ struct SchedulerOptions {
   double initial_interactive_ratio = 0.5;
   /// Frames estimated to cost more are refused before rendering (admission.h); 0: no limit.
   double max_frame_cost = 1e10;
-  /// A frame still rendering this long after it started is stopped and answered with an error; 0: no limit.
+  /// A frame that has rendered this long (its slices' time) is stopped and answered with an error; 0: no limit.
   int max_frame_ms = 10000;
+  /// The length of one slice: how long one frame holds the device before the scheduler picks again.
+  int slice_ms = 20;
 };
 
 class RenderScheduler {
@@ -81,10 +110,12 @@ class RenderScheduler {
   RenderScheduler& operator=(const RenderScheduler&) = delete;
 
   /// A new session; `deliver` is called from scheduler or encoder threads, one outcome at a time per session.
-  /// With `paced`, every frame delivered must be answered by one `frame_sent` before the session renders again.
-  std::uint64_t open_session(Deliver deliver, bool paced = false);
-  /// One of the paced session's delivered frames was written (or dropped); with none left unsent it renders again.
+  std::uint64_t open_session(Deliver deliver, SessionOptions options = {});
+  std::uint64_t open_session(Deliver deliver, bool paced) { return open_session(std::move(deliver), {paced, {}}); }
+  /// The paced session's delivered frame was written (or dropped): it may render again.
   void frame_sent(std::uint64_t session);
+  /// The session's stage now (tests, stats); idle for an unknown session.
+  Stage stage(std::uint64_t session) const;
   /// Drops the session's pending job and cancels the one on the device; nothing is delivered afterwards.
   void close_session(std::uint64_t session);
   /// Queues `job`, replacing (dropping) the session's pending one. Interactive jobs arm the still follow-up.
@@ -117,25 +148,40 @@ class RenderScheduler {
   SessionCounters counters(std::uint64_t session) const;
 
  private:
+  enum class Class { interactive, still };
+  /// A frame between its first slice and the encoder: what the next slice needs.
+  struct Flight {
+    RenderJob job;
+    TreePtr tree;
+    FrameRequest request;  ///< as rendered: interactive frames at the session's ratio
+    std::unique_ptr<Frame> frame;
+    FrameStats stats;      ///< the slices so far
+    Clock::time_point started;
+    double ratio = 1;      ///< rendered width / requested width
+  };
   struct Session {
     Deliver deliver;
+    Stage stage = Stage::idle;
+    bool on_thread = false;  ///< a render thread holds its flight (a slice is running)
+    bool follow_up_in_flight = false;  ///< the frame in flight is a still follow-up (a newer request stops it)
+    std::optional<Flight> flight;  ///< stage rendering, between slices
     std::optional<RenderJob> pending;
     std::optional<RenderJob> last_interactive;  ///< re-rendered as still when the follow-up fires
-    bool rendering_follow_up = false;           ///< the job on the device is a follow-up still
     std::optional<RenderJob> last_rendered;
     std::optional<Clock::time_point> still_due;
-    bool rendering = false;
-    /// Its frame is waiting for or in an encoder: the session renders nothing new until it is delivered, so the
-    /// encode queue holds at most one frame per session (a client that sends without waiting cannot fill it).
-    bool encoding = false;
     bool closed = false;
     bool paced = false;
-    int unsent = 0;  ///< paced: frames delivered and not yet reported sent
+    std::uint64_t share = 0;
     std::shared_ptr<std::atomic<bool>> cancel = std::make_shared<std::atomic<bool>>(false);
     double ratio = 0.5;
     double last_encode_ms = 0;
     std::uint64_t next_seq = 1, delivered_seq = 0;
     SessionCounters counters;
+  };
+  struct Share {
+    std::string name;  ///< empty: one session's own
+    int sessions = 0;
+    std::uint64_t last_session = 0;  ///< the round robin within the share continues after it
   };
   struct EncodeTask {
     std::uint64_t session;
@@ -148,11 +194,25 @@ class RenderScheduler {
 
   void render_loop();
   void encode_loop();
-  /// Picks the next session to render (round robin), promoting due still follow-ups. mutex_ held.
+  /// Turns due still follow-ups into pending jobs and picks the session whose slice runs next (the policy in the
+  /// file comment), or nothing; `wake_at` is the next follow-up's time. mutex_ held.
   std::optional<std::uint64_t> next_session(Clock::time_point now, Clock::time_point& wake_at);
-  void render_one(std::uint64_t key, RenderJob job, std::shared_ptr<std::atomic<bool>> cancel, double ratio);
-  void encode_one(EncodeTask& task, class JpegEncoder& encoder);
-  /// The session's frame left the encoder (delivered, dropped or failed): it may render again.
+  std::optional<std::uint64_t> next_in_class(Class c);
+  bool eligible(const Session& s) const;
+  static Class class_of(const Session& s);
+  /// Starts a frame: its tree, its size at the session's ratio, admission. nullopt when it ended at once (an
+  /// error delivered). No lock held.
+  std::optional<Flight> start_flight(std::uint64_t key, RenderJob job, double ratio);
+  /// Renders one slice of `flight`; false when the frame ended (an error delivered, or cancelled). No lock held.
+  bool render_slice(std::uint64_t key, Flight& flight, const std::atomic<bool>& cancel);
+  /// The frame is complete: counters, the interactive ratio, stage encoding; returns the encoder's task. mutex_ held.
+  EncodeTask frame_rendered(Session& s, std::uint64_t key, Flight&& flight);
+  /// Drops a session's flight (cancelled, superseded follow-up): its frame goes back to the pool. mutex_ held.
+  void drop_flight(Session& s);
+  void leave_share(std::uint64_t share);
+  /// Delivers the frame, or drops it when stale or the session is gone; true when delivered.
+  bool encode_one(EncodeTask& task, class JpegEncoder& encoder);
+  /// The session's frame left the encoder: idle again unless delivered to a paced session (then sending).
   void encode_done(std::uint64_t session);
   void finish(std::uint64_t key, RenderOutcome&& outcome);
   std::unique_ptr<Frame> take_frame();
@@ -167,8 +227,12 @@ class RenderScheduler {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::map<std::uint64_t, Session> sessions_;
-  std::uint64_t next_key_ = 1;
-  std::uint64_t rr_last_ = 0;  ///< the session rendered last: the round robin continues after it
+  std::map<std::uint64_t, Share> shares_;
+  std::map<std::string, std::uint64_t> named_shares_;
+  std::uint64_t next_key_ = 1, next_share_ = 1;
+  std::uint64_t rr_share_[2] = {0, 0};  ///< per class, the share served last: the round robin continues after it
+  /// Interactive slice time given while a still waited; at 4 slices' worth a still gets the next slice.
+  double interactive_ms_while_still_waits_ = 0;
   bool stop_ = false;
 
   std::mutex encode_mutex_;

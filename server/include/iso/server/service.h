@@ -47,6 +47,9 @@ struct HttpResponse {
   std::vector<std::pair<std::string, std::string>> headers;
 };
 using Respond = std::function<void(HttpResponse&&)>;
+/// What handle_http returns for a request whose answer is still being made (a render): the Beast layer calls it
+/// when the client goes away before the answer is written, and the work for it stops. Empty: nothing to stop.
+using Abandon = std::function<void()>;
 
 /// What a WebSocket session offers the logic; implemented by the Beast session. Thread-safe.
 class ClientConnection {
@@ -66,7 +69,8 @@ class Service;
 /// One WebSocket session's state: its default dataset, its scheduler session, its rate limit.
 class WsSession : public std::enable_shared_from_this<WsSession> {
  public:
-  WsSession(Service& service, std::weak_ptr<ClientConnection> connection, std::string default_dataset);
+  WsSession(Service& service, std::weak_ptr<ClientConnection> connection, std::string default_dataset,
+            std::string client);
   ~WsSession();
   void start();
   void on_text(std::string_view text);
@@ -83,6 +87,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   Service& service_;
   std::weak_ptr<ClientConnection> connection_;
   std::string default_dataset_;
+  std::string client_;  ///< Service::client_key: its session slot is given back under this key
   std::uint64_t key_ = 0;
   std::uint64_t renders_ = 0;  ///< render requests so far; a deferred submit only goes on if none came since
   double tokens_;
@@ -99,15 +104,19 @@ class Service {
   explicit Service(ServerConfig config);
   ~Service();
 
-  void handle_http(HttpRequest request, Respond respond);
+  Abandon handle_http(HttpRequest request, Respond respond);
   /// nullopt when the upgrade may go on; else the response that refuses it: 403 (Host, Origin), 401 (token),
-  /// 404 (dataset), 503 (sessions).
+  /// 404 (dataset), 503 (--max-sessions), 429 (--max-sessions-per-client).
   std::optional<HttpResponse> check_upgrade(const HttpRequest& request, const std::string& host);
   /// Opens the session whose upgrade check_upgrade allowed (it holds a session slot from then on, given back when
   /// the session closes).
   std::shared_ptr<WsSession> open_ws(const HttpRequest& request, std::weak_ptr<ClientConnection> connection);
-  /// Gives back the slot of an allowed upgrade whose handshake then failed (no session was opened).
-  void give_session_slot();
+  /// Gives back the slot of an allowed upgrade whose handshake then failed (no session was opened), or of a
+  /// session that ended; `client` is client_key of its request.
+  void give_session_slot(const std::string& client);
+  /// Who a request is for the per-client limits and the throttle: the client's address (the forwarded one behind
+  /// a trusted proxy), IPv6 by its /64.
+  std::string client_key(const HttpRequest& request) const;
   /// Stops the scheduler and closes every WebSocket with 1001 (going away).
   void shutdown();
 
@@ -151,10 +160,14 @@ class Service {
   /// nullopt when the request may go on; else 401 (no or a wrong token, counted against its address) or 429 (its
   /// address failed too often lately). `accept_cookie`: static files also take the cookie set with the page.
   std::optional<HttpResponse> check_token(const HttpRequest& request, bool accept_cookie = false);
-  void http_render(const HttpRequest& request, Respond respond);
+  Abandon http_render(const HttpRequest& request, Respond respond);
   void http_pick(const HttpRequest& request, Respond respond);
   void register_connection(const std::shared_ptr<ClientConnection>& c);
-  bool take_session_slot();
+  /// A session slot (global and per client); false when either limit is reached, with the refusal in `why`.
+  bool take_session_slot(const std::string& client, HttpResponse& why);
+  /// One of the client's --max-sessions-per-client (an HTTP render in progress); false when it has them all.
+  bool take_client_slot(const std::string& client);
+  void give_client_slot(const std::string& client);
 
   ServerConfig config_;
   Metrics metrics_;
@@ -169,6 +182,8 @@ class Service {
   std::vector<std::weak_ptr<ClientConnection>> connections_;
   bool shut_down_ = false;
   std::atomic<int> session_slots_{0};  ///< sessions open plus upgrades allowed and still in their handshake
+  std::mutex clients_mutex_;
+  std::map<std::string, int> client_slots_;  ///< per client_key: its sessions plus its HTTP renders in progress
 };
 
 /// Compares two strings in time that depends only on their lengths (tokens).
