@@ -85,6 +85,7 @@ void RenderScheduler::leave_share(std::uint64_t share) {
 
 void RenderScheduler::drop_flight(Session& s) {
   if (s.flight) {
+    log::scheduler()->debug("frame cancelled: id {} between its slices", s.flight->job.request.id);
     give_frame(std::move(s.flight->frame));
     s.flight.reset();
   }

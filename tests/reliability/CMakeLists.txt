@@ -3,12 +3,13 @@
 # descriptors of a server sharing the machine's cores). `ctest -L reliability` takes about 3 minutes on 2 cores.
 # The soak reads RELIABILITY_SOAK_S from the environment ctest runs in (60 s by default; CI may pass e.g. 20).
 if(TARGET isowave)
-  set(ISO_RELIABILITY_TESTS soak slow_consumer churn slowloris faults)
+  set(ISO_RELIABILITY_TESTS soak slow_consumer churn slowloris faults hostile_client)
   set(ISO_RELIABILITY_TIMEOUT_soak 240)
   set(ISO_RELIABILITY_TIMEOUT_slow_consumer 240)
   set(ISO_RELIABILITY_TIMEOUT_churn 360)
   set(ISO_RELIABILITY_TIMEOUT_slowloris 120)
   set(ISO_RELIABILITY_TIMEOUT_faults 180)
+  set(ISO_RELIABILITY_TIMEOUT_hostile_client 180)
   foreach(t IN LISTS ISO_RELIABILITY_TESTS)
     add_test(NAME reliability.${t}
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_${t}.py

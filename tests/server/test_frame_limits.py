@@ -1,11 +1,13 @@
 #!/usr/bin/python3
 """What one frame may cost, against a real `isowave serve` ($ISOWAVE_BIN): a march step finer than 1/64 voxel and
 a frame estimated over --max-frame-cost are refused before any work, a frame past --max-frame-ms is stopped and
-answered with an error that says so, and a WebSocket closed during an expensive frame stops it within 50 ms
-(measured as the queue time of the next client's frame). The server serves on after each."""
+answered with an error that says so, and a WebSocket or an HTTP client closed during an expensive frame stops it
+within 50 ms (measured from the close to the server's log line). The server serves on after each."""
 import asyncio
+import datetime
 import json
 import os
+import socket
 import sys
 import time
 import unittest
@@ -28,9 +30,10 @@ EXPENSIVE = dict(roots="march", march_step=1 / 64, precision="double", culling=F
 
 class LimitCase(unittest.TestCase):
     extra_args = ()
+    log_level = "warn"
 
     def setUp(self):
-        self.server = Server(*self.extra_args, datasets=(SPHERE,))
+        self.server = Server(*self.extra_args, datasets=(SPHERE,), log_level=self.log_level)
 
     def tearDown(self):
         self.server.stop()
@@ -79,26 +82,53 @@ class DeadlineTest(LimitCase):
 
 
 class CancelTest(LimitCase):
+    """A client that goes away mid-frame stops its frame within 50 ms: measured from the moment the test closed the
+    socket to the server's "frame cancelled" log line (both wall-clock time on this machine, the log's to the ms).
+    The next client's queue time would not show it: frames of different clients interleave in slices anyway."""
     extra_args = ("--max-frame-cost", "0", "--max-frame-ms", "0")
+    log_level = "debug"
+
+    def cancelled_after(self, closed_at, timeout=5.0):
+        """Seconds from `closed_at` (time.time()) to the first "frame cancelled" line logged after it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with open(self.server.stderr_path, "rb") as f:
+                for line in f.read().decode(errors="replace").splitlines():
+                    if "frame cancelled" not in line:
+                        continue
+                    stamp = datetime.datetime.strptime(line[:23], "%Y-%m-%d %H:%M:%S.%f").timestamp()
+                    if stamp >= closed_at - 0.002:
+                        return stamp - closed_at
+            time.sleep(0.02)
+        self.fail("no 'frame cancelled' line after the client went away: " + self.server.stderr_tail(800))
+
+    def assert_stopped_within_50_ms(self, closed_at, what):
+        after = self.cancelled_after(closed_at)
+        print(f"\n{what}: the frame stopped {after * 1e3:.0f} ms after the client went away", file=sys.stderr)
+        self.assertLess(after, 0.050, what)
+        self.assert_still_serves()
 
     def test_a_closed_websocket_stops_its_frame_within_50_ms(self):
-        # Baseline: a cheap frame's time in the queue on an idle server.
-        base = [float(self.render()[1]["X-Isowave-Queue-Ms"]) for _ in range(3)]
-
         async def start_and_close():
             async with websockets.connect(f"ws://127.0.0.1:{self.server.port}/ws?dataset=sphere",
                                           max_size=None) as ws:
                 await ws.recv()  # hello
                 await ws.send(render_msg(1, iso=300.0, quality="still", camera=SPHERE_CAMERA, **EXPENSIVE))
                 await asyncio.sleep(0.4)  # rendering by now (seconds of work)
+                return time.time()
             # Leaving the block closed the socket.
-        asyncio.run(asyncio.wait_for(start_and_close(), 30))
-        status, headers, answer, elapsed = self.render()
-        self.assertEqual(status, 200, answer[:200])
-        queued = float(headers["X-Isowave-Queue-Ms"])
-        print(f"\nqueue time of the next frame: {queued:.1f} ms after the close (idle: {max(base):.1f} ms)",
-              file=sys.stderr)
-        self.assertLess(queued, 50 + max(base), "the closed session's frame kept the device")
+        closed_at = asyncio.run(asyncio.wait_for(start_and_close(), 30))
+        self.assert_stopped_within_50_ms(closed_at, "closed WebSocket")
+
+    def test_a_closed_http_client_stops_its_frame_within_50_ms(self):
+        b = body(**EXPENSIVE).encode()
+        s = socket.create_connection(("127.0.0.1", self.server.port), timeout=10)
+        s.sendall(b"POST /api/render HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                  b"Content-Length: " + str(len(b)).encode() + b"\r\n\r\n" + b)
+        time.sleep(0.4)  # rendering by now (seconds of work)
+        closed_at = time.time()
+        s.close()
+        self.assert_stopped_within_50_ms(closed_at, "closed HTTP client")
 
 
 if __name__ == "__main__":
