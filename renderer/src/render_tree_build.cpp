@@ -234,7 +234,10 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
   tree->value_range_ = volume.value_range();
   tree->source_ = volume.source;
   BuildStats& st = tree->stats_;
+  // The build's parallel loops (over planes) check the flag per index; so do the stages between them.
+  const CancelScope cancel_scope(opt.cancel);
   auto report = [&](const char* stage, double f) {
+    if (opt.cancel != nullptr && opt.cancel->load()) throw Cancelled();
     if (opt.progress) opt.progress(stage, f);
   };
 

@@ -8,12 +8,17 @@ namespace {
 // Set while a thread runs tasks of a parallel_for: a nested call then runs serially instead of waiting for
 // workers that are busy with the outer loop (which would deadlock).
 thread_local bool in_pool_task = false;
+thread_local const std::atomic<bool>* cancel_scope = nullptr;
 struct TaskScope {
   bool previous;
   TaskScope() : previous(in_pool_task) { in_pool_task = true; }
   ~TaskScope() { in_pool_task = previous; }
 };
 }  // namespace
+
+CancelScope::CancelScope(const std::atomic<bool>* flag) : previous_(cancel_scope) { cancel_scope = flag; }
+CancelScope::~CancelScope() { cancel_scope = previous_; }
+const std::atomic<bool>* CancelScope::current() { return cancel_scope; }
 
 ThreadPool::ThreadPool(unsigned threads) {
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());

@@ -1,5 +1,5 @@
-// The dataset registry: lazy volume loads and tree builds on one worker thread, shared futures for waiters,
-// LRU eviction under the memory budget.
+// The dataset registry: lazy tree builds on a build worker and summary loads on a loader worker, shared futures
+// for waiters, failures remembered for a back-off, LRU eviction under the memory budget.
 #include "iso/server/dataset_registry.h"
 
 #include <spdlog/spdlog.h>
@@ -9,6 +9,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "iso/thread_pool.h"
 #include "iso/volume_stats.h"
 #include "logging.h"
 
@@ -46,8 +47,9 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-DatasetRegistry::DatasetRegistry(std::vector<DatasetSpec> datasets, std::size_t memory_budget_bytes)
-    : budget_(memory_budget_bytes) {
+DatasetRegistry::DatasetRegistry(std::vector<DatasetSpec> datasets, std::size_t memory_budget_bytes,
+                                 RegistryOptions options)
+    : budget_(memory_budget_bytes), options_(options) {
   for (auto& spec : datasets) {
     Entry e;
     e.summary.name = spec.name;
@@ -57,16 +59,38 @@ DatasetRegistry::DatasetRegistry(std::vector<DatasetSpec> datasets, std::size_t 
     if (!entries_.emplace(name, std::move(e)).second)
       throw std::invalid_argument("dataset '" + name + "' is given twice");
   }
-  worker_ = std::thread([this] { worker_loop(); });
+  builder_.thread = std::thread([this] { worker_loop(builder_); });
+  loader_.thread = std::thread([this] { worker_loop(loader_); });
 }
 
-DatasetRegistry::~DatasetRegistry() {
+DatasetRegistry::~DatasetRegistry() { stop(); }
+
+void DatasetRegistry::stop() {
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     stop_ = true;
+    builder_.queue.clear();
+    loader_.queue.clear();
   }
+  cancel_builds_ = true;  // the build in progress throws Cancelled within one plane
   queue_cv_.notify_all();
-  worker_.join();
+  idle_cv_.notify_all();
+  for (Worker* w : {&builder_, &loader_})
+    if (w->thread.joinable()) w->thread.join();
+  // Whoever still waits is told nothing (their callbacks would reach a scheduler that is stopping); a future
+  // still pending gets the reason.
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& [name, e] : entries_)
+    for (auto& [degree, slot] : e.trees) {
+      slot.waiters.clear();
+      if (!slot.ready && slot.promise) {
+        try {
+          slot.promise->set_exception(std::make_exception_ptr(std::runtime_error("the server is shutting down")));
+        } catch (const std::future_error&) {  // already satisfied by the cancelled build
+        }
+        slot.promise.reset();
+      }
+    }
 }
 
 bool DatasetRegistry::contains(const std::string& name) const {
@@ -81,26 +105,27 @@ std::vector<std::string> DatasetRegistry::names() const {
   return out;
 }
 
-void DatasetRegistry::post(std::function<void()> job) {
+void DatasetRegistry::post(Worker& w, std::function<void()> job) {
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
-    queue_.push_back(std::move(job));
+    if (stop_) return;
+    w.queue.push_back(std::move(job));
   }
-  queue_cv_.notify_one();
+  queue_cv_.notify_all();
 }
 
-void DatasetRegistry::worker_loop() {
+void DatasetRegistry::worker_loop(Worker& w) {
   for (;;) {
     std::function<void()> job;
     {
       std::unique_lock<std::mutex> lock(queue_mutex_);
-      busy_ = false;
+      w.busy = false;
       idle_cv_.notify_all();
-      queue_cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+      queue_cv_.wait(lock, [&] { return stop_ || !w.queue.empty(); });
       if (stop_) return;
-      job = std::move(queue_.front());
-      queue_.pop_front();
-      busy_ = true;
+      job = std::move(w.queue.front());
+      w.queue.pop_front();
+      w.busy = true;
     }
     try {
       job();
@@ -112,15 +137,50 @@ void DatasetRegistry::worker_loop() {
 
 void DatasetRegistry::wait_idle() {
   std::unique_lock<std::mutex> lock(queue_mutex_);
-  idle_cv_.wait(lock, [&] { return stop_ || (queue_.empty() && !busy_); });
+  idle_cv_.wait(lock, [&] {
+    return stop_ || (builder_.queue.empty() && !builder_.busy && loader_.queue.empty() && !loader_.busy);
+  });
 }
 
 TreeFuture DatasetRegistry::tree(const std::string& name, int degree, std::function<void()> on_ready) {
   if (degree < 1 || degree > 3) throw std::invalid_argument("degree must be 1, 2 or 3");
+  {
+    std::lock_guard<std::mutex> queue(queue_mutex_);
+    if (stop_) throw std::runtime_error("the server is shutting down");
+  }
   std::unique_lock<std::mutex> lock(mutex_);
   auto it = entries_.find(name);
   if (it == entries_.end()) throw std::out_of_range("unknown dataset '" + name + "'");
   Entry& e = it->second;
+  // A failure within its back-off is answered at once, without another build.
+  if (auto failed = e.failed_builds.find(degree); failed != e.failed_builds.end()) {
+    if (std::chrono::steady_clock::now() < failed->second.until) {
+      std::promise<TreePtr> p;
+      p.set_exception(std::make_exception_ptr(std::runtime_error(failed->second.error)));
+      lock.unlock();
+      if (on_ready) on_ready();
+      return p.get_future().share();
+    }
+    e.failed_builds.erase(failed);
+  }
+  // A tree evicted while still in use: taken back rather than built twice.
+  if (auto ev = e.evicted.find(degree); ev != e.evicted.end() && e.trees.count(degree) == 0) {
+    if (TreePtr alive = ev->second.lock()) {
+      TreeSlot slot;
+      slot.promise = std::make_shared<std::promise<TreePtr>>();
+      slot.future = slot.promise->get_future().share();
+      slot.promise->set_value(alive);
+      slot.ready = true;
+      slot.bytes = alive->resident_bytes();
+      slot.last_use = ++clock_;
+      e.trees.emplace(degree, std::move(slot));
+      auto& built = e.summary.degrees_built;
+      if (std::find(built.begin(), built.end(), degree) == built.end()) built.push_back(degree);
+      std::sort(built.begin(), built.end());
+      log::registry()->info("taken back: {} degree {} (evicted, still in use)", name, degree);
+    }
+    e.evicted.erase(ev);
+  }
   auto slot_it = e.trees.find(degree);
   if (slot_it != e.trees.end()) {
     TreeSlot& slot = slot_it->second;
@@ -144,19 +204,33 @@ TreeFuture DatasetRegistry::tree(const std::string& name, int degree, std::funct
   e.trees.emplace(degree, std::move(slot));
   lock.unlock();
   log::registry()->info("build queued: {} degree {}", name, degree);
-  post([this, name, degree] { build_tree(name, degree); });
+  post(builder_, [this, name, degree] { build_tree(name, degree); });
   return f;
 }
 
 std::shared_ptr<const Volume> DatasetRegistry::ensure_volume(const std::string& name) {
   DatasetSpec spec;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    std::unique_lock<std::mutex> lock(mutex_);
     Entry& e = entries_.at(name);
     e.volume_last_use = ++clock_;
+    // The other worker is reading it: wait for that read instead of making a second copy.
+    loaded_cv_.wait(lock, [&] { return !e.loading; });
     if (e.volume) return e.volume;
     spec = e.spec;
+    e.loading = true;
   }
+  struct LoadingDone {
+    DatasetRegistry& r;
+    const std::string& name;
+    ~LoadingDone() {
+      {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        r.entries_.at(name).loading = false;
+      }
+      r.loaded_cv_.notify_all();
+    }
+  } loading_done{*this, name};
   const auto t0 = std::chrono::steady_clock::now();
   log::registry()->info("load start: {} from {}", name, spec.path);
   int last_decile = -1;
@@ -181,6 +255,7 @@ std::shared_ptr<const Volume> DatasetRegistry::ensure_volume(const std::string& 
   std::lock_guard<std::mutex> lock(mutex_);
   Entry& e = entries_.at(name);
   e.volume = vol;
+  e.failed_load.reset();
   s.name = e.summary.name;
   s.source = e.summary.source;
   s.loaded = true;  // and no error: a later load that works clears an earlier failure
@@ -204,6 +279,7 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
     auto vol = ensure_volume(name);
     BuildOptions opts;
     opts.degree = degree;
+    opts.cancel = &cancel_builds_;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       opts.mode = entries_.at(name).spec.mode;
@@ -224,6 +300,9 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
     tree = RenderTree::build(*vol, opts);
     log::registry()->info("build done: {} degree {}: {} levels, {:.1f} MiB in {:.0f} ms", name, degree,
                           tree->level_count(), tree->resident_bytes() / 1048576.0, ms_since(t0));
+  } catch (const Cancelled&) {
+    log::registry()->info("build cancelled: {} degree {} (shutting down)", name, degree);
+    return;  // stop() tells the future and drops the waiters
   } catch (const std::exception& e) {
     // The log keeps the full message; the waiters (clients) get it without the server's directories.
     log::registry()->error("build failed: {} degree {}: {}", name, degree, e.what());
@@ -252,24 +331,24 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
       e.summary.error.clear();
       evict_to_budget(name, degree);
     } else {
-      // A failed build is not cached: the error goes to the waiters, a later request tries again.
+      // The error goes to the waiters, and to every request within the back-off; a later one tries again.
       promise->set_exception(error);
       e.summary.error = error_text;
       e.trees.erase(degree);
+      e.failed_builds[degree] = Failure{error_text, std::chrono::steady_clock::now() + options_.failure_backoff};
     }
   }
   for (auto& w : waiters) w();
 }
 
+std::size_t DatasetRegistry::total_bytes() const {
+  std::size_t t = 0;
+  for (const auto& [n, b] : bytes_by_dataset_locked()) t += b;
+  return t;
+}
+
 void DatasetRegistry::evict_to_budget(const std::string& keep_name, int keep_degree) {
-  auto total = [&] {
-    std::size_t t = 0;
-    for (const auto& [n, e] : entries_) {
-      if (e.volume) t += e.volume->samples.size() * sizeof(float);
-      for (const auto& [d, s] : e.trees) t += s.bytes;
-    }
-    return t;
-  };
+  auto total = [&] { return total_bytes(); };
   while (total() > budget_) {
     // The least recently used ready tree or loaded volume, never the one just made.
     std::string victim;
@@ -289,7 +368,8 @@ void DatasetRegistry::evict_to_budget(const std::string& keep_name, int keep_deg
       }
     }
     if (victim.empty()) {
-      log::registry()->warn("memory budget {:.0f} MiB is below what one dataset needs ({:.0f} MiB)",
+      log::registry()->warn("memory budget {:.0f} MiB is below what is resident ({:.0f} MiB): the dataset in use, "
+                            "and trees evicted that frames in flight still hold",
                             budget_ / 1048576.0, total() / 1048576.0);
       return;
     }
@@ -300,6 +380,8 @@ void DatasetRegistry::evict_to_budget(const std::string& keep_name, int keep_deg
     } else {
       log::registry()->info("evict: {} degree {} tree ({:.1f} MiB)", victim, victim_degree,
                             e.trees.at(victim_degree).bytes / 1048576.0);
+      // Frames in flight may still hold it: it is counted while it lives, and taken back if asked for.
+      e.evicted[victim_degree] = e.trees.at(victim_degree).future.get();
       e.trees.erase(victim_degree);
       auto& built = e.summary.degrees_built;
       built.erase(std::remove(built.begin(), built.end(), victim_degree), built.end());
@@ -308,8 +390,19 @@ void DatasetRegistry::evict_to_budget(const std::string& keep_name, int keep_deg
 }
 
 void DatasetRegistry::describe_async(std::function<void(std::vector<DatasetSummary>)> done) {
-  post([this, done = std::move(done)] {
-    for (const auto& name : names()) {
+  // Those never loaded, and not failed within their back-off: the others' summaries are known (a summary stays
+  // when the budget evicts its volume, so nothing is read again for it).
+  auto missing = [this] {
+    std::vector<std::string> out;
+    const auto now = std::chrono::steady_clock::now();
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [name, e] : entries_)
+      if (!e.summary.loaded && !(e.failed_load && now < e.failed_load->until)) out.push_back(name);
+    return out;
+  };
+  if (missing().empty()) return done(describe_now());
+  post(loader_, [this, missing, done = std::move(done)] {
+    for (const auto& name : missing()) {
       try {
         ensure_volume(name);
       } catch (const std::exception& e) {
@@ -317,6 +410,7 @@ void DatasetRegistry::describe_async(std::function<void(std::vector<DatasetSumma
         std::lock_guard<std::mutex> lock(mutex_);
         Entry& entry = entries_.at(name);
         entry.summary.error = without_path(e.what(), entry.spec.path);
+        entry.failed_load = Failure{entry.summary.error, std::chrono::steady_clock::now() + options_.failure_backoff};
       }
     }
     done(describe_now());
@@ -338,10 +432,17 @@ DatasetSummary DatasetRegistry::describe(const std::string& name) {
 
 std::map<std::string, std::size_t> DatasetRegistry::resident_bytes_by_dataset() const {
   std::lock_guard<std::mutex> lock(mutex_);
+  return bytes_by_dataset_locked();
+}
+
+std::map<std::string, std::size_t> DatasetRegistry::bytes_by_dataset_locked() const {
   std::map<std::string, std::size_t> out;
   for (const auto& [n, e] : entries_) {
     std::size_t b = e.volume ? e.volume->samples.size() * sizeof(float) : 0;
     for (const auto& [d, s] : e.trees) b += s.bytes;
+    // Evicted trees that frames still hold are in memory all the same.
+    for (const auto& [d, weak] : e.evicted)
+      if (TreePtr alive = weak.lock()) b += alive->resident_bytes();
     out[n] = b;
   }
   return out;

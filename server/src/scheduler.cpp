@@ -54,6 +54,18 @@ void RenderScheduler::stop() {
   encode_wake_.notify_all();
   for (auto& t : encoder_threads_)
     if (t.joinable()) t.join();
+  encoder_threads_.clear();
+  // Last: the sessions' callbacks own connections (an HTTP render's respond holds its HttpConnection), which
+  // must go before the io_context their sockets belong to.
+  std::map<std::uint64_t, Session> sessions;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    sessions.swap(sessions_);
+    shares_.clear();
+    named_shares_.clear();
+  }
+  std::lock_guard<std::mutex> encode(encode_mutex_);
+  cpu_tasks_.clear();
 }
 
 std::uint64_t RenderScheduler::open_session(Deliver deliver, SessionOptions options) {

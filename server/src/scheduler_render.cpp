@@ -183,6 +183,8 @@ RenderScheduler::EncodeTask RenderScheduler::frame_rendered(Session& s, std::uin
   s.stage = Stage::encoding;
   s.follow_up_in_flight = false;
   s.last_rendered = f.job;
+  s.last_rendered->tree = TreeFuture();  // weakly: the session's last frame must not pin an evicted tree
+  s.last_rendered->rendered_tree = f.tree;
   SessionCounters& c = s.counters;
   const double render_ms = f.stats.render_ms;
   c.mean_render_ms = (c.mean_render_ms * double(c.frames) + render_ms) / double(c.frames + 1);

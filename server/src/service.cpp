@@ -154,7 +154,15 @@ void Service::shutdown() {
     shut_down_ = true;
     conns.swap(connections_);
   }
+  // Staged, each stage before what it calls is gone (the listener already stopped accepting): the registry's
+  // build is cancelled and its waiters dropped (they call the scheduler), then the scheduler cancels the frames,
+  // joins its threads and drops its sessions (they hold connections), then every WebSocket gets 1001; the caller
+  // stops the io_context after a short drain, and destroys this before it.
+  log::http()->info("shutdown: cancelling builds");
+  registry_->stop();
+  log::http()->info("shutdown: stopping the scheduler");
   scheduler_->stop();
+  log::http()->info("shutdown: closing {} connections", conns.size());
   for (auto& w : conns)
     if (auto c = w.lock()) c->close(1001, "server shutting down");
 }

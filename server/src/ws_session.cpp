@@ -207,11 +207,26 @@ void WsSession::handle_pick(const proto::PickRequest& pick) {
   const auto& cam = last->request.frame.camera;
   // Which coordinate is off (pick_pixel's error names the pixel, not the field).
   const std::string field = pick.x < 0 || pick.x >= cam.width ? "x" : (pick.y < 0 || pick.y >= cam.height ? "y" : "");
-  const bool posted = service_.scheduler().post_pick([weak, job = std::move(*last), pick, field]() {
+  // The frame's tree, if it is still alive; else the registry's (rebuilt if the budget evicted it meanwhile).
+  TreeFuture tf;
+  if (TreePtr alive = last->rendered_tree.lock()) {
+    std::promise<TreePtr> p;
+    p.set_value(std::move(alive));
+    tf = p.get_future().share();
+  } else {
+    try {
+      tf = service_.registry().tree(last->request.dataset, last->request.degree);
+    } catch (const std::exception& e) {
+      return send_error(proto::ErrorCode::internal, e.what(), pick.id);
+    }
+    if (tf.wait_for(std::chrono::seconds(0)) != std::future_status::ready)
+      return send_error(proto::ErrorCode::busy, "the dataset's tree is being built again; retry the pick", pick.id);
+  }
+  const bool posted = service_.scheduler().post_pick([weak, tf, job = std::move(*last), pick, field]() {
     auto c = weak.lock();
     if (!c) return;
     try {
-      const PickHit h = pick_pixel(*job.tree.get(), job.request.frame, pick.x, pick.y);
+      const PickHit h = pick_pixel(*tf.get(), job.request.frame, pick.x, pick.y);
       c->send_text(proto::pick_json(Service::to_pick_result(h, pick.id)));
     } catch (const std::invalid_argument& e) {
       c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, field));

@@ -6,11 +6,18 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <atomic>
+#include <condition_variable>
+#include <mutex>
 #include <future>
+#include <thread>
 #include <string>
 #include <unistd.h>
 
+#include "iso/cpu_renderer.h"
 #include "iso/render_tree.h"
+#include "iso/server/metrics.h"
+#include "iso/server/scheduler.h"
 #include "iso/server/dataset_registry.h"
 #include "iso/synthetic.h"
 
@@ -60,7 +67,9 @@ TEST(Registry, AFailedBuildIsAnErrorInTheFutureAndALaterCallRetries) {
   ASSERT_NE(mkdtemp(tmpl), nullptr);
   const std::string dir = tmpl;
   const std::string path = dir + "/cube_8x8x8_uint8.raw";  // dims and type from the name; no file yet
-  DatasetRegistry reg({spec("cube", path)}, std::size_t(1) << 30);
+  RegistryOptions no_backoff;
+  no_backoff.failure_backoff = std::chrono::milliseconds(0);
+  DatasetRegistry reg({spec("cube", path)}, std::size_t(1) << 30, no_backoff);
   TreeFuture bad = reg.tree("cube", 1);
   ASSERT_EQ(bad.wait_for(30s), std::future_status::ready);
   try {
@@ -105,14 +114,153 @@ TEST(Registry, MemoryBudgetEvictsTheLeastRecentlyUsedTree) {
   TreePtr t1 = get_within(reg.tree("s", 1), 30s);
   reg.wait_idle();
   EXPECT_EQ(reg.describe_now()[0].degrees_built, (std::vector<int>{1}));
+  EXPECT_EQ(t1->degree(), 1);
+  t1.reset();  // nobody renders with it any more
   TreePtr t2 = get_within(reg.tree("s", 2), 30s);
   reg.wait_idle();
   EXPECT_EQ(reg.describe_now()[0].degrees_built, (std::vector<int>{2})) << "degree 1 should have been evicted";
   EXPECT_LE(reg.resident_bytes(), reg.memory_budget());
-  // A session still holding the evicted tree keeps it alive; asking again rebuilds it.
-  EXPECT_EQ(t1->degree(), 1);
+  // Asking again builds it anew.
   TreePtr t1b = get_within(reg.tree("s", 1), 30s);
-  EXPECT_NE(t1.get(), t1b.get()) << "an evicted tree must be rebuilt, not served from the cache";
+  EXPECT_EQ(t1b->degree(), 1);
+}
+
+// Eviction while a session holds its tree: a session's last frame keeps its tree only weakly (for picks), so once
+// the session renders another degree, resident memory is back within the budget.
+TEST(Registry, ASessionsLastFrameDoesNotKeepAnEvictedTreeResident) {
+  const Volume v = make_synthetic("sphere", 32);
+  std::size_t biggest = 0;
+  for (int d : {1, 2}) {
+    BuildOptions o;
+    o.degree = d;
+    biggest = std::max(biggest, RenderTree::build(v, o)->resident_bytes());
+  }
+  DatasetRegistry reg({spec("s", "synth:sphere:32")}, biggest + 4096);
+  CpuRenderer cpu;
+  Metrics metrics;
+  RenderScheduler sched(cpu, metrics, SchedulerOptions{});
+  std::mutex m;
+  std::condition_variable cv;
+  int frames = 0;
+  const auto session = sched.open_session([&](RenderOutcome&& out) {
+    EXPECT_TRUE(out.ok) << out.message;
+    std::lock_guard<std::mutex> lock(m);
+    ++frames;
+    cv.notify_all();
+  });
+  auto render = [&](int degree) {
+    RenderJob job;
+    job.request.dataset = "s";
+    job.request.degree = degree;
+    job.request.quality = proto::Quality::still;
+    job.request.frame.camera.eye = {60, -40, 30};
+    job.request.frame.camera.target = {15.5, 15.5, 15.5};
+    job.request.frame.camera.width = 64;
+    job.request.frame.camera.height = 48;
+    job.request.frame.isos = {IsoSurface{100.0}};
+    job.tree = reg.tree("s", degree);
+    get_within(job.tree, 30s);
+    std::unique_lock<std::mutex> lock(m);
+    const int before = frames;
+    lock.unlock();
+    sched.submit(session, std::move(job));
+    lock.lock();
+    ASSERT_TRUE(cv.wait_for(lock, 10s, [&] { return frames > before; }));
+  };
+  render(1);
+  render(2);  // evicts degree 1, which the session's last frame was rendered with
+  reg.wait_idle();
+  std::this_thread::sleep_for(50ms);  // the encoder has let go of the frame it delivered
+  EXPECT_LE(reg.resident_bytes(), reg.memory_budget()) << "an evicted tree is still held by the session";
+  auto last = sched.last_rendered(session);
+  ASSERT_TRUE(last);
+  EXPECT_FALSE(last->tree.valid()) << "the last frame holds its tree weakly";
+  EXPECT_FALSE(last->rendered_tree.expired()) << "degree 2's tree is the registry's and alive";
+  sched.stop();
+}
+
+// A tree evicted while a frame still holds it is resident all the same: it is counted, and asking for it again
+// takes it back instead of building a second copy.
+TEST(Registry, AnEvictedTreeStillInUseIsCountedAndTakenBack) {
+  const Volume v = make_synthetic("sphere", 32);
+  std::size_t biggest = 0;
+  for (int d : {1, 2}) {
+    BuildOptions o;
+    o.degree = d;
+    biggest = std::max(biggest, RenderTree::build(v, o)->resident_bytes());
+  }
+  DatasetRegistry reg({spec("s", "synth:sphere:32")}, biggest + 4096);
+  TreePtr held = get_within(reg.tree("s", 1), 30s);
+  TreePtr t2 = get_within(reg.tree("s", 2), 30s);
+  reg.wait_idle();
+  EXPECT_EQ(reg.describe_now()[0].degrees_built, (std::vector<int>{2}));
+  EXPECT_GE(reg.resident_bytes(), held->resident_bytes() + t2->resident_bytes())
+      << "the evicted tree is still in memory and must be counted";
+  TreePtr again = get_within(reg.tree("s", 1), 1s);
+  EXPECT_EQ(again.get(), held.get()) << "taken back, not built a second time";
+}
+
+TEST(Registry, AFailedBuildIsAnsweredFromItsBackOffWithoutAnotherBuild) {
+  char tmpl[] = "/tmp/isowave-reg-XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  const std::string path = dir + "/cube_8x8x8_uint8.raw";  // no file
+  DatasetRegistry reg({spec("cube", path)}, std::size_t(1) << 30);  // the default back-off: 30 s
+  TreeFuture bad = reg.tree("cube", 1);
+  ASSERT_EQ(bad.wait_for(30s), std::future_status::ready);
+  EXPECT_THROW(bad.get(), std::exception);
+  reg.wait_idle();
+  {
+    std::ofstream out(path, std::ios::binary);  // the file appears, but within the back-off nothing is retried
+    for (int i = 0; i < 512; ++i) out.put(static_cast<char>(i % 200));
+  }
+  bool told = false;
+  TreeFuture again = reg.tree("cube", 1, [&] { told = true; });
+  EXPECT_TRUE(told) << "a failure in its back-off is answered at once";
+  ASSERT_EQ(again.wait_for(0s), std::future_status::ready) << "no build was queued";
+  try {
+    again.get();
+    ADD_FAILURE() << "the remembered failure should have been answered";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("cube_8x8x8_uint8.raw"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// `datasets` (describe_async) never waits for a build: the loader is a worker of its own, and a volume evicted
+// after it was described is not read again.
+TEST(Registry, DescribeDoesNotWaitForABuildNorReloadEvictedVolumes) {
+  DatasetRegistry reg({spec("big", "synth:sphere:160"), spec("small", "synth:sphere:16")}, std::size_t(1) << 30);
+  std::promise<std::vector<DatasetSummary>> first;
+  reg.describe_async([&](std::vector<DatasetSummary> all) { first.set_value(std::move(all)); });
+  ASSERT_EQ(first.get_future().wait_for(30s), std::future_status::ready);
+  TreeFuture building = reg.tree("big", 3);  // about a second of work on the build worker
+  const auto t0 = std::chrono::steady_clock::now();
+  std::promise<std::vector<DatasetSummary>> second;
+  reg.describe_async([&](std::vector<DatasetSummary> all) { second.set_value(std::move(all)); });
+  auto f = second.get_future();
+  ASSERT_EQ(f.wait_for(30s), std::future_status::ready);
+  const double waited_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_LT(waited_ms, 50) << "datasets waited behind the build";
+  EXPECT_EQ(building.wait_for(0s), std::future_status::timeout) << "the build should still be running";
+  for (const auto& s : f.get()) EXPECT_TRUE(s.loaded) << s.name;
+  get_within(building, 60s);
+}
+
+// stop() cancels the build in progress within one plane and drops its waiters; later requests are refused.
+TEST(Registry, StopCancelsTheBuildInProgressAndDropsItsWaiters) {
+  DatasetRegistry reg({spec("big", "synth:sphere:192")}, std::size_t(1) << 30);
+  std::atomic<int> told{0};
+  TreeFuture f = reg.tree("big", 3, [&] { ++told; });
+  std::this_thread::sleep_for(300ms);  // loaded and building by now
+  const auto t0 = std::chrono::steady_clock::now();
+  reg.stop();
+  const double stop_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_LT(stop_ms, 200) << "stop() waited for the build to end";
+  EXPECT_EQ(told.load(), 0) << "a waiter was called after stop";
+  ASSERT_EQ(f.wait_for(0s), std::future_status::ready);
+  EXPECT_THROW(f.get(), std::exception);
+  EXPECT_THROW(reg.tree("big", 3), std::runtime_error);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 /// every session. Coefficients are stored, not per-voxel polynomials: a cell's polynomial is built on the fly.
 
 #include <array>
+#include <atomic>
 #include <cstddef>
 #include <functional>
 #include <memory>
@@ -39,6 +40,8 @@ struct BuildOptions {
   /// tree of issue 2's 1.6× budget, the same images.
   bool cell_ranges = true;
   BuildProgressFn progress;
+  /// Set from any thread to stop the build: it throws iso::Cancelled (thread_pool.h) within one plane's work.
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// How well the stored (possibly compressed) level 0 reproduces the original samples.

@@ -16,6 +16,7 @@
 #include <cstddef>
 #include <functional>
 #include <mutex>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
@@ -59,9 +60,35 @@ class ThreadPool {
   std::exception_ptr error_;
 };
 
-/// Convenience: ThreadPool::global().parallel_for(...).
+/// What a stopped job throws (CancelScope).
+struct Cancelled : std::runtime_error {
+  Cancelled() : std::runtime_error("cancelled") {}
+};
+
+/// While one lives on a thread, the free parallel_for below, called from that thread, checks `flag` before each
+/// index it runs and throws Cancelled once it is set. The tree build's loops run over planes (or chunks of
+/// planes), so a build stops within one plane's work (RenderTree::build with BuildOptions::cancel).
+class CancelScope {
+ public:
+  explicit CancelScope(const std::atomic<bool>* flag);
+  ~CancelScope();
+  CancelScope(const CancelScope&) = delete;
+  CancelScope& operator=(const CancelScope&) = delete;
+  /// The innermost scope's flag on this thread, or nullptr.
+  static const std::atomic<bool>* current();
+
+ private:
+  const std::atomic<bool>* previous_;
+};
+
+/// Convenience: ThreadPool::global().parallel_for(...), stoppable through the caller's CancelScope.
 inline void parallel_for(std::size_t begin, std::size_t end, std::size_t grain, const std::function<void(std::size_t)>& fn) {
-  ThreadPool::global().parallel_for(begin, end, grain, fn);
+  const std::atomic<bool>* stop = CancelScope::current();
+  if (stop == nullptr) return ThreadPool::global().parallel_for(begin, end, grain, fn);
+  ThreadPool::global().parallel_for(begin, end, grain, [&](std::size_t i) {
+    if (stop->load(std::memory_order_relaxed)) throw Cancelled();
+    fn(i);
+  });
 }
 
 }  // namespace iso

@@ -3,9 +3,16 @@
 /// The datasets a server knows, their volumes and their render trees. A tree is built on first use per degree
 /// ("model only what a scene needs"), logged with progress, cached and shared by every session; two sessions
 /// asking for a tree being built wait for the same build. A memory budget evicts the least recently used trees
-/// and volumes. Loading and building happen on the registry's own worker thread, never on a caller's.
+/// and volumes. Building happens on the registry's build worker, loading a volume only for its summary (the
+/// `datasets` answer) on a second worker, never on a caller's thread: a new page's `datasets` does not wait for a
+/// build. A failed build or load is remembered with its error for `failure_backoff`, so a broken dataset is not
+/// rebuilt on every request. A tree evicted while someone still renders with it stays counted as resident, and a
+/// request for it takes it back instead of building a second copy. stop() cancels the build in progress (within
+/// one plane) and drops the waiters: the server's shutdown calls it before it stops the scheduler they call.
 
 #include <array>
+#include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -14,6 +21,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -41,9 +49,14 @@ struct DatasetSummary {
   int levels = 0;
 };
 
+struct RegistryOptions {
+  /// How long a failed build or load is answered with its error before it is tried again.
+  std::chrono::milliseconds failure_backoff{30000};
+};
+
 class DatasetRegistry {
  public:
-  DatasetRegistry(std::vector<DatasetSpec> datasets, std::size_t memory_budget_bytes);
+  DatasetRegistry(std::vector<DatasetSpec> datasets, std::size_t memory_budget_bytes, RegistryOptions options = {});
   ~DatasetRegistry();
   DatasetRegistry(const DatasetRegistry&) = delete;
   DatasetRegistry& operator=(const DatasetRegistry&) = delete;
@@ -52,10 +65,12 @@ class DatasetRegistry {
   std::vector<std::string> names() const;
 
   /// The tree of `name` at `degree`; starts loading/building it when needed. `on_ready` runs on the worker
-  /// thread once the future is ready (at once when it already is). Throws std::out_of_range for an unknown name.
+  /// thread once the future is ready (at once when it already is, or holds a failure still in its back-off).
+  /// Throws std::out_of_range for an unknown name, std::runtime_error once stopped.
   TreeFuture tree(const std::string& name, int degree, std::function<void()> on_ready = {});
 
-  /// Loads the volumes not loaded yet (on the worker thread) and calls `done` there with every summary.
+  /// Every summary: at once (on the caller's thread) when each dataset was loaded once or failed within its
+  /// back-off; else after the loader worker has loaded the others (volumes evicted since are not reloaded).
   void describe_async(std::function<void(std::vector<DatasetSummary>)> done);
   /// The summaries as known now, without loading anything.
   std::vector<DatasetSummary> describe_now() const;
@@ -67,8 +82,11 @@ class DatasetRegistry {
   std::size_t resident_bytes() const;
   std::size_t memory_budget() const { return budget_; }
 
-  /// Blocks until the worker has finished everything queued so far (tests, start-up preloads).
+  /// Blocks until the workers have finished everything queued so far (tests, start-up preloads).
   void wait_idle();
+  /// Cancels the build in progress, drops what is queued and every waiter (never called), joins the workers.
+  /// Idempotent; later calls of tree() throw.
+  void stop();
 
  private:
   struct TreeSlot {
@@ -79,33 +97,52 @@ class DatasetRegistry {
     std::uint64_t last_use = 0;
     bool ready = false;
   };
+  struct Failure {
+    std::string error;
+    std::chrono::steady_clock::time_point until;
+  };
   struct Entry {
     DatasetSpec spec;
     std::shared_ptr<const Volume> volume;
+    bool loading = false;  ///< a worker is reading the volume (the other waits for it: one read, not two)
     DatasetSummary summary;
     std::map<int, TreeSlot> trees;  ///< by degree
+    /// Trees evicted while someone still held them: counted as resident while they live, taken back when asked
+    /// for again.
+    std::map<int, std::weak_ptr<const RenderTree>> evicted;
+    std::map<int, Failure> failed_builds;  ///< by degree, within their back-off
+    std::optional<Failure> failed_load;
     std::uint64_t volume_last_use = 0;
   };
+  /// One worker thread and its queue.
+  struct Worker {
+    std::deque<std::function<void()>> queue;
+    bool busy = false;
+    std::thread thread;
+  };
 
-  void post(std::function<void()> job);
-  void worker_loop();
+  void post(Worker& w, std::function<void()> job);
+  void worker_loop(Worker& w);
+  std::size_t total_bytes() const;  ///< mutex_ held
+  std::map<std::string, std::size_t> bytes_by_dataset_locked() const;  ///< mutex_ held
   /// Loads `e`'s volume if needed (worker thread; mutex_ not held). Returns it or throws.
   std::shared_ptr<const Volume> ensure_volume(const std::string& name);
   void build_tree(const std::string& name, int degree);
   void evict_to_budget(const std::string& keep_name, int keep_degree);  ///< mutex_ held
 
   std::size_t budget_;
+  RegistryOptions options_;
   mutable std::mutex mutex_;
+  std::condition_variable loaded_cv_;  ///< a volume read ended (Entry::loading)
   std::map<std::string, Entry> entries_;
   std::uint64_t clock_ = 0;
+  std::atomic<bool> cancel_builds_{false};
 
   std::mutex queue_mutex_;
   std::condition_variable queue_cv_;
   std::condition_variable idle_cv_;
-  std::deque<std::function<void()>> queue_;
-  bool busy_ = false;
   bool stop_ = false;
-  std::thread worker_;
+  Worker builder_, loader_;
 };
 
 }  // namespace iso::server

@@ -59,6 +59,9 @@ struct RenderJob {
   Clock::time_point submitted = Clock::now();
   std::uint64_t seq = 0;  ///< set by submit: frames of a session are delivered in this order, older ones dropped
   bool follow_up = false;  ///< the still the scheduler renders after an interactive frame (any newer request stops it)
+  /// last_rendered() only: the tree it was rendered with, held weakly (`tree` is empty there), so that a session's
+  /// last frame does not keep an evicted tree resident; a pick takes it again from the registry if it is gone.
+  std::weak_ptr<const RenderTree> rendered_tree;
 };
 
 /// What comes back for a job: a frame (header + JPEG, or depth), or an error.
@@ -133,10 +136,12 @@ class RenderScheduler {
   void notify();
 
   std::size_t queue_depth() const;
-  /// Finishes or cancels what is on the device, drops everything pending, joins the threads. Idempotent.
+  /// Finishes or cancels what is on the device, drops everything pending, joins the threads, then drops every
+  /// session (their callbacks hold connections, released here before the sockets' io_context goes). Idempotent.
   void stop();
 
-  /// The last job rendered for `session`, at its requested size (for picks); empty before the first frame.
+  /// The last job rendered for `session`, at its requested size (for picks; its tree in rendered_tree only);
+  /// empty before the first frame.
   std::optional<RenderJob> last_rendered(std::uint64_t session) const;
 
   /// What a session's `stats` answer reports from the scheduler's side.
