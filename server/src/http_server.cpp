@@ -12,6 +12,7 @@
 #include <netinet/tcp.h>
 #include <sys/socket.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <deque>
@@ -35,6 +36,19 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
+
+/// One open connection (HTTP, or the WebSocket it became), counted against --max-connections while it lives.
+class ConnectionSlot {
+ public:
+  explicit ConnectionSlot(std::atomic<int>& open) : open_(open) { open_.fetch_add(1); }
+  ~ConnectionSlot() { open_.fetch_sub(1); }
+  ConnectionSlot(const ConnectionSlot&) = delete;
+  ConnectionSlot& operator=(const ConnectionSlot&) = delete;
+
+ private:
+  std::atomic<int>& open_;
+};
+using Slot = std::shared_ptr<ConnectionSlot>;
 
 /// Errors that only mean the peer went away: not worth a log line above debug.
 bool benign(beast::error_code ec) {
@@ -83,7 +97,8 @@ http::response<http::string_body> to_beast(HttpResponse&& r, unsigned version, b
 
 class WebSocketConnection : public ClientConnection, public std::enable_shared_from_this<WebSocketConnection> {
  public:
-  WebSocketConnection(tcp::socket&& socket, Service& service) : ws_(std::move(socket)), service_(service) {}
+  WebSocketConnection(tcp::socket&& socket, Service& service, Slot slot)
+      : ws_(std::move(socket)), service_(service), slot_(std::move(slot)) {}
   // Frames still queued when the connection goes were never written: their senders learn it here.
   ~WebSocketConnection() override {
     for (Out& o : queue_) finish(o, 0);
@@ -212,6 +227,7 @@ class WebSocketConnection : public ClientConnection, public std::enable_shared_f
 
   websocket::stream<beast::tcp_stream> ws_;
   Service& service_;
+  Slot slot_;
   HttpRequest request_;
   std::shared_ptr<WsSession> logic_;
   beast::flat_buffer buffer_;
@@ -223,7 +239,8 @@ class WebSocketConnection : public ClientConnection, public std::enable_shared_f
 
 class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
  public:
-  HttpConnection(tcp::socket&& socket, Service& service) : stream_(std::move(socket)), service_(service) {}
+  HttpConnection(tcp::socket&& socket, Service& service, Slot slot)
+      : stream_(std::move(socket)), service_(service), slot_(std::move(slot)) {}
 
   void run() {
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpConnection::read, shared_from_this()));
@@ -260,7 +277,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
       // Allowed: a session slot is taken (given back below if the handshake fails, else when the session ends).
       if (auto refusal = service_.check_upgrade(r, host)) return write(std::move(*refusal), req.version(), false, false);
       stream_.expires_never();
-      std::make_shared<WebSocketConnection>(stream_.release_socket(), service_)->run(std::move(req), std::move(r));
+      std::make_shared<WebSocketConnection>(stream_.release_socket(), service_, slot_)->run(std::move(req), std::move(r));
       return;
     }
     const unsigned version = req.version();
@@ -314,6 +331,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   Service& service_;
+  Slot slot_;
   bool answered_ = false;  ///< the answer to the request being served was posted (strand only)
 };
 
@@ -378,7 +396,18 @@ class Listener : public std::enable_shared_from_this<Listener> {
       const int lowat = kSendLowat;
       if (::setsockopt(socket.native_handle(), IPPROTO_TCP, TCP_NOTSENT_LOWAT, &lowat, sizeof(lowat)) != 0)
         log::http()->debug("TCP_NOTSENT_LOWAT not set: {}", std::strerror(errno));
-      std::make_shared<HttpConnection>(std::move(socket), service_)->run();
+      if (open_.load() >= service_.config().max_connections) {
+        // Over --max-connections: closed at once, so a flood of idle connections cannot take every descriptor.
+        const auto now = std::chrono::steady_clock::now();
+        if (now - last_refusal_log_ >= std::chrono::seconds(1)) {
+          log::http()->warn("connection refused: {} open (--max-connections)", open_.load());
+          last_refusal_log_ = now;
+        }
+        beast::error_code ignored;
+        socket.close(ignored);
+      } else {
+        std::make_shared<HttpConnection>(std::move(socket), service_, std::make_shared<ConnectionSlot>(open_))->run();
+      }
     }
     accept();
   }
@@ -387,7 +416,9 @@ class Listener : public std::enable_shared_from_this<Listener> {
   tcp::acceptor acceptor_;
   net::steady_timer retry_;  ///< the accept after a failed one
   std::chrono::steady_clock::time_point last_accept_error_{};
+  std::chrono::steady_clock::time_point last_refusal_log_{};
   Service& service_;
+  std::atomic<int> open_{0};  ///< connections alive (ConnectionSlot)
 };
 
 }  // namespace

@@ -57,7 +57,7 @@ std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool acce
   // ?token=, a script that forgot it) guesses nothing, and must not lock out the right token after it.
   const bool tried = seen == TokenSeen::wrong;
   if (tried) auth_throttle_.failed(key);
-  log::http()->info("unauthorized: {} {} from {} ({})", r.method, target_path(r.target), client,
+  log::http()->info("unauthorized: {} {} from {} ({})", r.method, target_path(r.target).substr(0, 200), client,
                     tried ? "a wrong token" : "no token");
   return error_response(proto::ErrorCode::unauthorized,
                         tried ? "the token is wrong (--token of the server; Authorization: Bearer or ?token=)"
@@ -69,7 +69,7 @@ std::optional<HttpResponse> Service::check_host(const HttpRequest& r) {
   const std::string host = h == r.headers.end() ? std::string() : h->second;
   if (host_allowed(host, config_.listen_host, config_.allow_hosts)) return std::nullopt;
   metrics_.error("forbidden");
-  log::http()->info("forbidden: {} {} from {}: Host '{}' is not this server's", r.method, target_path(r.target),
+  log::http()->info("forbidden: {} {} from {}: Host '{}' is not this server's", r.method, target_path(r.target).substr(0, 200),
                     r.remote_address, host.substr(0, 100));
   return error_response(proto::ErrorCode::forbidden, "Host '" + host.substr(0, 100) + "' is not this server's (a "
                         "name it answers to must be given with --allow-host)");
@@ -85,7 +85,7 @@ std::optional<HttpResponse> Service::check_origin(const HttpRequest& r) {
                      config_.allow_origins))
     return std::nullopt;
   metrics_.error("forbidden");
-  log::http()->info("forbidden: {} {} from {}: Origin '{}'", r.method, target_path(r.target), r.remote_address,
+  log::http()->info("forbidden: {} {} from {}: Origin '{}'", r.method, target_path(r.target).substr(0, 200), r.remote_address,
                     o->second.substr(0, 100));
   return error_response(proto::ErrorCode::forbidden,
                         "origin '" + o->second.substr(0, 100) + "' is not allowed (--allow-origin names others)");

@@ -79,7 +79,9 @@ void WsSession::send_error(proto::ErrorCode code, const std::string& message, st
     ++errors_sent_;
   }
   service_.metrics().error(proto::to_string(code));
-  log::session()->info("error: session {} {} {}{}", key_, proto::to_string(code), field.empty() ? "" : field + ": ", message);
+  // Client text may be in the message (a name, a value): the log line keeps 300 characters of it.
+  log::session()->info("error: session {} {} {}{}", key_, proto::to_string(code), field.empty() ? "" : field + ": ",
+                       message.size() > 300 ? message.substr(0, 300) + "…" : message);
   if (auto c = connection_.lock()) c->send_text(proto::error_json(code, message, id, field));
 }
 
@@ -150,7 +152,11 @@ void WsSession::on_text(std::string_view text) {
       conn->send_text(proto::stats_json(st));
       return;
     }
-    case proto::MessageType::cancel:
+    case proto::MessageType::cancel: {
+      // Also a request still waiting for its tree's build (submitted when the build ends): it sees the count move.
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++renders_;
+    }
       service_.scheduler().cancel(key_);
       return;
   }

@@ -58,6 +58,8 @@ if(TARGET isowave)
   iso_python_server_test(careless_clients tests/server/test_careless_clients.py)
   # What one frame may cost: march step floor, --max-frame-cost, --max-frame-ms, a closed WebSocket's frame.
   iso_python_server_test(frame_limits tests/server/test_frame_limits.py)
+  # What one client may hold: --max-sessions-per-client (sessions and HTTP renders together), --max-connections.
+  iso_python_server_test(client_limits tests/server/test_client_limits.py)
   # SIGTERM during a tree build, an HTTP render and an upload of frames: exit 0 within 2 s, staged.
   iso_python_server_test(shutdown tests/server/test_shutdown.py)
   # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (websockets client).

@@ -43,6 +43,8 @@ struct ServerConfig {
   /// what the kernels' local memory takes.
   std::size_t gpu_memory_budget = 0;
   int max_sessions = 64;
+  /// Open connections (HTTP and WebSocket); one more is closed as soon as it is accepted.
+  int max_connections = 1024;
   /// WebSocket sessions plus HTTP renders in progress of one client (its address, the forwarded one behind a
   /// trusted proxy, IPv6 by /64): one shared token is common, so a token is not a client.
   int max_sessions_per_client = 16;
