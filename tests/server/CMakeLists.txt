@@ -60,6 +60,8 @@ if(TARGET isowave)
   iso_python_server_test(frame_limits tests/server/test_frame_limits.py)
   # What one client may hold: --max-sessions-per-client (sessions and HTTP renders together), --max-connections.
   iso_python_server_test(client_limits tests/server/test_client_limits.py)
+  # A client flooding stills without waiting: flat memory, another session's latency; errors counted once.
+  iso_python_server_test(flooding_client tests/server/test_flooding_client.py)
   # SIGTERM during a tree build, an HTTP render and an upload of frames: exit 0 within 2 s, staged.
   iso_python_server_test(shutdown tests/server/test_shutdown.py)
   # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (websockets client).
