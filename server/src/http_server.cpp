@@ -38,15 +38,16 @@ namespace net = boost::asio;
 using tcp = net::ip::tcp;
 
 /// One open connection (HTTP, or the WebSocket it became), counted against --max-connections while it lives.
+/// The count is shared: connections whose handlers the io_context destroys at the very end outlive the listener.
 class ConnectionSlot {
  public:
-  explicit ConnectionSlot(std::atomic<int>& open) : open_(open) { open_.fetch_add(1); }
-  ~ConnectionSlot() { open_.fetch_sub(1); }
+  explicit ConnectionSlot(std::shared_ptr<std::atomic<int>> open) : open_(std::move(open)) { open_->fetch_add(1); }
+  ~ConnectionSlot() { open_->fetch_sub(1); }
   ConnectionSlot(const ConnectionSlot&) = delete;
   ConnectionSlot& operator=(const ConnectionSlot&) = delete;
 
  private:
-  std::atomic<int>& open_;
+  std::shared_ptr<std::atomic<int>> open_;
 };
 using Slot = std::shared_ptr<ConnectionSlot>;
 
@@ -396,11 +397,11 @@ class Listener : public std::enable_shared_from_this<Listener> {
       const int lowat = kSendLowat;
       if (::setsockopt(socket.native_handle(), IPPROTO_TCP, TCP_NOTSENT_LOWAT, &lowat, sizeof(lowat)) != 0)
         log::http()->debug("TCP_NOTSENT_LOWAT not set: {}", std::strerror(errno));
-      if (open_.load() >= service_.config().max_connections) {
+      if (open_->load() >= service_.config().max_connections) {
         // Over --max-connections: closed at once, so a flood of idle connections cannot take every descriptor.
         const auto now = std::chrono::steady_clock::now();
         if (now - last_refusal_log_ >= std::chrono::seconds(1)) {
-          log::http()->warn("connection refused: {} open (--max-connections)", open_.load());
+          log::http()->warn("connection refused: {} open (--max-connections)", open_->load());
           last_refusal_log_ = now;
         }
         beast::error_code ignored;
@@ -418,7 +419,7 @@ class Listener : public std::enable_shared_from_this<Listener> {
   std::chrono::steady_clock::time_point last_accept_error_{};
   std::chrono::steady_clock::time_point last_refusal_log_{};
   Service& service_;
-  std::atomic<int> open_{0};  ///< connections alive (ConnectionSlot)
+  std::shared_ptr<std::atomic<int>> open_ = std::make_shared<std::atomic<int>>(0);  ///< connections alive
 };
 
 }  // namespace
@@ -430,11 +431,15 @@ int run_server(const ServerConfig& config) {
   if (ec) throw std::invalid_argument("--listen: '" + config.listen_host + "' is not an IP address");
   if (config.listen_port < 0 || config.listen_port > 65535)
     throw std::invalid_argument("--listen: port " + std::to_string(config.listen_port) + " is outside 0..65535");
-  // The order of these three is the order of teardown, reversed: the Service (its scheduler's sessions hold
-  // connections whose sockets belong to the io_context) is destroyed before the io_context it uses.
+  // Teardown runs in the reverse order of these: the listener, then the io_context, then the Service. Destroying
+  // the io_context destroys the handlers still pending (a WebSocket read, an HTTP render's hang-up watch), and
+  // with them the last references to connections and sessions, whose destructors call the Service (a session
+  // gives back its slot and closes its scheduler session): so the Service must still be there.
+  std::unique_ptr<Service> service_holder;
   net::io_context ioc{io_threads};
   tcp::acceptor acceptor = bind_acceptor(ioc, tcp::endpoint{address, static_cast<unsigned short>(config.listen_port)});
-  Service service(config);
+  service_holder = std::make_unique<Service>(config);
+  Service& service = *service_holder;
   auto listener = std::make_shared<Listener>(ioc, std::move(acceptor), service);
   listener->run();
   const unsigned short port = listener->port();

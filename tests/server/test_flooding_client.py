@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """A client that sends stills without waiting for them, against a real `isowave serve` ($ISOWAVE_BIN): latest wins
 and one frame in flight per session keep the server's memory flat while it floods, and another session's
-interactive frames hold their latency. Also: /metrics counts each error once and frames when they are written."""
+interactive frames hold their latency. Also: a 16 MP still's buffers are not kept in the frame pool, a `cancel`
+drops a request still waiting for its build, and /metrics counts each error once and frames when written."""
 import asyncio
 import json
 import os
@@ -90,6 +91,48 @@ class FloodingClientTest(unittest.TestCase):
             self.assertLess(growth_mib, 16, "RSS grew while the client flooded")
             # The design bound: one slice of --slice-ms (20) beyond the baseline, with 1.5x for the noise.
             self.assertLess(u, 1.5 * b + 20, "the other session's interactive frames waited more than a slice")
+
+
+class MemoryTest(unittest.TestCase):
+    def test_a_16_mp_still_does_not_stay_in_the_frame_pool(self):
+        with Server(datasets=(SPHERE,)) as server:
+            small = {"dataset": "sphere", "camera": SPHERE_CAMERA, "iso": [{"value": 300}], "width": 256,
+                     "height": 256}
+            for _ in range(3):
+                self.assertEqual(server.http("POST", "/api/render", json.dumps(small))[0], 200)
+            before = server.rss_kib()
+            big = dict(small, width=4096, height=4096)  # 48 MiB of RGB
+            status, _, body = server.http("POST", "/api/render", json.dumps(big), timeout=120)
+            self.assertEqual(status, 200, body[:200])
+            for _ in range(3):  # later frames take pooled buffers: none may be the big one's
+                self.assertEqual(server.http("POST", "/api/render", json.dumps(small))[0], 200)
+            time.sleep(0.3)
+            grown_mib = (server.rss_kib() - before) / 1024
+            print(f"\nRSS after a 4096² still and 3 small ones: +{grown_mib:.1f} MiB", file=sys.stderr)
+            self.assertLess(grown_mib, 24, "the 16 MP frame's buffers stayed resident")
+
+
+class CancelTest(unittest.TestCase):
+    def test_cancel_drops_a_request_still_waiting_for_its_build(self):
+        # Not preloaded, and no isovalue: the request waits for the build (which gives the suggested isovalue).
+        with Server(datasets=("big=synth:sphere:160",), log_level="info") as server:
+            async def run():
+                async with websockets.connect(f"ws://127.0.0.1:{server.port}/ws?dataset=big",
+                                              max_size=None) as ws:
+                    await ws.recv()  # hello
+                    await ws.send(json.dumps({"type": "render", "id": 1, "camera": SPHERE_CAMERA, "width": 64,
+                                              "height": 48, "quality": "still"}))
+                    await ws.send(json.dumps({"type": "cancel"}))
+                    deadline = time.monotonic() + 60
+                    while "build done: big" not in server.stderr_tail(20000):
+                        self.assertLess(time.monotonic(), deadline, "the build never ended")
+                        await asyncio.sleep(0.05)
+                    try:
+                        m = await asyncio.wait_for(ws.recv(), 1.5)
+                        self.fail(f"a cancelled request was answered: {m[:100]!r}")
+                    except asyncio.TimeoutError:
+                        pass
+            asyncio.run(run())
 
 
 class MetricsTest(unittest.TestCase):
