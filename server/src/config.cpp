@@ -204,6 +204,7 @@ void load_config_file(const std::string& path, ServerConfig& c) {
         c.gpu_memory_budget = v.is_string() ? parse_gpu_budget(v.get<std::string>()) : v.get<std::size_t>();
       else if (k == "max_sessions") c.max_sessions = v.get<int>();
       else if (k == "max_connections") c.max_connections = v.get<int>();
+      else if (k == "failure_backoff") c.failure_backoff_s = v.get<double>();
       else if (k == "max_sessions_per_client") c.max_sessions_per_client = v.get<int>();
       else if (k == "slice_ms") c.slice_ms = v.get<int>();
       else if (k == "log_level") c.log_level = v.get<std::string>();

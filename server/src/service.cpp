@@ -126,7 +126,9 @@ Service::Service(ServerConfig config)
   if (config_.threads < 0) throw std::invalid_argument("--threads must be 0 (all cores) or more");
   if (config_.threads > 0) pool_ = std::make_unique<ThreadPool>(static_cast<unsigned>(config_.threads));
   backend_ = make_backend(config_, pool_ ? pool_.get() : &ThreadPool::global());
-  registry_ = std::make_unique<DatasetRegistry>(specs, config_.memory_budget);
+  RegistryOptions ro;
+  ro.failure_backoff = std::chrono::milliseconds(static_cast<long long>(std::max(0.0, config_.failure_backoff_s) * 1e3));
+  registry_ = std::make_unique<DatasetRegistry>(specs, config_.memory_budget, ro);
   SchedulerOptions so;
   so.encoder_threads = config_.encoder_threads;
   so.interactive_budget_ms = config_.interactive_budget_ms;

@@ -20,6 +20,9 @@ N = 32
 CAMERA = {"eye": [80, -60, 50], "target": [15.5, 15.5, 15.5], "up": [0, 0, 1], "fovy": 40}
 
 
+BACKOFF_S = 3  # --failure-backoff: a failed dataset is retried after this many seconds
+
+
 def good_volume_gz():
     x, y, z = numpy.meshgrid(*[numpy.arange(N) - 15.5] * 3, indexing="ij")
     v = numpy.clip(255 - 12 * numpy.sqrt(x * x + y * y + z * z), 0, 255).astype(numpy.uint8)
@@ -48,7 +51,8 @@ class DatasetFaults(unittest.TestCase):
             f.write(good[: len(good) // 2])
         with open(files["corrupt"], "wb") as f:
             f.write(numpy.random.default_rng(3).integers(0, 256, size=len(good), dtype=numpy.uint8).tobytes())
-        server = Server(datasets=["sphere=synth:sphere:48,preload=3"] + [f"{k}={v}" for k, v in files.items()])
+        server = Server("--failure-backoff", str(BACKOFF_S),
+                        datasets=["sphere=synth:sphere:48,preload=3"] + [f"{k}={v}" for k, v in files.items()])
         rows = {}
         try:
             for name, path in files.items():
@@ -72,11 +76,16 @@ class DatasetFaults(unittest.TestCase):
             status, _, body = server.http("GET", "/api/datasets")
             self.assertEqual(status, 200)
             self.assertNotIn(tmp.name, body.decode(), "/api/datasets shows the server's directory")
-            # Repair every file: the next request tries again and renders.
+            # Repair every file. Within --failure-backoff the remembered error is answered (no rebuild on every
+            # request); after it, the next request tries again and renders.
             for name, path in files.items():
                 with open(path + ".tmp", "wb") as f:
                     f.write(good)
                 os.replace(path + ".tmp", path)
+            kind, m = ws_render(server.port, "corrupt", id_=2)
+            self.assertEqual(kind, "text", f"corrupt within its back-off: {m}")
+            time.sleep(BACKOFF_S + 0.2)
+            for name, path in files.items():
                 kind, m = ws_render(server.port, name, id_=2)
                 self.assertEqual(kind, "frame", f"{name} after the file was repaired: {m}")
                 self.assertGreater(m["hit_pixels"], 0)

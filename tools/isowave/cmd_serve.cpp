@@ -24,6 +24,7 @@ struct ServeArgs {
   std::vector<std::string> trusted_proxy;
   int threads = 0, max_sessions = 64, max_sessions_per_client = 16, io_threads = 2, encoder_threads = 1;
   int slice_ms = 20, max_connections = 1024;
+  double failure_backoff = 30;
   std::size_t max_message_bytes = 64 * 1024, max_body_bytes = 1024 * 1024;
   double max_request_rate = 120;
   int idle_timeout = 300, frame_budget_ms = 40, still_delay_ms = 150, interactive_quality = 60;
@@ -79,6 +80,7 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--max-sessions-per-client")) c.max_sessions_per_client = a.max_sessions_per_client;
   if (given("--slice-ms")) c.slice_ms = a.slice_ms;
   if (given("--max-connections")) c.max_connections = a.max_connections;
+  if (given("--failure-backoff")) c.failure_backoff_s = a.failure_backoff;
   if (given("--log-level")) c.log_level = a.log_level;
   if (given("--port-file")) c.port_file = a.port_file;
   if (given("--web-root")) c.web_root = a.web_root;
@@ -131,6 +133,10 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--max-connections", a->max_connections,
                   "Open HTTP and WebSocket connections; one more is closed as soon as it is accepted")
       ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--failure-backoff", a->failure_backoff,
+                  "Seconds a dataset whose build or load failed is answered with that error before it is tried again")
+      ->check(CLI::Range(0.0, 86400.0))
       ->capture_default_str();
   cmd->add_option("--slice-ms", a->slice_ms,
                   "How long one frame holds the device before the scheduler turns to another client's")

@@ -45,6 +45,8 @@ struct ServerConfig {
   int max_sessions = 64;
   /// Open connections (HTTP and WebSocket); one more is closed as soon as it is accepted.
   int max_connections = 1024;
+  /// Seconds a failed build or load is answered with its error before it is tried again (0: every time).
+  double failure_backoff_s = 30;
   /// WebSocket sessions plus HTTP renders in progress of one client (its address, the forwarded one behind a
   /// trusted proxy, IPv6 by /64): one shared token is common, so a token is not a client.
   int max_sessions_per_client = 16;
