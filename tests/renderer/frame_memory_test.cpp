@@ -31,31 +31,19 @@ class CountingMemory final : public std::pmr::memory_resource {
   bool do_is_equal(const std::pmr::memory_resource& o) const noexcept override { return this == &o; }
 };
 
-FrameRequest sphere_view(int w, int h) {
-  FrameRequest r;
-  r.isos = {IsoSurface{100.0}};
-  r.camera.eye = {60, -40, 30};
-  r.camera.target = {15.5, 15.5, 15.5};
-  r.camera.width = w;
-  r.camera.height = h;
-  r.want_depth = true;
-  r.want_normals = true;
-  return r;
-}
-
 TEST(FrameMemory, BuffersComeFromTheFramesMemoryAndHoldTheSamePixels) {
   CountingMemory memory;
   {
     auto tree = test::build_tree(make_sphere(32), 2, 1);
     CpuRenderer cpu(tree);
     Frame heap, own;
-    cpu.render(sphere_view(40, 30), heap);  // sized on the heap first: use_memory must move it
+    cpu.render(test::sphere32_view(40, 30), heap);  // sized on the heap first: use_memory must move it
     own = heap;
     own.use_memory(&memory);
     EXPECT_EQ(own.memory(), &memory);
     EXPECT_TRUE(own.rgb.empty() && own.depth.empty() && own.normals.empty()) << "use_memory empties the buffers";
     for (auto [w, h] : {std::pair{40, 30}, std::pair{40, 30}, std::pair{57, 23}}) {
-      const FrameRequest r = sphere_view(w, h);
+      const FrameRequest r = test::sphere32_view(w, h);
       cpu.render(r, heap);
       cpu.render(r, own);
       EXPECT_EQ(own.memory(), &memory) << "rendering keeps the frame's memory";

@@ -17,16 +17,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+/// The sphere view at the level auto-LOD picks per tile (so slices cross tiles of different levels).
 FrameRequest sphere_view(int w, int h) {
-  FrameRequest r;
-  r.isos = {IsoSurface{100.0}};
-  r.camera.eye = {60, -40, 30};
-  r.camera.target = {15.5, 15.5, 15.5};
-  r.camera.width = w;
-  r.camera.height = h;
+  FrameRequest r = test::sphere32_view(w, h);
   r.level = kAutoLevel;
-  r.want_depth = true;
-  r.want_normals = true;
   return r;
 }
 

@@ -38,6 +38,18 @@ TreePtr get_within(const TreeFuture& f, std::chrono::seconds timeout) {
   return f.get();
 }
 
+/// The larger of synth:sphere:32's degree-1 and degree-2 trees: a budget just over it holds one of them.
+std::size_t largest_sphere32_tree_bytes() {
+  const Volume v = make_synthetic("sphere", 32);
+  std::size_t biggest = 0;
+  for (int d : {1, 2}) {
+    BuildOptions o;
+    o.degree = d;
+    biggest = std::max(biggest, RenderTree::build(v, o)->resident_bytes());
+  }
+  return biggest;
+}
+
 TEST(Registry, TwoCallsShareOneFutureAndOneBuild) {
   DatasetRegistry reg({spec("s", "synth:sphere:24")}, std::size_t(1) << 30);
   int ready_calls = 0;
@@ -103,13 +115,7 @@ TEST(Registry, AFailedBuildIsAnErrorInTheFutureAndALaterCallRetries) {
 
 TEST(Registry, MemoryBudgetEvictsTheLeastRecentlyUsedTree) {
   // Measure the trees this registry will build, then give it a budget just over the larger one.
-  const Volume v = make_synthetic("sphere", 32);
-  std::size_t biggest = 0;
-  for (int d : {1, 2}) {
-    BuildOptions o;
-    o.degree = d;
-    biggest = std::max(biggest, RenderTree::build(v, o)->resident_bytes());
-  }
+  const std::size_t biggest = largest_sphere32_tree_bytes();
   DatasetRegistry reg({spec("s", "synth:sphere:32")}, biggest + 4096);
   TreePtr t1 = get_within(reg.tree("s", 1), 30s);
   reg.wait_idle();
@@ -128,13 +134,7 @@ TEST(Registry, MemoryBudgetEvictsTheLeastRecentlyUsedTree) {
 // Eviction while a session holds its tree: a session's last frame keeps its tree only weakly (for picks), so once
 // the session renders another degree, resident memory is back within the budget.
 TEST(Registry, ASessionsLastFrameDoesNotKeepAnEvictedTreeResident) {
-  const Volume v = make_synthetic("sphere", 32);
-  std::size_t biggest = 0;
-  for (int d : {1, 2}) {
-    BuildOptions o;
-    o.degree = d;
-    biggest = std::max(biggest, RenderTree::build(v, o)->resident_bytes());
-  }
+  const std::size_t biggest = largest_sphere32_tree_bytes();
   DatasetRegistry reg({spec("s", "synth:sphere:32")}, biggest + 4096);
   CpuRenderer cpu;
   Metrics metrics;
@@ -182,13 +182,7 @@ TEST(Registry, ASessionsLastFrameDoesNotKeepAnEvictedTreeResident) {
 // A tree evicted while a frame still holds it is resident all the same: it is counted, and asking for it again
 // takes it back instead of building a second copy.
 TEST(Registry, AnEvictedTreeStillInUseIsCountedAndTakenBack) {
-  const Volume v = make_synthetic("sphere", 32);
-  std::size_t biggest = 0;
-  for (int d : {1, 2}) {
-    BuildOptions o;
-    o.degree = d;
-    biggest = std::max(biggest, RenderTree::build(v, o)->resident_bytes());
-  }
+  const std::size_t biggest = largest_sphere32_tree_bytes();
   DatasetRegistry reg({spec("s", "synth:sphere:32")}, biggest + 4096);
   TreePtr held = get_within(reg.tree("s", 1), 30s);
   TreePtr t2 = get_within(reg.tree("s", 2), 30s);

@@ -17,6 +17,7 @@
 #include "iso/render_tree.h"
 #include "iso/server/metrics.h"
 #include "iso/server/scheduler.h"
+#include "scheduler_jobs.h"
 #include "iso/synthetic.h"
 
 namespace iso::server {
@@ -76,28 +77,8 @@ class TiledBackend final : public Backend {
   int slices_ = 0;
 };
 
-TreeFuture tiny_tree() {
-  static const TreePtr tree = [] {
-    BuildOptions o;
-    o.degree = 1;
-    return RenderTree::build(make_sphere(16), o);
-  }();
-  std::promise<TreePtr> p;
-  p.set_value(tree);
-  return p.get_future().share();
-}
-
-RenderJob job(std::int64_t id, int w, int h, proto::Quality q) {
-  RenderJob j;
-  j.request.id = id;
-  j.request.dataset = "tiny";
-  j.request.quality = q;
-  j.request.frame.camera.width = w;
-  j.request.frame.camera.height = h;
-  j.request.frame.isos = {IsoSurface{double(id)}};
-  j.tree = tiny_tree();
-  return j;
-}
+using test::job;
+using test::tiny_tree;
 
 /// Outcomes with the time each arrived.
 struct Inbox {

@@ -9,6 +9,18 @@
 
 namespace iso::test {
 
+FrameRequest sphere32_view(int w, int h) {
+  FrameRequest r;
+  r.isos = {IsoSurface{100.0}};
+  r.camera.eye = {60, -40, 30};
+  r.camera.target = {15.5, 15.5, 15.5};
+  r.camera.width = w;
+  r.camera.height = h;
+  r.want_depth = true;
+  r.want_normals = true;
+  return r;
+}
+
 std::shared_ptr<const RenderTree> build_tree(const Volume& v, int degree, int levels, SplineMode mode) {
   BuildOptions opt;
   opt.degree = degree;

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "iso/frame.h"
 #include "iso/render_tree.h"
 
 namespace iso::test {
@@ -13,6 +14,9 @@ namespace iso::test {
 /// A render tree of `v` with the given degree and coarse levels (the tests' usual build).
 std::shared_ptr<const RenderTree> build_tree(const Volume& v, int degree, int levels,
                                              SplineMode mode = SplineMode::interpolate);
+
+/// A w × h view of make_sphere(32) at isovalue 100 from outside, depth and normals asked for.
+FrameRequest sphere32_view(int w, int h);
 
 /// A volume of independent uniform samples in [0, 100) (seeded): noise, the hardest case for bounds.
 Volume random_volume(std::array<int, 3> dims, unsigned seed);
