@@ -272,7 +272,11 @@ TEST(SchedulerSlices, APacedSessionGoesThroughEveryStageOnce) {
   Metrics metrics;
   RenderScheduler sched(backend, metrics, sliced(5));
   std::promise<void> delivered;
-  const auto s = sched.open_session([&](RenderOutcome&&) { delivered.set_value(); }, SessionOptions{true, {}});
+  std::atomic<int> deliveries{0};
+  // Job 2 is delivered too, once frame_sent lets it render: only the first delivery sets the promise.
+  const auto s = sched.open_session([&](RenderOutcome&&) {
+    if (deliveries.fetch_add(1) == 0) delivered.set_value();
+  }, SessionOptions{true, {}});
   EXPECT_EQ(sched.stage(s), Stage::idle);
   sched.submit(s, job(1, 160, 160, proto::Quality::still));  // 100 tiles: 200 ms
   std::this_thread::sleep_for(50ms);
