@@ -54,15 +54,16 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
   const std::size_t tiles = static_cast<std::size_t>((w + kPixelTile - 1) / kPixelTile) *
                             static_cast<std::size_t>((h + kPixelTile - 1) / kPixelTile);
   const std::size_t first = std::min(control.first_tile, tiles);
-  // Only this slice's tiles are reset: a 16 MP frame has 65 536, and a slice may render a handful.
+  // Nothing is reset per call: a 16 MP frame has 65 536 tiles and a slice may render a handful, so a tile counts
+  // as done by this call only when it carries this call's stamp.
   tile_stats_.resize(tiles);
-  std::fill(tile_stats_.begin() + static_cast<std::ptrdiff_t>(first), tile_stats_.end(), TileStats{});
+  const std::uint64_t stamp = ++calls_;
   views_.clear();
   for (int j = 0; j < tree.level_count(); ++j) views_.push_back(tree.view(j));
   dispatch_degree(tree.degree(), [&](auto deg) {
     constexpr int D = decltype(deg)::value;
-    if (r.precision == Precision::f64) render_typed<double, D>(tree, r, out, control, first);
-    else render_typed<float, D>(tree, r, out, control, first);
+    if (r.precision == Precision::f64) render_typed<double, D>(tree, r, out, control, first, stamp);
+    else render_typed<float, D>(tree, r, out, control, first, stamp);
   });
   FrameStats st;
   st.rays = static_cast<std::size_t>(w) * h;
@@ -73,7 +74,7 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
   // the frame is stopped, so only a stop (or a thread that found the slice over just before starting its tile)
   // leaves a gap. Tiles done past it are not counted; the next slice renders them again.
   st.next_tile = first;
-  while (st.next_tile < tiles && tile_stats_[st.next_tile].done) ++st.next_tile;
+  while (st.next_tile < tiles && tile_stats_[st.next_tile].stamp == stamp) ++st.next_tile;
   for (std::size_t i = first; i < st.next_tile; ++i) {
     const TileStats& t = tile_stats_[i];
     ++st.tiles_done;
@@ -134,7 +135,7 @@ void render_packet(const PixelKernel<T>& kernel, const LevelView& view, int bx, 
 
 template <class T, int D>
 void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Frame& out,
-                               const RenderControl& control, std::size_t first_tile) {
+                               const RenderControl& control, std::size_t first_tile, std::uint64_t stamp) {
   const int w = r.camera.width, h = r.camera.height;
   const int tiles_x = (w + kPixelTile - 1) / kPixelTile;
   PixelKernel<T> kernel = make_pixel_kernel<T>(tree, r);
@@ -146,8 +147,9 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     // Checked per tile and again per row of packets (per pixel row one ray at a time): a cancelled or late frame
     // stops within one row's time, even when one tile of an expensive request takes long, and reports the tiles
     // it finished (a tile left midway is not counted as done).
-    // A new slice's first tile always runs (unless stopped), so every slice makes progress.
-    if (control.should_stop() || (tile > first_tile && control.slice_over())) return;
+    // A new slice's first tile always runs (unless stopped), so every slice makes progress. Once stopped or over,
+    // the pool hands out no further tile: a slice costs the tiles it renders, not the frame's remaining ones.
+    if (control.should_stop() || (tile > first_tile && control.slice_over())) return ThreadPool::skip_remaining();
     const int tx = static_cast<int>(tile) % tiles_x, ty = static_cast<int>(tile) / tiles_x;
     const int x0 = tx * kPixelTile, y0 = ty * kPixelTile;
     const int x1 = std::min(w, x0 + kPixelTile), y1 = std::min(h, y0 + kPixelTile);
@@ -172,7 +174,7 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
       }
     }
     ts.level = level;
-    ts.done = true;
+    ts.stamp = stamp;
     tile_stats_[tile] = ts;
   };
   // A reference wrapper fits std::function's small buffer: no allocation per frame.

@@ -8,6 +8,11 @@ namespace {
 // Set while a thread runs tasks of a parallel_for: a nested call then runs serially instead of waiting for
 // workers that are busy with the outer loop (which would deadlock).
 thread_local bool in_pool_task = false;
+// What skip_remaining() acts on: the innermost loop running on this thread, a serial one (its flag) or a share of
+// a parallel job (the job's index counter and end).
+thread_local bool* serial_skip = nullptr;
+thread_local std::atomic<std::size_t>* parallel_next = nullptr;
+thread_local std::size_t parallel_end = 0;
 thread_local const std::atomic<bool>* cancel_scope = nullptr;
 struct TaskScope {
   bool previous;
@@ -40,8 +45,26 @@ ThreadPool& ThreadPool::global() {
   return pool;
 }
 
+void ThreadPool::skip_remaining() {
+  if (serial_skip != nullptr) *serial_skip = true;
+  else if (parallel_next != nullptr) parallel_next->store(parallel_end, std::memory_order_relaxed);
+}
+
 void ThreadPool::run_chunks(const std::function<void(std::size_t)>& fn, std::size_t end, std::size_t grain) {
   TaskScope scope;
+  struct SkipScope {
+    bool* serial = serial_skip;
+    std::atomic<std::size_t>* next = parallel_next;
+    std::size_t end = parallel_end;
+    ~SkipScope() {
+      serial_skip = serial;
+      parallel_next = next;
+      parallel_end = end;
+    }
+  } restore;
+  serial_skip = nullptr;
+  parallel_next = &next_;
+  parallel_end = end;
   for (;;) {
     std::size_t i = next_.fetch_add(grain, std::memory_order_relaxed);
     if (i >= end) return;
@@ -86,7 +109,14 @@ void ThreadPool::parallel_for(std::size_t begin, std::size_t end, std::size_t gr
                               const std::function<void(std::size_t)>& fn) {
   if (begin >= end) return;
   if (in_pool_task || workers_.empty() || end - begin <= grain) {
-    for (std::size_t i = begin; i < end; ++i) fn(i);
+    bool skip = false;
+    bool* const outer = serial_skip;
+    serial_skip = &skip;
+    struct Restore {
+      bool* outer;
+      ~Restore() { serial_skip = outer; }
+    } restore{outer};
+    for (std::size_t i = begin; i < end && !skip; ++i) fn(i);
     return;
   }
   std::lock_guard<std::mutex> submit(submit_mutex_);

@@ -3,8 +3,11 @@
 // render, every slice must make progress, and a stop must still land within a slice.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstdio>
+#include <vector>
 #include <string>
 
 #include "iso/cpu_renderer.h"
@@ -93,6 +96,32 @@ TEST(FrameSlices, AStopWithinASliceIsReportedAndTheNextTileIsWhereItStopped) {
   EXPECT_TRUE(rest.complete());
   EXPECT_FALSE(rest.cancelled);
   EXPECT_EQ(rest.tiles_done, rest.tiles_total - 7);
+}
+
+// A slice costs the tiles it renders, not the frame's remaining ones: a zero-length slice of a 16 MP frame (65 536
+// tiles) renders one tile and returns, however many tiles are left after it.
+TEST(FrameSlices, ASliceOfAHugeFrameCostsItsOwnTilesOnly) {
+  auto tree = test::build_tree(make_sphere(32), 3, 2);
+  CpuRenderer cpu(tree);
+  FrameRequest r = sphere_view(4096, 4096);
+  r.want_normals = false;
+  Frame f;
+  RenderControl control;
+  control.slice_end = Clock::now();
+  cpu.render(r, f, control);  // sizes the frame's 48 MiB once
+  std::vector<double> ms;
+  for (int i = 0; i < 21; ++i) {
+    control.first_tile = static_cast<std::size_t>(i) * 100;  // the top rows: empty space, cheap tiles
+    control.slice_end = Clock::now();
+    const auto t0 = Clock::now();
+    const FrameStats s = cpu.render(r, f, control);
+    ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+    EXPECT_GE(s.next_tile, control.first_tile + 1);
+    EXPECT_LE(s.next_tile, control.first_tile + 64) << "a zero-length slice rendered far more than a tile per thread";
+  }
+  std::sort(ms.begin(), ms.end());
+  std::printf("a zero-length slice of a 16 MP frame: median %.3f ms\n", ms[ms.size() / 2]);
+  EXPECT_LT(ms[ms.size() / 2], 1.0) << "a slice walked the frame's remaining 65 000 tiles";
 }
 
 }  // namespace

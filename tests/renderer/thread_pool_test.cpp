@@ -220,6 +220,24 @@ void expect_same_frame(const Frame& got, const Frame& want, const std::string& w
 
 // One CpuRenderer (one pool, one set of frame scratch) used by two threads at once, each thread rendering the
 // same request, then each a different one: every frame and its stats equal those of a render alone.
+TEST(ThreadPool, SkipRemainingHandsOutNoFurtherIndicesOnEitherPath) {
+  for (unsigned threads : {1u, 2u, 4u}) {
+    ThreadPool pool(threads);
+    std::atomic<int> calls{0};
+    pool.parallel_for(0, 100000, 1, [&](std::size_t i) {
+      ++calls;
+      if (i == 10) ThreadPool::skip_remaining();
+    });
+    // Index 10 is handed out after about 10 others; each thread may have taken one more meanwhile.
+    EXPECT_LE(calls.load(), 11 + 2 * static_cast<int>(threads)) << threads << " threads";
+    EXPECT_GE(calls.load(), 11);
+    // The next call is whole again.
+    calls = 0;
+    pool.parallel_for(0, 1000, 1, [&](std::size_t) { ++calls; });
+    EXPECT_EQ(calls.load(), 1000) << threads << " threads";
+  }
+}
+
 TEST(CpuRendererThreads, TwoThreadsOnOneRendererGiveTheSingleThreadedFrames) {
   auto tree = test::build_tree(make_torus(48), 3, 2);
   ThreadPool pool(4);

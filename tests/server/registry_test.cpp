@@ -246,7 +246,12 @@ TEST(Registry, StopCancelsTheBuildInProgressAndDropsItsWaiters) {
   DatasetRegistry reg({spec("big", "synth:sphere:192")}, std::size_t(1) << 30);
   std::atomic<int> told{0};
   TreeFuture f = reg.tree("big", 3, [&] { ++told; });
-  std::this_thread::sleep_for(300ms);  // loaded and building by now
+  // Loaded (a volume read is not cancellable, and takes long under the sanitizers), then building.
+  const auto loading_deadline = std::chrono::steady_clock::now() + 60s;
+  while (!reg.describe_now()[0].loaded && std::chrono::steady_clock::now() < loading_deadline)
+    std::this_thread::sleep_for(5ms);
+  ASSERT_TRUE(reg.describe_now()[0].loaded);
+  std::this_thread::sleep_for(30ms);
   const auto t0 = std::chrono::steady_clock::now();
   reg.stop();
   const double stop_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

@@ -53,7 +53,7 @@ class CpuRenderer final : public Backend {
  private:
   template <class T, int D>
   void render_typed(const RenderTree& tree, const FrameRequest& request, Frame& out, const RenderControl& control,
-                    std::size_t first_tile);
+                    std::size_t first_tile, std::uint64_t stamp);
 
   std::shared_ptr<const RenderTree> bound_;
   ThreadPool* pool_;
@@ -61,13 +61,14 @@ class CpuRenderer final : public Backend {
   struct TileStats {
     PixelCounts counts;  ///< what the tile's pixels added (pixel_kernel.h)
     int level = 0;
-    bool done = false;
+    std::uint64_t stamp = 0;  ///< the render call that finished it (0: none yet)
   };
   // Per-frame scratch, reused across frames and sessions: frame_mutex_ makes the backend safe to share, and the
   // pool renders one frame at a time anyway.
   mutable std::mutex frame_mutex_;
   std::vector<LevelView> views_;
   std::vector<TileStats> tile_stats_;
+  std::uint64_t calls_ = 0;  ///< render calls so far: each stamps the tiles it finishes
 };
 
 }  // namespace iso

@@ -39,6 +39,10 @@ class ThreadPool {
   /// calling thread.
   void parallel_for(std::size_t begin, std::size_t end, std::size_t grain, const std::function<void(std::size_t)>& fn);
 
+  /// Called from inside fn: the innermost parallel_for running on this thread hands out no more indices (those
+  /// running finish). The CPU backend ends a time slice this way, so the tiles after it cost nothing.
+  static void skip_remaining();
+
   /// The process-wide pool used by builds and the CPU backend.
   static ThreadPool& global();
 
