@@ -98,6 +98,17 @@ class FloodingClientTest(unittest.TestCase):
 
 
 class MemoryTest(unittest.TestCase):
+    def setUp(self):
+        # Under ASan (deploy/sanitize.sh) freed memory waits in a 256 MB quarantine and RSS would not fall: the
+        # server started here returns what it frees at once, as the plain build does.
+        self.asan = os.environ.get("ASAN_OPTIONS")
+        if self.asan is not None:
+            os.environ["ASAN_OPTIONS"] = self.asan + ":quarantine_size_mb=0:thread_local_quarantine_size_kb=0"
+
+    def tearDown(self):
+        if self.asan is not None:
+            os.environ["ASAN_OPTIONS"] = self.asan
+
     def test_a_16_mp_still_does_not_stay_in_the_frame_pool(self):
         # No deadline: under the sanitizers a 16 MP frame takes longer than the default 10 s.
         with Server("--max-frame-ms", "0", datasets=(SPHERE,)) as server:
