@@ -348,8 +348,7 @@ std::size_t DatasetRegistry::total_bytes() const {
 }
 
 void DatasetRegistry::evict_to_budget(const std::string& keep_name, int keep_degree) {
-  auto total = [&] { return total_bytes(); };
-  while (total() > budget_) {
+  while (total_bytes() > budget_) {
     // The least recently used ready tree or loaded volume, never the one just made.
     std::string victim;
     int victim_degree = 0;  // 0: the volume
@@ -370,7 +369,7 @@ void DatasetRegistry::evict_to_budget(const std::string& keep_name, int keep_deg
     if (victim.empty()) {
       log::registry()->warn("memory budget {:.0f} MiB is below what is resident ({:.0f} MiB): the dataset in use, "
                             "and trees evicted that frames in flight still hold",
-                            budget_ / 1048576.0, total() / 1048576.0);
+                            budget_ / 1048576.0, total_bytes() / 1048576.0);
       return;
     }
     Entry& e = entries_.at(victim);

@@ -51,6 +51,14 @@ class ConnectionSlot {
 };
 using Slot = std::shared_ptr<ConnectionSlot>;
 
+/// True at most once a second (per `last`): for warnings that a flood would otherwise repeat thousands of times.
+bool once_a_second(std::chrono::steady_clock::time_point& last) {
+  const auto now = std::chrono::steady_clock::now();
+  if (now - last < std::chrono::seconds(1)) return false;
+  last = now;
+  return true;
+}
+
 /// Errors that only mean the peer went away: not worth a log line above debug.
 bool benign(beast::error_code ec) {
   return ec == net::error::operation_aborted || ec == websocket::error::closed || ec == beast::error::timeout ||
@@ -375,11 +383,7 @@ class Listener : public std::enable_shared_from_this<Listener> {
       // Out of file descriptors (EMFILE, ENFILE) or memory: the connection stays in the backlog and a new accept
       // fails again at once, so re-arming now would spin a core and flood the log. Wait 100 ms instead, and log
       // once a second.
-      const auto now = std::chrono::steady_clock::now();
-      if (now - last_accept_error_ >= std::chrono::seconds(1)) {
-        log::http()->warn("accept: {} (retrying every 100 ms)", ec.message());
-        last_accept_error_ = now;
-      }
+      if (once_a_second(last_accept_error_)) log::http()->warn("accept: {} (retrying every 100 ms)", ec.message());
       retry_.expires_after(std::chrono::milliseconds(100));
       retry_.async_wait([self = shared_from_this()](beast::error_code wait_ec) {
         if (!wait_ec) self->accept();
@@ -399,11 +403,8 @@ class Listener : public std::enable_shared_from_this<Listener> {
         log::http()->debug("TCP_NOTSENT_LOWAT not set: {}", std::strerror(errno));
       if (open_->load() >= service_.config().max_connections) {
         // Over --max-connections: closed at once, so a flood of idle connections cannot take every descriptor.
-        const auto now = std::chrono::steady_clock::now();
-        if (now - last_refusal_log_ >= std::chrono::seconds(1)) {
+        if (once_a_second(last_refusal_log_))
           log::http()->warn("connection refused: {} open (--max-connections)", open_->load());
-          last_refusal_log_ = now;
-        }
         beast::error_code ignored;
         socket.close(ignored);
       } else {

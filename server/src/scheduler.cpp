@@ -247,12 +247,7 @@ RenderScheduler::Class RenderScheduler::class_of(const Session& s) {
   return job.request.quality == proto::Quality::interactive ? Class::interactive : Class::still;
 }
 
-std::optional<std::uint64_t> RenderScheduler::next_in_class(Class c) {
-  // The eligible sessions of this class by share, each share's in key order.
-  std::map<std::uint64_t, std::vector<std::uint64_t>> by_share;
-  for (const auto& [key, s] : sessions_)
-    if (eligible(s) && class_of(s) == c) by_share[s.share].push_back(key);
-  if (by_share.empty()) return std::nullopt;
+std::uint64_t RenderScheduler::next_in_class(Class c, const Candidates& by_share) {
   std::uint64_t& last_share = rr_share_[static_cast<int>(c)];
   auto share = by_share.upper_bound(last_share);
   if (share == by_share.end()) share = by_share.begin();
@@ -284,19 +279,21 @@ std::optional<std::uint64_t> RenderScheduler::next_session(Clock::time_point now
       wake_at = std::min(wake_at, *s.still_due);
     }
   }
+  // The eligible sessions by class and share (each share's in key order), in one pass over the sessions.
+  Candidates candidates[2];
+  for (const auto& [key, s] : sessions_)
+    if (eligible(s)) candidates[static_cast<int>(class_of(s))][s.share].push_back(key);
+  const Candidates& interactive = candidates[static_cast<int>(Class::interactive)];
+  const Candidates& still = candidates[static_cast<int>(Class::still)];
   // Interactive first; a waiting still gets a slice once interactive ones have had 4 slices' time meanwhile.
-  const bool still_waits = std::any_of(sessions_.begin(), sessions_.end(), [&](const auto& kv) {
-    return eligible(kv.second) && class_of(kv.second) == Class::still;
-  });
-  if (!still_waits) interactive_ms_while_still_waits_ = 0;
-  const bool still_turn = still_waits && interactive_ms_while_still_waits_ >= 4.0 * options_.slice_ms;
-  if (!still_turn)
-    if (auto key = next_in_class(Class::interactive)) return key;
-  if (auto key = next_in_class(Class::still)) {
+  if (still.empty()) interactive_ms_while_still_waits_ = 0;
+  const bool still_turn = !still.empty() && interactive_ms_while_still_waits_ >= 4.0 * options_.slice_ms;
+  if (!interactive.empty() && !still_turn) return next_in_class(Class::interactive, interactive);
+  if (!still.empty()) {
     interactive_ms_while_still_waits_ = 0;
-    return key;
+    return next_in_class(Class::still, still);
   }
-  return next_in_class(Class::interactive);
+  return std::nullopt;
 }
 
 }  // namespace iso::server

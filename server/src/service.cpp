@@ -275,6 +275,13 @@ std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const s
 
 std::string Service::client_key(const HttpRequest& r) const { return throttle_key(client_of(r)); }
 
+HttpResponse Service::client_limit_refusal(const std::string& advice) const {
+  return error_response(proto::ErrorCode::busy, "this client already has " +
+                                                    std::to_string(config_.max_sessions_per_client) +
+                                                    " sessions and HTTP renders in progress "
+                                                    "(--max-sessions-per-client); " + advice);
+}
+
 bool Service::take_client_slot(const std::string& client) {
   std::lock_guard<std::mutex> lock(clients_mutex_);
   int& n = client_slots_[client];
@@ -305,10 +312,7 @@ bool Service::take_session_slot(const std::string& client, HttpResponse& why) {
   } while (!session_slots_.compare_exchange_weak(used, used + 1));
   if (!take_client_slot(client)) {
     session_slots_.fetch_sub(1);
-    why = json_response(429, proto::http_error_json(
-                                 proto::ErrorCode::busy,
-                                 "this client already has " + std::to_string(config_.max_sessions_per_client) +
-                                     " sessions and HTTP renders in progress (--max-sessions-per-client); close one"));
+    why = client_limit_refusal("close one");
     return false;
   }
   return true;

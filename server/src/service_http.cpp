@@ -148,9 +148,7 @@ Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   const std::string client = client_key(r);
   if (!take_client_slot(client)) {
     metrics_.error("busy");
-    respond(error_response(proto::ErrorCode::busy,
-                           "this client already has " + std::to_string(config_.max_sessions_per_client) +
-                               " sessions and HTTP renders in progress (--max-sessions-per-client); wait for one"));
+    respond(client_limit_refusal("wait for one"));
     return {};
   }
   // The slot goes back once: when the answer is made, or when the client went away first.

@@ -202,7 +202,11 @@ class RenderScheduler {
   /// Turns due still follow-ups into pending jobs and picks the session whose slice runs next (the policy in the
   /// file comment), or nothing; `wake_at` is the next follow-up's time. mutex_ held.
   std::optional<std::uint64_t> next_session(Clock::time_point now, Clock::time_point& wake_at);
-  std::optional<std::uint64_t> next_in_class(Class c);
+  /// Eligible sessions of one class by share, each share's in key order.
+  using Candidates = std::map<std::uint64_t, std::vector<std::uint64_t>>;
+  /// The round robin within a class (non-empty `by_share`): the share after the one served last, then the
+  /// session after the one that share rendered last. mutex_ held.
+  std::uint64_t next_in_class(Class c, const Candidates& by_share);
   bool eligible(const Session& s) const;
   static Class class_of(const Session& s);
   /// Starts a frame: its tree, its size at the session's ratio, admission. nullopt when it ended at once (an

@@ -168,6 +168,8 @@ class Service {
   /// One of the client's --max-sessions-per-client (an HTTP render in progress); false when it has them all.
   bool take_client_slot(const std::string& client);
   void give_client_slot(const std::string& client);
+  /// 429 `busy` for a client at --max-sessions-per-client, ending with what to do (`advice`).
+  HttpResponse client_limit_refusal(const std::string& advice) const;
 
   ServerConfig config_;
   Metrics metrics_;
