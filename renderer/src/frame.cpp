@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <memory>
 #include <stdexcept>
 #include <type_traits>
@@ -122,10 +123,18 @@ void prepare_frame(const FrameRequest& r, Frame& out) {
   if (out.width != w || out.height != h || out.rgb.size() != pixels * 3) {
     out.width = w;
     out.height = h;
-    out.rgb.assign(pixels * 3, 0);
+    out.rgb.clear();
+    out.rgb.resize(pixels * 3);  // default-initialised (FrameAllocator), then zeroed in one memset
+    if (!out.rgb.empty()) std::memset(out.rgb.data(), 0, out.rgb.size());
   }
-  out.depth.resize(r.want_depth ? pixels : 0);
-  out.normals.resize(r.want_normals ? pixels * 3 : 0);
+  // New elements are zero, as a value-initialising resize would make them; kept ones are left alone.
+  auto size_zeroed = [](FrameBuffer<float>& buffer, std::size_t n) {
+    const std::size_t old = std::min(buffer.size(), n);
+    buffer.resize(n);
+    if (n > old) std::memset(buffer.data() + old, 0, (n - old) * sizeof(float));
+  };
+  size_zeroed(out.depth, r.want_depth ? pixels : 0);
+  size_zeroed(out.normals, r.want_normals ? pixels * 3 : 0);
 }
 
 }  // namespace iso

@@ -233,7 +233,7 @@ std::string short_name(const std::string& path) {
 
 /// The float64 reference frame of one (tree, level, camera, isovalue), with each pixel's voxels per world unit.
 struct Reference {
-  std::pmr::vector<float> depth;
+  FrameBuffer<float> depth;
   std::vector<double> voxels_per_unit;  // |dir ⊘ spacing|: turns a depth difference along the ray into voxels
   double ms = 0;
 };

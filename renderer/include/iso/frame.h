@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <memory_resource>
 #include <string>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "iso/camera.h"
@@ -61,14 +63,44 @@ struct FrameRequest {
   bool want_normals = false;
 };
 
+/// A frame buffer's allocator: a std::pmr allocator (the memory comes from the frame's resource) whose resize
+/// default-initialises new elements instead of constructing each one through the resource's construct call. A
+/// 16 MP frame's 48 MB of rgb took ~1.8 s to size that way under ASan (and a SIGTERM waited for it); the buffers
+/// are cleared with memset instead (prepare_frame).
+template <class T>
+class FrameAllocator : public std::pmr::polymorphic_allocator<T> {
+ public:
+  using Base = std::pmr::polymorphic_allocator<T>;
+  using Base::Base;
+  FrameAllocator(const Base& other) noexcept : Base(other) {}  // NOLINT: implicit, as between pmr allocators
+  template <class U>
+  FrameAllocator(const FrameAllocator<U>& other) noexcept : Base(other.resource()) {}  // NOLINT
+  template <class U>
+  struct rebind {
+    using other = FrameAllocator<U>;
+  };
+  /// Copies of a frame keep the default resource, as pmr containers do.
+  FrameAllocator select_on_container_copy_construction() const { return FrameAllocator(); }
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    Base::construct(p, std::forward<Args>(args)...);
+  }
+};
+template <class T>
+using FrameBuffer = std::vector<T, FrameAllocator<T>>;
+
 /// Output buffers, reused from frame to frame (resized only when the image size changes). Their memory comes from
 /// a std::pmr resource: the heap by default; a backend may move a frame to memory of its own (use_memory), as the
 /// CUDA backend does with pinned host memory so that its readback lands here directly, without a host copy.
 struct Frame {
   int width = 0, height = 0;
-  std::pmr::vector<std::uint8_t> rgb;  ///< row 0 at the top
-  std::pmr::vector<float> depth;       ///< s per pixel, +inf where nothing was hit (empty unless asked for)
-  std::pmr::vector<float> normals;     ///< 3 per pixel, world −∇F/|∇F| of the first hit (0 where none)
+  FrameBuffer<std::uint8_t> rgb;  ///< row 0 at the top
+  FrameBuffer<float> depth;       ///< s per pixel, +inf where nothing was hit (empty unless asked for)
+  FrameBuffer<float> normals;     ///< 3 per pixel, world −∇F/|∇F| of the first hit (0 where none)
 
   std::pmr::memory_resource* memory() const { return rgb.get_allocator().resource(); }
   /// Empties the buffers and takes later ones from `memory` (which must outlive the frame). A pmr vector keeps
