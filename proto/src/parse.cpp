@@ -253,15 +253,15 @@ void read_isos(const json& o, Reader& r, std::vector<IsoSurface>& isos) {
 }
 
 /// The fields of a render request, shared by the WebSocket message and the HTTP bodies.
-RenderRequest read_render(const json& o, Reader& r, bool http) {
+RenderRequest read_render(const json& o, Reader& r, bool http, bool dataset_required) {
   RenderRequest q;
   q.id = r.id.value_or(0);
   if (const json* v = Reader::find(o, "dataset")) {
     q.dataset = r.string(*v, "dataset");
     if (!is_valid_dataset_name(q.dataset))
       r.fail("dataset", "must be 1..64 characters of A-Z a-z 0-9 _ . - (not starting with '.', no '..')");
-  } else if (http) {
-    r.fail("dataset", "is required");
+  } else if (dataset_required) {
+    r.fail("dataset", "is required (in the body, or in the URL: /api/render?dataset=NAME)");
   }
   FrameRequest& f = q.frame;
   read_camera(o, r, f.camera);
@@ -356,7 +356,7 @@ ClientMessage parse_client_message(std::string_view text, const Limits& limits) 
   else if (type == "cancel") m.type = MessageType::cancel;
   else if (type == "render") {
     m.type = MessageType::render;
-    m.render = read_render(o, r, false);
+    m.render = read_render(o, r, false, false);
   } else if (type == "pick") {
     m.type = MessageType::pick;
     m.pick.id = m.id;
@@ -367,21 +367,21 @@ ClientMessage parse_client_message(std::string_view text, const Limits& limits) 
   return m;
 }
 
-RenderRequest parse_render_body(std::string_view body, const Limits& limits) {
+RenderRequest parse_render_body(std::string_view body, const Limits& limits, bool dataset_in_url) {
   const json o = parse_object(body, limits);
   Reader r{limits, {}};
   r.id = read_id(o, r);
   check_http_type(o, r, "render");
-  return read_render(o, r, true);
+  return read_render(o, r, true, !dataset_in_url);
 }
 
-HttpPick parse_pick_body(std::string_view body, const Limits& limits) {
+HttpPick parse_pick_body(std::string_view body, const Limits& limits, bool dataset_in_url) {
   const json o = parse_object(body, limits);
   Reader r{limits, {}};
   r.id = read_id(o, r);
   check_http_type(o, r, "pick");
   HttpPick p;
-  p.render = read_render(o, r, true);
+  p.render = read_render(o, r, true, !dataset_in_url);
   if (p.render.output != Output::jpeg) r.fail("output", "a pick has no output");
   read_xy(o, r, p.x, p.y, p.render.frame.camera.width, p.render.frame.camera.height);
   return p;

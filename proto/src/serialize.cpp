@@ -52,6 +52,7 @@ std::string frame_header_json(const FrameHeader& h) {
          {"hit_pixels", h.hit_pixels},
          {"bytes", h.bytes},
          {"jpeg_quality", h.jpeg_quality}};
+  if (!h.instance.empty()) j["instance"] = h.instance;
   return dump(j);
 }
 
@@ -90,6 +91,7 @@ FrameHeader parse_frame_header(std::string_view text) {
   num("bytes", h.bytes, false);
   num("jpeg_quality", h.jpeg_quality, false);
   if (auto it = j.find("dataset"); it != j.end() && it->is_string()) h.dataset = it->get<std::string>();
+  if (auto it = j.find("instance"); it != j.end() && it->is_string()) h.instance = it->get<std::string>();
   if (auto it = j.find("quality"); it != j.end())
     h.quality = (it->is_string() && *it == "interactive") ? Quality::interactive : Quality::still;
   return h;
@@ -116,6 +118,7 @@ std::string hello_json(const ServerInfo& info, std::int64_t id) {
          {"id", id},
          {"protocol", kProtocolVersion},
          {"name", info.name},
+         {"instance", info.instance},
          {"version", info.version},
          {"backends", info.backends},
          {"limits", limits_json(info.limits)},
@@ -182,13 +185,27 @@ std::string stats_json(const SessionStats& s) {
   return dump(j);
 }
 
-std::string health_json(const ServerInfo& info, std::size_t dataset_count, double uptime_s) {
-  json j{{"status", "ok"},
+const char* to_string(HealthState state) {
+  switch (state) {
+    case HealthState::starting: return "starting";
+    case HealthState::ready: return "ready";
+    case HealthState::draining: return "draining";
+  }
+  return "ready";
+}
+
+std::string health_json(const ServerInfo& info, const Health& health) {
+  json resident = json::array();
+  for (const auto& [dataset, degree] : health.resident) resident.push_back({{"dataset", dataset}, {"degree", degree}});
+  json j{{"status", health.state == HealthState::ready ? "ok" : to_string(health.state)},
+         {"state", to_string(health.state)},
          {"protocol", kProtocolVersion},
          {"name", info.name},
+         {"instance", info.instance},
          {"version", info.version},
-         {"datasets", dataset_count},
-         {"uptime_s", finite(uptime_s)}};
+         {"datasets", health.dataset_count},
+         {"resident", std::move(resident)},
+         {"uptime_s", finite(health.uptime_s)}};
   return dump(j);
 }
 

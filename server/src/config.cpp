@@ -194,6 +194,10 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       } else if (k == "data_dir") c.data_dir = v.get<std::string>();
       else if (k == "token") c.token = v.get<std::string>();
       else if (k == "token_file") c.token = read_token_file(v.get<std::string>());
+      else if (k == "admin_token") c.admin_token = v.get<std::string>();
+      else if (k == "admin_token_file") c.admin_token = read_token_file(v.get<std::string>());
+      else if (k == "instance") c.instance = v.get<std::string>();
+      else if (k == "drain_timeout") c.drain_timeout_s = v.get<double>();
       else if (k == "port_file") c.port_file = v.get<std::string>();
       else if (k == "io_threads") c.io_threads = v.get<int>();
       else if (k == "encoder_threads") c.encoder_threads = v.get<int>();

@@ -275,7 +275,12 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
   TreePtr tree;
   std::exception_ptr error;
   std::string error_text;
+  bool cold = false;
   try {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      cold = !entries_.at(name).volume;
+    }
     auto vol = ensure_volume(name);
     BuildOptions opts;
     opts.degree = degree;
@@ -338,6 +343,7 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
       e.failed_builds[degree] = Failure{error_text, std::chrono::steady_clock::now() + options_.failure_backoff};
     }
   }
+  if (options_.on_build) options_.on_build(name, cold, tree != nullptr);
   for (auto& w : waiters) w();
 }
 

@@ -456,16 +456,46 @@ int run_server(const ServerConfig& config) {
               config.token.empty() ? "" : "?token=<your token>");
   std::fflush(stdout);
 
-  // SIGINT/SIGTERM: stop accepting, cancel frames, close every WebSocket with 1001, let writes drain, exit 0.
-  net::signal_set signals(ioc, SIGINT, SIGTERM);
-  signals.async_wait([&](beast::error_code, int sig) {
-    log::http()->info("shutdown: signal {}", sig);
+  // SIGINT, or a second signal: stop now (stop accepting, cancel frames, close every WebSocket with 1001, let
+  // writes drain, exit 0). SIGTERM: drain first (Service::drain; also POST /api/admin/drain), then stop once no
+  // session or HTTP render is left or after --drain-timeout. The listener goes on accepting while draining, so
+  // that health checks see 503 `draining` and new sessions get a 503 the proxy retries elsewhere.
+  bool stopping = false;
+  auto stop_now = [&](const char* why) {
+    if (stopping) return;
+    stopping = true;
+    log::http()->info("shutdown: {}", why);
     listener->stop();
     service.shutdown();
     // Close frames and last responses get a moment to go out; then the loop ends whatever is left.
     auto timer = std::make_shared<net::steady_timer>(ioc, std::chrono::milliseconds(300));
     timer->async_wait([&ioc, timer](beast::error_code) { ioc.stop(); });
-  });
+  };
+  net::signal_set signals(ioc, SIGINT, SIGTERM);
+  std::function<void(beast::error_code, int)> on_signal = [&](beast::error_code signal_ec, int sig) {
+    if (signal_ec) return;
+    log::http()->info("signal {}", sig);
+    if (sig == SIGTERM && !service.draining()) {
+      service.drain("SIGTERM");
+      signals.async_wait(on_signal);  // a second signal stops at once
+    } else {
+      stop_now(sig == SIGTERM ? "a second SIGTERM while draining" : "SIGINT");
+    }
+  };
+  signals.async_wait(on_signal);
+  // Polls the drain (it may also start from the admin API): 50 ms adds little to a drain that waits for renders.
+  net::steady_timer drain_watch(ioc);
+  std::function<void(beast::error_code)> watch = [&](beast::error_code wait_ec) {
+    if (wait_ec || stopping) return;
+    if (service.draining()) {
+      if (service.drained()) return stop_now("drained");
+      if (service.drain_elapsed_s() >= config.drain_timeout_s) return stop_now("--drain-timeout reached");
+    }
+    drain_watch.expires_after(std::chrono::milliseconds(50));
+    drain_watch.async_wait(watch);
+  };
+  drain_watch.expires_after(std::chrono::milliseconds(50));
+  drain_watch.async_wait(watch);
 
   std::vector<std::thread> threads;
   for (int i = 1; i < io_threads; ++i) threads.emplace_back([&ioc] { ioc.run(); });

@@ -55,6 +55,14 @@ void Metrics::error(const std::string& code) {
   ++errors_[code];
 }
 
+void Metrics::tree_build(const std::string& dataset, bool cold, bool ok) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  Builds& b = builds_[dataset];
+  ++b.total;
+  if (cold) ++b.cold;
+  if (!ok) ++b.failed;
+}
+
 void Metrics::http_request(int status) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++http_[status];
@@ -88,6 +96,22 @@ std::string Metrics::render_text(const Gauges& g) const {
   header(out, "isowave_http_requests_total", "counter", "HTTP requests answered, by status.");
   for (const auto& [status, n] : http_)
     out += "isowave_http_requests_total{status=\"" + std::to_string(status) + "\"} " + std::to_string(n) + "\n";
+  // Builds by dataset: summed over a fleet, a dataset's builds beyond one per degree are duplicates (its sessions
+  // landed on more than one server: a failover, a proxy's redispatch).
+  const std::pair<const char*, std::uint64_t Builds::*> builds[] = {
+      {"isowave_tree_builds_total", &Builds::total},
+      {"isowave_tree_builds_cold_total", &Builds::cold},
+      {"isowave_tree_build_failures_total", &Builds::failed}};
+  const char* build_help[] = {"Render tree builds ended (built or failed), by dataset.",
+                              "Tree builds that first read the volume from disk (it was not resident), by dataset.",
+                              "Tree builds that failed, by dataset."};
+  for (std::size_t i = 0; i < 3; ++i) {
+    header(out, builds[i].first, "counter", build_help[i]);
+    for (const auto& [name, b] : builds_)
+      out += std::string(builds[i].first) + "{dataset=\"" + name + "\"} " + std::to_string(b.*builds[i].second) + "\n";
+  }
+  header(out, "isowave_drains_total", "counter", "Drains started (SIGTERM, POST /api/admin/drain).");
+  out += "isowave_drains_total " + std::to_string(drains_.load()) + "\n";
   header(out, "isowave_dataset_resident_bytes", "gauge", "Host bytes held per dataset (volume and trees).");
   for (const auto& [name, b] : g.dataset_bytes)
     out += "isowave_dataset_resident_bytes{dataset=\"" + name + "\"} " + std::to_string(b) + "\n";

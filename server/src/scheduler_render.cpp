@@ -255,6 +255,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
   proto::FrameHeader& h = out.header;
   h.id = rq.id;
   h.dataset = rq.dataset;
+  h.instance = options_.instance;
   h.width = f.width;
   h.height = f.height;
   h.request_width = rq.frame.camera.width;

@@ -3,6 +3,8 @@
 // no Beast here.
 #include "iso/server/service.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <stdexcept>
 
@@ -44,6 +46,14 @@ std::unique_ptr<Backend> make_backend(const ServerConfig& c, ThreadPool* pool) {
   if (c.backend == "cuda") throw std::invalid_argument("--backend cuda: " + why);
   log::http()->warn("backend auto: {}; rendering on the CPU", why);
   return std::make_unique<CpuRenderer>(pool);
+}
+
+/// --instance, else the host name (a pod's name under a StatefulSet), else "isowave".
+std::string instance_name(const std::string& configured) {
+  if (!configured.empty()) return configured.substr(0, 100);
+  char host[256] = {};
+  if (::gethostname(host, sizeof(host) - 1) == 0 && host[0] != '\0') return host;
+  return "isowave";
 }
 
 }  // namespace
@@ -128,6 +138,7 @@ Service::Service(ServerConfig config)
   backend_ = make_backend(config_, pool_ ? pool_.get() : &ThreadPool::global());
   RegistryOptions ro;
   ro.failure_backoff = std::chrono::milliseconds(static_cast<long long>(std::max(0.0, config_.failure_backoff_s) * 1e3));
+  ro.on_build = [this](const std::string& dataset, bool cold, bool ok) { metrics_.tree_build(dataset, cold, ok); };
   registry_ = std::make_unique<DatasetRegistry>(specs, config_.memory_budget, ro);
   SchedulerOptions so;
   so.encoder_threads = config_.encoder_threads;
@@ -138,12 +149,14 @@ Service::Service(ServerConfig config)
   so.max_frame_cost = config_.max_frame_cost;
   so.max_frame_ms = config_.max_frame_ms;
   so.slice_ms = config_.slice_ms;
+  instance_ = instance_name(config_.instance);
+  so.instance = instance_;
   scheduler_ = std::make_unique<RenderScheduler>(*backend_, metrics_, so);
   for (const auto& s : specs) {
     log::http()->info("dataset: {} = {}", s.name, s.path);
-    for (int d : s.preload_degrees) registry_->tree(s.name, d, [this] { scheduler_->notify(); });
+    for (int d : s.preload_degrees) preloads_.push_back(registry_->tree(s.name, d, [this] { scheduler_->notify(); }));
   }
-  log::http()->info("backend: {}", backend_->device());
+  log::http()->info("backend: {}; instance: {}", backend_->device(), instance_);
 }
 
 Service::~Service() { shutdown(); }
@@ -169,6 +182,58 @@ void Service::shutdown() {
     if (auto c = w.lock()) c->close(1001, "server shutting down");
 }
 
+void Service::drain(const std::string& why) {
+  if (draining_.exchange(true)) return;
+  drain_started_ns_ = std::chrono::steady_clock::now().time_since_epoch().count();
+  metrics_.drain();
+  std::vector<std::weak_ptr<ClientConnection>> conns;
+  {
+    std::lock_guard<std::mutex> lock(connections_mutex_);
+    conns = connections_;
+  }
+  log::http()->info("drain ({}): refusing new sessions and renders, closing {} WebSockets with 1012, {} HTTP renders "
+                    "in flight", why, conns.size(), http_renders_.load());
+  // 1012 (service restart): the client reconnects at once, and the proxy, which no longer sends new sessions
+  // here (health is 503), gives it another server. Its frame in flight is dropped: the client asks again there.
+  for (auto& w : conns)
+    if (auto c = w.lock()) c->close(1012, "service restart");
+}
+
+bool Service::drained() const {
+  // WebSockets were sent 1012: a second lets their closing handshakes end; one whose client reads nothing (its
+  // close frame waits behind unsent frames) does not hold the exit until --drain-timeout.
+  return draining_ && http_renders_.load() == 0 && (session_slots_.load() == 0 || drain_elapsed_s() > 1.0);
+}
+
+double Service::drain_elapsed_s() const {
+  if (!draining_) return 0;
+  const auto started = std::chrono::steady_clock::time_point(std::chrono::steady_clock::duration(drain_started_ns_.load()));
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+}
+
+proto::Health Service::health() const {
+  proto::Health h;
+  h.dataset_count = registry_->names().size();
+  h.uptime_s = uptime_s();
+  for (const auto& s : registry_->describe_now())
+    for (int d : s.degrees_built) h.resident.emplace_back(s.name, d);
+  const bool preloading = std::any_of(preloads_.begin(), preloads_.end(), [](const TreeFuture& f) {
+    return f.valid() && f.wait_for(std::chrono::seconds(0)) != std::future_status::ready;
+  });
+  h.state = draining_ ? proto::HealthState::draining
+                      : preloading ? proto::HealthState::starting : proto::HealthState::ready;
+  return h;
+}
+
+std::optional<HttpResponse> Service::draining_refusal() const {
+  if (!draining_) return std::nullopt;
+  HttpResponse r = json_response(503, proto::http_error_json(proto::ErrorCode::busy,
+                                                              "this server (" + instance_ + ") is draining for a "
+                                                              "restart; retry: a proxy sends it to another server"));
+  r.headers.emplace_back("Retry-After", "1");
+  return r;
+}
+
 std::string Service::version() const { return ISOWAVE_VERSION; }
 
 double Service::uptime_s() const {
@@ -178,6 +243,7 @@ double Service::uptime_s() const {
 proto::ServerInfo Service::server_info() const {
   proto::ServerInfo info;
   info.version = version();
+  info.instance = instance_;
   info.backends = {backend_->device()};
   info.limits = limits();
   info.interactive_budget_ms = config_.interactive_budget_ms;
@@ -262,6 +328,7 @@ std::optional<HttpResponse> Service::check_upgrade(const HttpRequest& r, const s
   if (auto refusal = check_host(r)) return refusal;
   if (auto refusal = check_origin(r)) return refusal;
   if (auto refusal = check_token(r)) return refusal;
+  if (auto refusal = draining_refusal()) return refusal;
   if (auto ds = query_param(r.target, "dataset"); ds && !ds->empty() && !registry_->contains(*ds))
     return error_response(proto::ErrorCode::unknown_dataset, unknown_dataset_message(*ds), "dataset");
   // Last, so that nothing after it can refuse the upgrade and leave its slot taken.
@@ -333,6 +400,9 @@ std::shared_ptr<WsSession> Service::open_ws(const HttpRequest& r, std::weak_ptr<
   if (auto c = connection.lock()) register_connection(c);
   auto s = std::make_shared<WsSession>(*this, std::move(connection), dataset, client_key(r));
   s->start();
+  // An upgrade allowed just before a drain began was not among the connections the drain closed.
+  if (draining_)
+    if (auto c = s->connection().lock()) c->close(1012, "service restart");
   return s;
 }
 

@@ -44,6 +44,8 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
   const std::string path = target_path(r.target);
   // Returns an empty Abandon, so that `return done(...)` answers and ends the route in one.
   auto done = [this, respond, method = r.method, path, from = r.remote_address](HttpResponse&& resp) -> Abandon {
+    // Which server of a fleet answered (a frame's header says it too).
+    resp.headers.emplace_back("X-Isowave-Instance", instance_);
     metrics_.http_request(resp.status);
     metrics_.bytes_sent(resp.body.size());
     // One line per error answered (the body says what; client text is cut short).
@@ -54,7 +56,11 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
     return {};
   };
   if (path == "/api/health") {
-    return done(json_response(200, proto::health_json(server_info(), registry_->names().size(), uptime_s())));
+    // 503 unless ready: a proxy or Kubernetes sends no new work to a server still building or draining.
+    const proto::Health h = health();
+    HttpResponse resp = json_response(h.state == proto::HealthState::ready ? 200 : 503, proto::health_json(server_info(), h));
+    resp.headers.emplace_back("Cache-Control", "no-store");
+    return done(std::move(resp));
   }
   // Browsers first (browser_guard.h): a rebound name or another site's page gets nothing, and is not counted
   // against the address as a wrong token would be.
@@ -62,6 +68,11 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
   const bool api = path.rfind("/api/", 0) == 0 || path == "/metrics";
   if (api) {
     if (auto refusal = check_origin(r)) return done(std::move(*refusal));
+    // The admin API has its own token (not --token's) and takes no body.
+    if (path == "/api/admin/drain") {
+      if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/admin/drain"));
+      return done(admin_drain(r));
+    }
     if (r.method == "POST") {
       const auto ct = r.headers.find("content-type");
       if (ct == r.headers.end() || !is_json_content_type(ct->second)) {
@@ -95,10 +106,12 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
   }
   if (path == "/api/render") {
     if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/render"));
+    if (auto refusal = draining_refusal()) return done(std::move(*refusal));
     return http_render(r, done);
   }
   if (path == "/api/pick") {
     if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/pick"));
+    if (auto refusal = draining_refusal()) return done(std::move(*refusal));
     http_pick(r, done);
     return {};
   }
@@ -135,8 +148,9 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
 Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   proto::RenderRequest req;
   try {
-    req = proto::parse_render_body(r.body, http_limits());
+    req = proto::parse_render_body(r.body, http_limits(), query_param(r.target, "dataset").has_value());
     req.quality = proto::Quality::still;  // scripts always get full quality
+    merge_url_dataset(r, req);
     resolve_dataset(req, {});
   } catch (const proto::ProtocolError& e) {
     metrics_.error(proto::to_string(e.code));
@@ -151,10 +165,15 @@ Abandon Service::http_render(const HttpRequest& r, Respond respond) {
     respond(client_limit_refusal("wait for one"));
     return {};
   }
-  // The slot goes back once: when the answer is made, or when the client went away first.
+  // The slot goes back once: when the answer is made, or when the client went away first. A drain waits for
+  // every render so counted.
+  http_renders_.fetch_add(1);
   auto slot_held = std::make_shared<std::atomic<bool>>(true);
   auto release = [this, client, slot_held] {
-    if (slot_held->exchange(false)) give_client_slot(client);
+    if (slot_held->exchange(false)) {
+      give_client_slot(client);
+      http_renders_.fetch_sub(1);
+    }
   };
   // A one-shot scheduler session: it ends with its answer, or when the client goes away (Abandon).
   auto key = std::make_shared<std::uint64_t>(0);
@@ -218,10 +237,45 @@ Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   return abandon;
 }
 
+void Service::merge_url_dataset(const HttpRequest& r, proto::RenderRequest& body) {
+  const auto url = query_param(r.target, "dataset");
+  if (!url || url->empty()) return;
+  if (body.dataset.empty()) body.dataset = *url;
+  else if (body.dataset != *url)
+    throw proto::ProtocolError(proto::ErrorCode::bad_request, "dataset",
+                               "the URL names dataset '" + url->substr(0, 100) + "' and the body '" +
+                                   body.dataset.substr(0, 100) + "': name one, or the same in both",
+                               body.id);
+}
+
+HttpResponse Service::admin_drain(const HttpRequest& r) {
+  if (config_.admin_token.empty())
+    return error_response(proto::ErrorCode::forbidden, "the admin API is off (start the server with --admin-token-file)");
+  // The admin token as a bearer only: a query string lands in access logs.
+  const std::string key = throttle_key(client_of(r));
+  if (const int wait_s = auth_throttle_.blocked_for(key); wait_s > 0)
+    return error_response(proto::ErrorCode::busy, "too many wrong tokens from this address; retry in " +
+                                                      std::to_string(wait_s) + " s");
+  const auto it = r.headers.find("authorization");
+  const std::string prefix = "Bearer ";
+  const bool right = it != r.headers.end() && it->second.compare(0, prefix.size(), prefix) == 0 &&
+                     constant_time_equal(std::string_view(it->second).substr(prefix.size()), config_.admin_token);
+  if (!right) {
+    auth_throttle_.failed(key);
+    metrics_.error("unauthorized");
+    return error_response(proto::ErrorCode::unauthorized, "POST /api/admin/drain needs the admin token "
+                                                          "(--admin-token-file) as Authorization: Bearer");
+  }
+  drain("POST /api/admin/drain from " + client_of(r));
+  HttpResponse resp = json_response(202, proto::health_json(server_info(), health()));
+  return resp;
+}
+
 void Service::http_pick(const HttpRequest& r, Respond respond) {
   proto::HttpPick pick;
   try {
-    pick = proto::parse_pick_body(r.body, http_limits());
+    pick = proto::parse_pick_body(r.body, http_limits(), query_param(r.target, "dataset").has_value());
+    merge_url_dataset(r, pick.render);
     resolve_dataset(pick.render, {});
   } catch (const proto::ProtocolError& e) {
     metrics_.error(proto::to_string(e.code));

@@ -288,9 +288,23 @@ TEST(ProtoSerialize, HelloDatasetsPickStatsHealth) {
   EXPECT_TRUE(stats["mean_render_ms"].is_number());
   expect_matches_schema(stats, "server/stats");
 
-  const json health = json::parse(health_json(info, 2, 1.5));
+  Health hs;
+  hs.dataset_count = 2;
+  hs.uptime_s = 1.5;
+  hs.resident = {{"head", 3}};
+  const json health = json::parse(health_json(info, hs));
   EXPECT_EQ(health["status"], "ok");
+  EXPECT_EQ(health["state"], "ready");
   EXPECT_EQ(health["datasets"], 2);
   EXPECT_EQ(health["protocol"], 1);
+  EXPECT_EQ(health["resident"][0]["dataset"], "head");
+  EXPECT_EQ(health["resident"][0]["degree"], 3);
   expect_matches_schema(health, "http/health");
+  for (HealthState s : {HealthState::starting, HealthState::draining}) {
+    hs.state = s;
+    const json not_ready = json::parse(health_json(info, hs));
+    EXPECT_EQ(not_ready["status"], to_string(s));
+    EXPECT_EQ(not_ready["state"], to_string(s));
+    expect_matches_schema(not_ready, "http/health");
+  }
 }

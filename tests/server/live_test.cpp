@@ -118,6 +118,16 @@ class Live : public ::testing::Test {
     server_.reset();  // SIGTERM, up to 3 s, SIGKILL
   }
   int port() const { return server_->port(); }
+  /// GET /api/health until it is 200 (the start-up preloads are built) or `limit` passes; the last answer.
+  HttpResult wait_ready(std::chrono::seconds limit = std::chrono::seconds(60)) {
+    const auto until = std::chrono::steady_clock::now() + limit;
+    HttpResult h = http_request(port(), "GET", "/api/health");
+    while (h.status == 503 && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      h = http_request(port(), "GET", "/api/health");
+    }
+    return h;
+  }
   std::unique_ptr<ServerProcess> server_;
 };
 
@@ -304,10 +314,20 @@ Npy parse_npy(const std::string& b) {
 
 TEST_F(Live, HttpApi) {
   start_sphere();
-  auto health = http_request(port(), "GET", "/api/health");
+  // Starting (503) while the preload builds, then ready with the tree resident.
+  auto first = http_request(port(), "GET", "/api/health");
+  if (first.status == 503) EXPECT_EQ(json::parse(first.body)["state"], "starting") << first.body;
+  else EXPECT_EQ(first.status, 200) << first.body;
+  auto health = wait_ready();
   EXPECT_EQ(health.status, 200);
   const json h = json::parse(health.body);
   EXPECT_EQ(h["status"], "ok");
+  EXPECT_EQ(h["state"], "ready");
+  ASSERT_EQ(h["resident"].size(), 1u) << health.body;
+  EXPECT_EQ(h["resident"][0]["dataset"], "sphere");
+  EXPECT_EQ(h["resident"][0]["degree"], 3);
+  EXPECT_FALSE(h.value("instance", std::string()).empty()) << health.body;
+  EXPECT_EQ(health.headers["x-isowave-instance"], h["instance"]);
   EXPECT_EQ(h.value("protocol", 0), 1) << health.body;
   EXPECT_EQ(h.value("datasets", 0), 1) << health.body;
 
@@ -547,7 +567,7 @@ TEST_F(Live, TokenIsRequiredExceptForHealth) {
     WsClient c(port(), "/ws?dataset=sphere&token=s3cret");
     EXPECT_TRUE(c.read_text_of_type("hello", 10s));
   }
-  EXPECT_EQ(http_request(port(), "GET", "/api/health").status, 200);
+  EXPECT_EQ(wait_ready().status, 200);
   json body_json = render_request(1, 64, 48);
   body_json.erase("type");
   auto none = http_request(port(), "POST", "/api/render", body_json.dump());
@@ -572,7 +592,7 @@ TEST_F(Live, WrongTokensAreThrottledPerAddress) {
   ASSERT_TRUE(r.headers.count("retry-after"));
   EXPECT_GT(std::stoi(r.headers["retry-after"]), 50);
   EXPECT_EQ(ws_upgrade_status(port(), "/ws?dataset=sphere&token=s3cret"), 429);
-  EXPECT_EQ(http_request(port(), "GET", "/api/health").status, 200) << "health needs no token and is never throttled";
+  EXPECT_EQ(wait_ready().status, 200) << "health needs no token and is never throttled";
   EXPECT_EQ(server_->log().find("s3cret"), std::string::npos) << "the token was logged";
   EXPECT_EQ(server_->log().find("guess"), std::string::npos) << "a tried token was logged";
 }
@@ -616,8 +636,77 @@ TEST_F(Live, SigtermDuringABigFrameExitsCleanly) {
   EXPECT_EQ(*status, 0);
   EXPECT_LT(took, 2.0);
   ASSERT_TRUE(c.wait_closed(2s)) << "the client saw no close";
-  EXPECT_TRUE(c.close_code() == 1001 || (c.close_code() == 0 && c.close_reason() == "closed"))
+  // SIGTERM drains: 1012 (service restart) tells the client to reconnect at once, to another server.
+  EXPECT_TRUE(c.close_code() == 1012 || (c.close_code() == 0 && c.close_reason() == "closed"))
       << "close code " << c.close_code() << " (" << c.close_reason() << ")";
+}
+
+TEST_F(Live, InstanceNameIsInHelloFramesAndHeaders) {
+  start_sphere({"--instance", "box-7"});
+  WsClient c(port(), "/ws?dataset=sphere");
+  auto hello = c.read_text_of_type("hello", 10s);
+  ASSERT_TRUE(hello);
+  EXPECT_EQ(json::parse(*hello)["instance"], "box-7");
+  c.send_text(render_request(1, 32, 24).dump());
+  auto frame = next_frame(c, 60s);
+  ASSERT_TRUE(frame);
+  EXPECT_EQ(frame->header["instance"], "box-7");
+  json body = render_request(2, 32, 24);
+  body.erase("type");
+  auto r = http_request(port(), "POST", "/api/render", body.dump(), {{"Content-Type", "application/json"}});
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(r.headers["x-isowave-instance"], "box-7");
+  EXPECT_EQ(http_request(port(), "GET", "/api/datasets").headers["x-isowave-instance"], "box-7");
+}
+
+TEST_F(Live, RenderTakesTheDatasetFromTheUrlForProxies) {
+  start({"--dataset", "sphere=synth:sphere:48,preload=3", "--dataset", "other=synth:sphere:32"});
+  json body = render_request(1, 32, 24);
+  body.erase("type");
+  body.erase("dataset");
+  const std::map<std::string, std::string> ct = {{"Content-Type", "application/json"}};
+  auto r = http_request(port(), "POST", "/api/render?dataset=sphere", body.dump(), ct);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(r.headers["x-isowave-dataset"], "sphere");
+  body["dataset"] = "sphere";
+  EXPECT_EQ(http_request(port(), "POST", "/api/render?dataset=sphere", body.dump(), ct).status, 200);
+  auto clash = http_request(port(), "POST", "/api/render?dataset=other", body.dump(), ct);
+  EXPECT_EQ(clash.status, 400) << clash.body;
+  EXPECT_EQ(json::parse(clash.body)["error"]["field"], "dataset");
+  auto unknown = http_request(port(), "POST", "/api/render?dataset=nope", json::object({{"camera", body["camera"]}}).dump(), ct);
+  EXPECT_EQ(unknown.status, 404) << unknown.body;
+}
+
+TEST_F(Live, AdminDrainNeedsItsTokenThenClosesSessionsWith1012AndExits) {
+  TempDir dir;
+  const std::string token_file = dir.path() + "/admin";
+  std::ofstream(token_file) << "adm1n\n";
+  // The user token is not the admin token, and the admin token is not a user token.
+  start_sphere({"--token", "user", "--admin-token-file", token_file});
+  ASSERT_EQ(wait_ready().status, 200);
+  WsClient c(port(), "/ws?dataset=sphere&token=user");
+  ASSERT_TRUE(c.read_text_of_type("hello", 10s));
+  EXPECT_EQ(http_request(port(), "POST", "/api/admin/drain", {}, {{"Authorization", "Bearer user"}}).status, 401);
+  EXPECT_EQ(http_request(port(), "POST", "/api/admin/drain?token=adm1n").status, 401) << "only as a bearer";
+  EXPECT_EQ(http_request(port(), "GET", "/api/datasets", {}, {{"Authorization", "Bearer adm1n"}}).status, 401);
+  auto d = http_request(port(), "POST", "/api/admin/drain", {}, {{"Authorization", "Bearer adm1n"}});
+  ASSERT_EQ(d.status, 202) << d.body;
+  EXPECT_EQ(json::parse(d.body)["state"], "draining");
+  ASSERT_TRUE(c.wait_closed(5s)) << "the session was not closed by the drain";
+  EXPECT_EQ(c.close_code(), 1012) << c.close_reason();
+  // No WebSocket or render is left: the server exits 0 on its own.
+  auto status = server_->wait_exit(5s);
+  ASSERT_TRUE(status) << "the drained server did not exit";
+  EXPECT_EQ(*status, 0);
+  EXPECT_NE(server_->log().find("shutdown: drained"), std::string::npos);
+  EXPECT_EQ(server_->log().find("adm1n"), std::string::npos) << "the admin token was logged";
+}
+
+TEST_F(Live, AdminDrainIsOffWithoutItsToken) {
+  start_sphere();
+  auto r = http_request(port(), "POST", "/api/admin/drain", {}, {{"Authorization", "Bearer x"}});
+  EXPECT_EQ(r.status, 403) << r.body;
+  EXPECT_EQ(wait_ready().status, 200) << "the server drained";
 }
 
 }  // namespace

@@ -103,7 +103,8 @@ ServerProcess::~ServerProcess() { stop(); }
 
 void ServerProcess::stop() {
   if (pid_ > 0 && !exited_) {
-    if (!terminate_and_wait(std::chrono::milliseconds(3000))) {
+    // SIGINT stops at once; SIGTERM would drain first (a render in flight would hold the teardown).
+    if (!terminate_and_wait(std::chrono::milliseconds(3000), SIGINT)) {
       ::kill(pid_, SIGKILL);
       int status = 0;
       ::waitpid(pid_, &status, 0);
@@ -117,9 +118,9 @@ void ServerProcess::stop() {
   }
 }
 
-std::optional<int> ServerProcess::terminate_and_wait(std::chrono::milliseconds timeout) {
+std::optional<int> ServerProcess::terminate_and_wait(std::chrono::milliseconds timeout, int sig) {
   if (pid_ <= 0) return std::nullopt;
-  if (!exited_) ::kill(pid_, SIGTERM);
+  if (!exited_ && sig != 0) ::kill(pid_, sig);
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   while (!exited_) {
     int status = 0;

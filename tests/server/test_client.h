@@ -83,7 +83,9 @@ class ServerProcess {
   int pid() const { return pid_; }
   /// Sends SIGTERM and waits up to `timeout` for the exit; the exit status (WEXITSTATUS, or 128 + signal), or
   /// nullopt when it is still running then.
-  std::optional<int> terminate_and_wait(std::chrono::milliseconds timeout);
+  std::optional<int> terminate_and_wait(std::chrono::milliseconds timeout, int signal = 15 /* SIGTERM: drains */);
+  /// Waits up to `timeout` for an exit the server makes by itself (a drain); as terminate_and_wait.
+  std::optional<int> wait_exit(std::chrono::milliseconds timeout) { return terminate_and_wait(timeout, 0); }
   /// Waits until the server log contains `text` (bounded); true when it did.
   bool wait_for_log(const std::string& text, std::chrono::milliseconds timeout) const;
   std::string log() const;

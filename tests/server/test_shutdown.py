@@ -1,7 +1,8 @@
 #!/usr/bin/python3
-"""SIGTERM at the worst moments, against a real `isowave serve` ($ISOWAVE_BIN): during a tree build, during an HTTP
-render and while frames are being uploaded to a client that does not read. Each time the server exits 0 within
-2 s, and its log shows the staged shutdown (builds cancelled, scheduler stopped, connections closed). Under the
+"""SIGINT (stop now: SIGTERM drains first, tests/deploy/test_drain.py) at the worst moments, against a real
+`isowave serve` ($ISOWAVE_BIN): during a tree build, during an HTTP render and while frames are being uploaded to a
+client that does not read. Each time the server exits 0 within 2 s, and its log shows the staged shutdown (builds
+cancelled, scheduler stopped, connections closed). Under the
 ASan build (deploy/sanitize.sh) a use-after-free or leak in that order would also end it non-zero."""
 import json
 import os
@@ -50,7 +51,7 @@ def post_in_background(server, body):
 class ShutdownTest(unittest.TestCase):
     def terminate_and_check(self, server, what):
         t0 = time.monotonic()
-        server.proc.send_signal(signal.SIGTERM)
+        server.proc.send_signal(signal.SIGINT)
         try:
             rc = server.proc.wait(10)
         except Exception:
@@ -58,9 +59,9 @@ class ShutdownTest(unittest.TestCase):
             raise
         took = time.monotonic() - t0
         log = server.stderr_tail(20000)
-        print(f"\nSIGTERM {what}: exit {rc} after {took * 1e3:.0f} ms", file=sys.stderr)
-        self.assertEqual(rc, 0, f"SIGTERM {what}: exit status {rc}: {log[-1500:]}")
-        self.assertLess(took, EXIT_LIMIT_S, f"SIGTERM {what} took {took:.2f} s")
+        print(f"\nSIGINT {what}: exit {rc} after {took * 1e3:.0f} ms", file=sys.stderr)
+        self.assertEqual(rc, 0, f"SIGINT {what}: exit status {rc}: {log[-1500:]}")
+        self.assertLess(took, EXIT_LIMIT_S, f"SIGINT {what} took {took:.2f} s")
         for stage in ("shutdown: cancelling builds", "shutdown: stopping the scheduler", "shutdown: done"):
             self.assertIn(stage, log, what)
         return log

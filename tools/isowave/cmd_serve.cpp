@@ -19,6 +19,8 @@ struct ServeArgs {
   std::string data_dir, token, token_file, backend = "auto", memory_budget = "8GiB", log_level = "info";
   std::string gpu_memory_budget = "auto";
   std::string port_file, web_root;
+  std::string admin_token_file, instance;
+  double drain_timeout = 30;
   std::vector<std::string> allow_origin;
   std::vector<std::string> allow_host;
   std::vector<std::string> trusted_proxy;
@@ -66,6 +68,15 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
       throw CLI::ValidationError("--token-file", e.what());
     }
   }
+  if (given("--admin-token-file")) {
+    try {
+      c.admin_token = server::read_token_file(a.admin_token_file);
+    } catch (const std::invalid_argument& e) {
+      throw CLI::ValidationError("--admin-token-file", e.what());
+    }
+  }
+  if (given("--instance")) c.instance = a.instance;
+  if (given("--drain-timeout")) c.drain_timeout_s = a.drain_timeout;
   if (given("--backend")) c.backend = a.backend;
   if (given("--threads")) c.threads = a.threads;
   if (given("--memory-budget")) c.memory_budget = server::parse_byte_size(a.memory_budget);
@@ -117,6 +128,14 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--data-dir", a->data_dir, "Also serve every readable volume in this folder");
   auto* tok = cmd->add_option("--token", a->token, "Require this token on /ws, /api/* and /metrics");
   cmd->add_option("--token-file", a->token_file, "Read the token from this file (first line)")->excludes(tok);
+  cmd->add_option("--admin-token-file", a->admin_token_file,
+                  "Enable POST /api/admin/drain for this token (first line of the file; sent as Authorization: Bearer)");
+  cmd->add_option("--instance", a->instance,
+                  "This server's name in a fleet: in hello, frame headers and X-Isowave-Instance (default: the host name)");
+  cmd->add_option("--drain-timeout", a->drain_timeout,
+                  "Seconds a drain (SIGTERM, POST /api/admin/drain) waits for HTTP renders in flight before exiting")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
   cmd->add_option("--backend", a->backend, "auto (cuda when a GPU is usable, else cpu), cpu or cuda")->capture_default_str();
   cmd->add_option("--threads", a->threads, "Render threads (0: every core)")->check(CLI::Range(0, 1024))->capture_default_str();
   cmd->add_option("--io-threads", a->io_threads, "Socket threads (they never render or encode)")->check(CLI::Range(1, 64))->capture_default_str();

@@ -12,6 +12,7 @@
 #include <string>
 #include <string_view>
 #include <vector>
+#include <utility>
 
 #include "iso/frame.h"
 
@@ -86,15 +87,16 @@ struct ClientMessage {
 /// (wrong type, out of range, NaN/inf, eye == target, unknown `type`, a dataset name that is not a plain name).
 ClientMessage parse_client_message(std::string_view text, const Limits& limits);
 
-/// Parses the body of `POST /api/render` (a render request without `type`; `output` allowed).
-RenderRequest parse_render_body(std::string_view body, const Limits& limits);
+/// Parses the body of `POST /api/render` (a render request without `type`; `output` allowed). `dataset` is
+/// required unless the URL names it (`/api/render?dataset=NAME`: dataset_in_url).
+RenderRequest parse_render_body(std::string_view body, const Limits& limits, bool dataset_in_url = false);
 
 /// Parses the body of `POST /api/pick`: a render request plus `"x"`, `"y"` (the pixel to pick in that frame).
 struct HttpPick {
   RenderRequest render;
   int x = 0, y = 0;
 };
-HttpPick parse_pick_body(std::string_view body, const Limits& limits);
+HttpPick parse_pick_body(std::string_view body, const Limits& limits, bool dataset_in_url = false);
 
 /// A dataset name is 1..64 characters of [A-Za-z0-9_.-], not starting with '.', so it can never be a path.
 bool is_valid_dataset_name(std::string_view name);
@@ -115,6 +117,7 @@ struct FrameHeader {
   std::size_t hit_pixels = 0;
   std::size_t bytes = 0;       ///< JPEG bytes
   int jpeg_quality = 90;
+  std::string instance;        ///< the server that rendered it (--instance): where a client behind a proxy landed
 };
 std::string frame_header_json(const FrameHeader& header);
 /// One binary WebSocket message: 4-byte little-endian header length N, N bytes of header JSON, the JPEG.
@@ -137,6 +140,7 @@ std::string http_error_json(ErrorCode code, std::string_view message, std::strin
 
 struct ServerInfo {
   std::string name = "isowave", version;
+  std::string instance;               ///< this server's name in a fleet (--instance; the host name by default)
   std::vector<std::string> backends;  ///< "cpu: 2 threads", ...
   Limits limits;
   int interactive_budget_ms = 40;
@@ -190,7 +194,18 @@ struct SessionStats {
 };
 std::string stats_json(const SessionStats& stats);
 
-/// `GET /api/health`: `{"status":"ok","protocol":1,"name":"isowave","version":"..","datasets":N,"uptime_s":..}`.
-std::string health_json(const ServerInfo& info, std::size_t dataset_count, double uptime_s);
+/// What `GET /api/health` reports: starting (start-up preloads still building: 503), ready (200), draining (503).
+enum class HealthState { starting, ready, draining };
+const char* to_string(HealthState state);
+struct Health {
+  HealthState state = HealthState::ready;
+  std::size_t dataset_count = 0;
+  /// The trees resident now: dataset name and degree.
+  std::vector<std::pair<std::string, int>> resident;
+  double uptime_s = 0;
+};
+/// `GET /api/health`: `{"status":"ok","state":"ready","protocol":1,"name":"isowave","instance":"..","version":"..",
+/// "datasets":N,"resident":[{"dataset":"head","degree":3}],"uptime_s":..}`; status is the state unless ready.
+std::string health_json(const ServerInfo& info, const Health& health);
 
 }  // namespace iso::proto

@@ -34,6 +34,12 @@ struct ServerConfig {
   std::vector<DatasetSpec> datasets; ///< empty: the bundled default (Colin27 head, or a synthetic head phantom)
   std::string data_dir;
   std::string token;                 ///< empty: no authentication
+  /// Enables POST /api/admin/drain for a bearer of this token (empty: that endpoint is off).
+  std::string admin_token;
+  /// This server's name in a fleet: in hello, in every frame header and as X-Isowave-Instance (empty: the host name).
+  std::string instance;
+  /// On SIGTERM or an admin drain: seconds to wait for HTTP renders in flight before exiting anyway.
+  double drain_timeout_s = 30;
   std::string backend = "auto";      ///< auto | cpu (| cuda when built)
   int threads = 0;                   ///< render threads (0: all cores)
   int io_threads = 1;

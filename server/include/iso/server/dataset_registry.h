@@ -52,6 +52,9 @@ struct DatasetSummary {
 struct RegistryOptions {
   /// How long a failed build or load is answered with its error before it is tried again.
   std::chrono::milliseconds failure_backoff{30000};
+  /// Called once per tree build that ended (not one cancelled at shutdown), on the build worker: its dataset, whether
+  /// it had to read the volume from disk first (cold: the volume was not resident), and whether it worked.
+  std::function<void(const std::string& dataset, bool cold, bool ok)> on_build;
 };
 
 class DatasetRegistry {

@@ -40,6 +40,9 @@ class Metrics {
   void bytes_sent(std::size_t n) { bytes_sent_.fetch_add(n, std::memory_order_relaxed); }
   void sessions_delta(int d) { sessions_.fetch_add(d, std::memory_order_relaxed); }
   int sessions() const { return sessions_.load(); }
+  /// A render tree build that ended (dataset_registry.h, RegistryOptions::on_build).
+  void tree_build(const std::string& dataset, bool cold, bool ok);
+  void drain() { drains_.fetch_add(1, std::memory_order_relaxed); }
 
   /// Values read when /metrics is asked for: queue depth, resident bytes per dataset and per device.
   struct Gauges {
@@ -55,7 +58,11 @@ class Metrics {
   std::map<std::string, std::uint64_t> errors_;  ///< by code
   std::map<int, std::uint64_t> http_;            ///< by status
   std::map<std::string, Histogram> render_, encode_, queue_;
-  std::atomic<std::uint64_t> bytes_sent_{0}, dropped_{0};
+  struct Builds {
+    std::uint64_t total = 0, cold = 0, failed = 0;
+  };
+  std::map<std::string, Builds> builds_;  ///< by dataset
+  std::atomic<std::uint64_t> bytes_sent_{0}, dropped_{0}, drains_{0};
   std::atomic<int> sessions_{0};
 };
 

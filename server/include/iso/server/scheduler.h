@@ -101,6 +101,8 @@ struct SchedulerOptions {
   int max_frame_ms = 10000;
   /// The length of one slice: how long one frame holds the device before the scheduler picks again.
   int slice_ms = 20;
+  /// Written into every frame header (the server's --instance).
+  std::string instance;
 };
 
 class RenderScheduler {

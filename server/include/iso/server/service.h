@@ -76,6 +76,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void on_text(std::string_view text);
   void on_binary(std::size_t bytes);
   void on_close();
+  const std::weak_ptr<ClientConnection>& connection() const { return connection_; }
 
  private:
   void handle_render(proto::RenderRequest&& request);
@@ -119,6 +120,19 @@ class Service {
   std::string client_key(const HttpRequest& request) const;
   /// Stops the scheduler and closes every WebSocket with 1001 (going away).
   void shutdown();
+  /// Starts a drain (SIGTERM, POST /api/admin/drain): health answers 503 `draining`, new sessions and renders are
+  /// refused with 503 (a proxy sends them to another server), every WebSocket is closed with 1012 (service restart:
+  /// its client reconnects at once, through the proxy to another server), HTTP renders in flight go on. The
+  /// caller exits once drained() or after --drain-timeout (run_server). A second call does nothing.
+  void drain(const std::string& why);
+  bool draining() const { return draining_.load(); }
+  /// Draining, no HTTP render is left, and no WebSocket session (or a second has passed since they were sent 1012).
+  bool drained() const;
+  /// Seconds since the drain started (0 when not draining).
+  double drain_elapsed_s() const;
+  /// What GET /api/health reports: starting while start-up preloads build, ready, or draining.
+  proto::Health health() const;
+  const std::string& instance() const { return instance_; }
 
   const ServerConfig& config() const { return config_; }
   proto::Limits limits() const;
@@ -162,6 +176,13 @@ class Service {
   std::optional<HttpResponse> check_token(const HttpRequest& request, bool accept_cookie = false);
   Abandon http_render(const HttpRequest& request, Respond respond);
   void http_pick(const HttpRequest& request, Respond respond);
+  /// POST /api/admin/drain: needs --admin-token-file's token as a bearer.
+  HttpResponse admin_drain(const HttpRequest& request);
+  /// 503 `busy` while draining (a proxy retries it on another server); nullopt otherwise.
+  std::optional<HttpResponse> draining_refusal() const;
+  /// The dataset a request's URL names (/api/render?dataset=NAME, for a proxy's hashing) merged into its body's:
+  /// the body may leave it out; if both name one, they must agree. Throws proto::ProtocolError.
+  static void merge_url_dataset(const HttpRequest& request, proto::RenderRequest& body);
   void register_connection(const std::shared_ptr<ClientConnection>& c);
   /// A session slot (global and per client); false when either limit is reached, with the refusal in `why`.
   bool take_session_slot(const std::string& client, HttpResponse& why);
@@ -179,6 +200,11 @@ class Service {
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<DatasetRegistry> registry_;
   std::unique_ptr<RenderScheduler> scheduler_;
+  std::string instance_;
+  std::vector<TreeFuture> preloads_;  ///< the start-up builds: health is `starting` until each is done
+  std::atomic<bool> draining_{false};
+  std::atomic<std::int64_t> drain_started_ns_{0};  ///< steady clock
+  std::atomic<int> http_renders_{0};  ///< HTTP renders accepted and not yet answered or abandoned
   std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
   std::mutex connections_mutex_;
   std::vector<std::weak_ptr<ClientConnection>> connections_;
