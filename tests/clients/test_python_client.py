@@ -238,7 +238,7 @@ class OfflineTest(unittest.TestCase):
         self.assertEqual((e.code, e.field, e.status), ("bad_request", "camera", 400))
         self.assertIn("coincide", e.message)
         method, path, headers, sent = self.server.seen[-1]
-        self.assertEqual((method, path), ("POST", "/api/render"))
+        self.assertEqual((method, path), ("POST", "/api/render?dataset=foot"), "the URL names the dataset for a proxy")
         self.assertEqual(headers.get("Authorization"), "Bearer s3cret")
         req = json.loads(sent)
         self.assertEqual(req["iso"], [{"value": 80.0}])

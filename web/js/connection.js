@@ -1,9 +1,21 @@
-// The WebSocket session: connect, parse frames, reconnect with exponential backoff, and tell apart
+// The WebSocket session: connect, parse frames, reconnect with jittered exponential backoff, and tell apart
 // "server unreachable" from "token refused" (a browser hides the HTTP status of a refused upgrade, so we ask
-// /api/health and /api/datasets over HTTP when the socket fails before opening).
+// /api/health and /api/datasets over HTTP when the socket fails before opening). The URL names the dataset, so
+// that a proxy in front of several servers sends the session to the one that holds its render tree.
 
-const BACKOFF_START_MS = 250;
-const BACKOFF_CAP_MS = 5000;
+// Capped near 1 s: behind a proxy, a server that went away (1012 on a drain, a crash) is replaced by another at
+// once, so waiting longer only delays the picture. The jitter keeps a server's clients from all coming back at
+// the same instant.
+const BACKOFF_START_MS = 100;
+const BACKOFF_CAP_MS = 1000;
+/** A close the server means as "come back now, elsewhere": going away (1001), service restart (1012), try
+ *  again later (1013). Their first retry waits only the jitter. */
+const RECONNECT_AT_ONCE = new Set([1001, 1012, 1013]);
+
+/** A wait in [base/2, base): exponential backoff with jitter. */
+export function jitteredDelay(baseMs, random = Math.random) {
+  return baseMs * (0.5 + 0.5 * random());
+}
 
 /** Splits a binary frame message: 4-byte little-endian header length N, N bytes of JSON, then the JPEG. */
 export function parseFrameMessage(buffer) {
@@ -23,10 +35,13 @@ export function authHeaders(token) {
  * jpeg}), 'state' (detail: {state, text, code}) with state one of connecting | open | retrying | refused.
  */
 export class Connection extends EventTarget {
-  constructor({ baseUrl = location.href, token = '' } = {}) {
+  constructor({ baseUrl = location.href, token = '', dataset = '' } = {}) {
     super();
     this.baseUrl = new URL(baseUrl);
     this.token = token;
+    this.dataset = dataset;
+    this.instance = '';
+    this.reconnects = 0;
     this.socket = null;
     this.hello = null;
     this.backoffMs = BACKOFF_START_MS;
@@ -51,6 +66,7 @@ export class Connection extends EventTarget {
     const url = new URL('ws', this.baseUrl);
     url.protocol = this.baseUrl.protocol === 'https:' ? 'wss:' : 'ws:';
     url.search = '';
+    if (this.dataset) url.searchParams.set('dataset', this.dataset);
     if (this.token) url.searchParams.set('token', this.token);
     this.emitState('connecting', 'Connecting…');
     const socket = new WebSocket(url);
@@ -78,9 +94,12 @@ export class Connection extends EventTarget {
         return;
       }
       if (message.type === 'hello' && !this.hello) {
+        if (this.instance && message.instance !== this.instance) this.reconnects += 1;
         this.hello = message;
+        this.instance = message.instance || '';
         this.backoffMs = BACKOFF_START_MS;
-        this.emitState('open', `Connected to ${message.name || 'isowave'} ${message.version || ''}`.trim());
+        const where = message.instance ? ` (${message.instance})` : '';
+        this.emitState('open', `Connected to ${message.name || 'isowave'} ${message.version || ''}`.trim() + where);
         this.dispatchEvent(new CustomEvent('open', { detail: message }));
         return;
       }
@@ -93,7 +112,10 @@ export class Connection extends EventTarget {
       this.dispatchEvent(new CustomEvent('close'));
       if (this.stopped) return;
       if (!opened) this.diagnoseRefusal();
-      else this.scheduleRetry(`Connection lost (${event.code}${event.reason ? ': ' + event.reason : ''}).`);
+      else {
+        if (RECONNECT_AT_ONCE.has(event.code)) this.backoffMs = 0;
+        this.scheduleRetry(`Connection lost (${event.code}${event.reason ? ': ' + event.reason : ''}).`);
+      }
     };
   }
 
@@ -117,8 +139,9 @@ export class Connection extends EventTarget {
   }
 
   scheduleRetry(reason) {
-    const wait = this.backoffMs;
-    this.backoffMs = Math.min(BACKOFF_CAP_MS, this.backoffMs * 2);
+    // A reconnect at once (backoffMs 0) still waits 50 to 100 ms of jitter.
+    const wait = jitteredDelay(this.backoffMs || BACKOFF_START_MS);
+    this.backoffMs = Math.min(BACKOFF_CAP_MS, Math.max(BACKOFF_START_MS, this.backoffMs * 2));
     this.emitState('retrying', `${reason} Retrying in ${(wait / 1000).toFixed(1)} s…`);
     this.retryTimer = setTimeout(() => this.connect(), wait);
   }
@@ -136,6 +159,20 @@ export class Connection extends EventTarget {
     if (!this.isOpen) return false;
     this.socket.send(JSON.stringify(message));
     return true;
+  }
+
+  /** The session's dataset changed: reconnect so that a proxy hashing on it sends us to its server. */
+  setDataset(name) {
+    if (!name || name === this.dataset) return;
+    this.dataset = name;
+    if (this.stopped || !this.socket) return;  // the next connect names it
+    const old = this.socket;
+    this.socket = null;
+    this.hello = null;
+    old.onclose = null;
+    old.close(1000, 'dataset changed');
+    this.dispatchEvent(new CustomEvent('close'));
+    this.connect();
   }
 
   close() {

@@ -17,7 +17,7 @@ const GESTURE_IDLE_MS = 150; // keyboard and resize "gestures" end after this lo
 const BUSY_RETRY_MS = 300;
 
 const token = new URLSearchParams(location.search).get('token') || '';
-const connection = new Connection({ token });
+const connection = new Connection({ token, dataset: decodeViewState(location.hash).dataset || '' });
 const pacer = new RenderPacer((message) => connection.send(message));
 const frameView = new FrameView($('view'));
 const overlay = new Overlay($('overlay'));
@@ -69,6 +69,9 @@ function renderBody() {
 
 function requestFrame({ interactive = false, eventAt = performance.now(), force = false } = {}) {
   if (!state) return;
+  // A session on another dataset reconnects first, naming this one (a proxy routes by it); the view is asked
+  // for again once the new session lists its datasets.
+  connection.setDataset(state.dataset);
   pacer.request(renderBody(), { quality: interactive ? 'interactive' : 'still', eventAt, force });
   hashWriter.update(state);
 }
@@ -243,6 +246,7 @@ window.isowave = {
   get lastPick() { return lastPick; },
   get copiedLink() { return copiedLink; },
   get connected() { return connection.isOpen; },
+  get instance() { return connection.instance; },
   stats: overlay.stats,
   frameLog,
   pacer,

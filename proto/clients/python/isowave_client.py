@@ -20,8 +20,10 @@ import io
 import json
 import math
 import os
+import random
 import struct
 import sys
+import time
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -130,10 +132,12 @@ def _error_from_body(status, body):
 class Client:
     """The HTTP API (GET /api/datasets, POST /api/render, POST /api/pick, GET /api/health)."""
 
-    def __init__(self, url="http://127.0.0.1:8080", token=None, timeout=60.0):
+    def __init__(self, url="http://127.0.0.1:8080", token=None, timeout=60.0, ssl_context=None):
+        """ssl_context: an ssl.SSLContext for https:// and wss:// (e.g. one trusting a proxy's own CA)."""
         self.url = url.rstrip("/")
         self.token = token
         self.timeout = timeout
+        self.ssl_context = ssl_context
         self.last_headers = {}  # the x-isowave-* headers of the last answer, lower-case names
 
     def _request(self, method, path, body=None):
@@ -146,7 +150,7 @@ class Client:
             headers["Authorization"] = f"Bearer {self.token}"
         req = urllib.request.Request(self.url + path, data=data, headers=headers, method=method)
         try:
-            with urllib.request.urlopen(req, timeout=self.timeout) as resp:
+            with urllib.request.urlopen(req, timeout=self.timeout, context=self.ssl_context) as resp:
                 payload = resp.read()
                 self.last_headers = {k.lower(): v for k, v in resp.headers.items() if k.lower().startswith("x-isowave-")}
                 return resp.headers.get("Content-Type", ""), payload
@@ -179,6 +183,11 @@ class Client:
         return orbit_camera(info, **kw)
 
     @staticmethod
+    def _routed(path, dataset):
+        """/api/render?dataset=NAME: the body names it too, but a proxy hashes on the URL (deploy/haproxy.cfg)."""
+        return f"{path}?{urllib.parse.urlencode({'dataset': dataset})}" if dataset else path
+
+    @staticmethod
     def _body(dataset, camera, iso, width, height, opts):
         body = {"dataset": dataset, "camera": camera, "width": width, "height": height}
         iso = normalize_iso(iso)
@@ -190,7 +199,8 @@ class Client:
     def render(self, dataset, camera=None, iso=None, width=800, height=600, **opts):
         """JPEG bytes. camera None: orbit_camera() of the dataset. opts: any render field (level, degree, ...)."""
         camera = camera or self.default_camera(dataset)
-        ctype, payload = self._request("POST", "/api/render", self._body(dataset, camera, iso, width, height, opts))
+        ctype, payload = self._request("POST", self._routed("/api/render", dataset),
+                                       self._body(dataset, camera, iso, width, height, opts))
         if not ctype.startswith("image/jpeg"):
             raise IsowaveError("bad_response", f"/api/render answered {ctype!r}, not image/jpeg")
         return payload
@@ -205,7 +215,8 @@ class Client:
         """numpy float32 (height, width): distance along each ray, +inf where nothing was hit."""
         camera = camera or self.default_camera(dataset)
         opts = dict(opts, output="depth")
-        ctype, payload = self._request("POST", "/api/render", self._body(dataset, camera, iso, width, height, opts))
+        ctype, payload = self._request("POST", self._routed("/api/render", dataset),
+                                       self._body(dataset, camera, iso, width, height, opts))
         if not ctype.startswith("application/x-npy"):
             raise IsowaveError("bad_response", f"depth answered {ctype!r}, not application/x-npy")
         return parse_npy(payload)
@@ -216,10 +227,11 @@ class Client:
         body = self._body(dataset, camera, iso, width, height, opts)
         body["x"] = width // 2 if x is None else x
         body["y"] = height // 2 if y is None else y
-        return self._json("POST", "/api/pick", body)
+        return self._json("POST", self._routed("/api/pick", dataset), body)
 
-    def ws_session(self, dataset=None, timeout=None):
-        return WsSession(self.url, self.token, dataset, self.timeout if timeout is None else timeout)
+    def ws_session(self, dataset=None, timeout=None, reconnect_for=30.0):
+        return WsSession(self.url, self.token, dataset, self.timeout if timeout is None else timeout,
+                         ssl_context=self.ssl_context, reconnect_for=reconnect_for)
 
 
 # ---- WebSocket ----
@@ -240,11 +252,20 @@ class WsSession:
     Messages that answer nothing asked for here (the server's hello on connect, frames of older ids) are kept in
     ``self.hello`` / skipped. Render answers are matched by id: an error with the request's id raises
     IsowaveError; a request replaced by a newer one is never answered (latest wins).
+
+    A connection the server ends (1012 on a drain, 1001 at shutdown, a crash) is opened again, through the same
+    URL (a proxy then picks a live server), with jittered backoff capped at about 1 s, for up to
+    ``reconnect_for`` seconds (0: never). The last render request is sent again there, so the view is restored,
+    and the request being waited for as well: a caller sees at most a slower answer. ``reconnects`` counts them,
+    ``instance`` names the server of the last hello.
     """
 
-    def __init__(self, url, token=None, dataset=None, timeout=60.0):
+    BACKOFF_START_S = 0.1
+    BACKOFF_CAP_S = 1.0
+
+    def __init__(self, url, token=None, dataset=None, timeout=60.0, ssl_context=None, reconnect_for=30.0):
         import asyncio
-        websockets = _import_websockets()
+        self._websockets = _import_websockets()
         parts = urllib.parse.urlsplit(url)
         scheme = {"http": "ws", "https": "wss"}.get(parts.scheme, parts.scheme)
         query = {}
@@ -254,20 +275,58 @@ class WsSession:
             query["token"] = token
         self.ws_url = urllib.parse.urlunsplit((scheme, parts.netloc, "/ws", urllib.parse.urlencode(query), ""))
         self.timeout = timeout
+        self.ssl_context = ssl_context
+        self.reconnect_for = reconnect_for
         self.hello = None
+        self.instance = None
+        self.reconnects = 0
+        self.last_close = None  # (code, reason) of the last connection the server ended
         self._next_id = 1
+        self._last_render = None  # the view: sent again after a reconnect
+        self._awaited = None      # the request _wait is answering, sent again after a reconnect
+        self._closed = False
         self._asyncio = asyncio
         self._loop = asyncio.new_event_loop()
         try:
-            async def connect():  # built inside the running loop: older websockets bind the current loop
-                return await websockets.client.connect(self.ws_url, max_size=None)
-            self._ws = self._run(connect())
+            self._ws = self._run(self._connect())
         except Exception:
             self._loop.close()
             raise
 
+    async def _connect(self):  # built inside the running loop: older websockets bind the current loop
+        kw = {"ssl": self.ssl_context} if self.ws_url.startswith("wss:") and self.ssl_context else {}
+        return await self._websockets.client.connect(self.ws_url, max_size=None, **kw)
+
     def _run(self, coro):
         return self._loop.run_until_complete(self._asyncio.wait_for(coro, self.timeout))
+
+    def _reconnect(self, closed):
+        """The server ended the connection: open it again and restore the view, or raise IsowaveError."""
+        self.last_close = (getattr(closed, "code", None), getattr(closed, "reason", ""))
+        if self._closed or self.reconnect_for <= 0:
+            raise IsowaveError("closed", f"the server closed the session ({self.last_close[0]})") from None
+        deadline = time.monotonic() + self.reconnect_for
+        delay = self.BACKOFF_START_S
+        # 1001 (going away), 1012 (service restart), 1013 (try again later): come back at once, elsewhere.
+        at_once = self.last_close[0] in (1001, 1012, 1013)
+        resend = [m for m in (self._last_render, self._awaited) if m is not None]
+        if len(resend) == 2 and resend[0] is resend[1]:
+            resend.pop()
+        while True:
+            time.sleep(random.uniform(0.5, 1.0) * (self.BACKOFF_START_S if at_once else delay))
+            at_once = False
+            try:
+                self._ws = self._run(self._connect())
+                for m in resend:
+                    self._run(self._ws.send(json.dumps(m, allow_nan=False)))
+                break
+            except (OSError, self._asyncio.TimeoutError, self._websockets.exceptions.WebSocketException) as e:
+                if time.monotonic() >= deadline:
+                    raise IsowaveError("unreachable", f"{self.ws_url}: no server for {self.reconnect_for:.0f} s "
+                                                      f"after the session was closed: {e}") from None
+                delay = min(self.BACKOFF_CAP_S, delay * 2)
+        self.reconnects += 1
+        self.hello = None
 
     def __enter__(self):
         return self
@@ -278,6 +337,7 @@ class WsSession:
     def close(self):
         if self._loop.is_closed():
             return
+        self._closed = True
         try:
             self._run(self._ws.close())
         finally:
@@ -288,17 +348,32 @@ class WsSession:
         if "id" not in message:
             message = dict(message, id=self._next_id)
         self._next_id = max(self._next_id, int(message["id"]) + 1)
-        self._run(self._ws.send(json.dumps(message, allow_nan=False)))
+        if message.get("type") == "render":
+            self._last_render = message
+        try:
+            self._run(self._ws.send(json.dumps(message, allow_nan=False)))
+        except self._websockets.exceptions.ConnectionClosed as e:
+            self._reconnect(e)  # sends the last render again, which may be this one
+            if message.get("type") != "render":
+                self._run(self._ws.send(json.dumps(message, allow_nan=False)))
         return message["id"]
 
     def receive(self):
         """The next message: a dict for a text message, (header, jpeg) for a binary frame."""
-        msg = self._run(self._ws.recv())
+        while True:
+            try:
+                msg = self._run(self._ws.recv())
+                break
+            except self._websockets.exceptions.ConnectionClosed as e:
+                self._reconnect(e)
         if isinstance(msg, (bytes, bytearray, memoryview)):
-            return unpack_frame(msg)
+            header, jpeg = unpack_frame(msg)
+            self.instance = header.get("instance", self.instance)
+            return header, jpeg
         data = json.loads(msg)
         if data.get("type") == "hello" and self.hello is None:
             self.hello = data
+            self.instance = data.get("instance", self.instance)
         return data
 
     def _wait(self, request_id, want):
@@ -315,8 +390,13 @@ class WsSession:
 
     def request(self, type_, **fields):
         """A text request (hello, datasets, stats, pick) and its answer of the same type and id."""
-        rid = self.send(dict(fields, type=type_))
-        return self._wait(rid, type_)
+        message = dict(fields, type=type_, id=self._next_id)
+        rid = self.send(message)
+        self._awaited = message
+        try:
+            return self._wait(rid, type_)
+        finally:
+            self._awaited = None
 
     def render(self, dataset=None, camera=None, iso=None, width=800, height=600, **opts):
         """Sends a render request and returns its first frame as (header dict, JPEG bytes).
