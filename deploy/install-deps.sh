@@ -20,6 +20,8 @@ if [ "${1:-}" = "--test" ]; then
     python3 python3-numpy python3-websockets  # the Python client and its tests (/usr/bin/python3)
     chromium chromium-driver                   # the browser test (playwright-core drives /usr/bin/chromium)
     clang                                      # libFuzzer for tests/fuzz (clang 14)
+    haproxy nginx openssl curl                 # tests/deploy: a 3-server fleet behind each proxy, over TLS
+    python3-yaml                               # deploy/k8s/check.sh reads the manifests
   )
   # Node for the browser test: Debian's, unless a node is already installed (npm ships with it then).
   command -v node >/dev/null || packages+=(nodejs npm)

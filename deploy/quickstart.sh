@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/install-deps.sh
-deploy/build.sh
+deploy/build.sh --target isowave  # only what it runs: the tests, fuzzers and GPU tests are deploy/test.sh's
 head=/usr/share/mricron/templates/ch2.nii.gz
 mkdir -p out
 ./build/isowave render "$head" --degree 3 --iso 60:0.95,0.8,0.7 --size 800x600 --out out/head.png \

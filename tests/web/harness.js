@@ -86,7 +86,8 @@ export async function waitForTree(server, dataset, degree = 3, timeoutMs = 12000
   }, timeoutMs, 250);
 }
 
-export async function launchBrowser() {
+/** ignoreHTTPSErrors: for a proxy with its own self-signed certificate (tests/web/fleet.test.js). */
+export async function launchBrowser({ ignoreHTTPSErrors = false } = {}) {
   if (!existsSync('/usr/bin/chromium')) throw new Error('/usr/bin/chromium is missing: apt-get install -y chromium chromium-driver');
   const userDataDir = await mkdtemp(path.join(tmpdir(), 'isowave-chromium-'));
   const context = await chromium.launchPersistentContext(userDataDir, {
@@ -95,6 +96,7 @@ export async function launchBrowser() {
     args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking',
       '--disable-component-update', '--disable-sync'],
     viewport: { width: 1280, height: 800 },
+    ignoreHTTPSErrors,
   });
   return {
     context,
