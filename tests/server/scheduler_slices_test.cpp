@@ -224,7 +224,9 @@ TEST(SchedulerSlices, TheDeadlineCountsRenderTimeNotTheWaitsBetweenSlices) {
   TiledBackend backend(1000us);
   Metrics metrics;
   SchedulerOptions o = sliced(5);
-  o.max_frame_ms = 150;
+  // Between the frame's render time (49 tiles of 1 ms: ~50 ms, up to 4x that when a loaded machine preempts the
+  // spinning tiles) and its wall time sharing the device with four other sessions (~250 ms, as many times more).
+  o.max_frame_ms = 200;
   RenderScheduler sched(backend, metrics, o);
   std::mutex m;
   std::condition_variable cv;
@@ -234,27 +236,28 @@ TEST(SchedulerSlices, TheDeadlineCountsRenderTimeNotTheWaitsBetweenSlices) {
     outcomes.push_back(std::move(out));
     cv.notify_all();
   });
-  Inbox other;
-  const auto busy = sched.open_session(other.deliver());
+  std::vector<Inbox> others(4);
+  std::vector<std::uint64_t> busy;
+  for (auto& inbox : others) busy.push_back(sched.open_session(inbox.deliver()));
   std::atomic<bool> flooding{true};
   std::thread flood([&] {
     for (std::int64_t id = 500; flooding; ++id) {
-      sched.submit(busy, job(id, 64, 64, proto::Quality::still));  // 16 tiles: slices as long as the other's
+      for (auto b : busy) sched.submit(b, job(id, 64, 64, proto::Quality::still));  // 16 tiles: slices as long as ours
       std::this_thread::sleep_for(1ms);
     }
   });
-  // 100 tiles (100 ms of render) interleaved with the other session: done, although it takes > 150 ms of wall time.
+  // 49 tiles (~50 ms of render) interleaved with the others: done, although it takes > 200 ms of wall time.
   const auto sent = Clock::now();
-  sched.submit(s, job(1, 160, 160, proto::Quality::still));
+  sched.submit(s, job(1, 112, 112, proto::Quality::still));
   std::unique_lock<std::mutex> lock(m);
   ASSERT_TRUE(cv.wait_for(lock, 5s, [&] { return !outcomes.empty(); }));
   const double wall = ms(Clock::now() - sent);
   flooding = false;
   flood.join();
   EXPECT_TRUE(outcomes[0].ok) << outcomes[0].message;
-  EXPECT_GT(wall, 150) << "the frame should have shared the device and taken longer than its deadline in wall time";
+  EXPECT_GT(wall, 200) << "the frame should have shared the device and taken longer than its deadline in wall time";
   outcomes.clear();
-  // 400 tiles (400 ms): stopped at 150 ms of rendering, and told so.
+  // 400 tiles (400 ms): stopped at 200 ms of rendering, and told so.
   lock.unlock();
   sched.submit(s, job(2, 320, 320, proto::Quality::still));
   lock.lock();
