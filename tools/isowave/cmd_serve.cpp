@@ -61,32 +61,24 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   for (const auto& d : a.datasets) c.datasets.push_back(server::parse_dataset_spec(d));
   if (given("--data-dir")) c.data_dir = a.data_dir;
   if (given("--token")) c.token = a.token;
-  if (given("--token-file")) {
+  // A flag's parse error names the flag (CLI11 prints it with the usage).
+  auto as_flag = [](const char* flag, auto parse) {
     try {
-      c.token = server::read_token_file(a.token_file);
+      return parse();
     } catch (const std::invalid_argument& e) {
-      throw CLI::ValidationError("--token-file", e.what());
+      throw CLI::ValidationError(flag, e.what());
     }
-  }
-  if (given("--admin-token-file")) {
-    try {
-      c.admin_token = server::read_token_file(a.admin_token_file);
-    } catch (const std::invalid_argument& e) {
-      throw CLI::ValidationError("--admin-token-file", e.what());
-    }
-  }
+  };
+  if (given("--token-file")) c.token = as_flag("--token-file", [&] { return server::read_token_file(a.token_file); });
+  if (given("--admin-token-file"))
+    c.admin_token = as_flag("--admin-token-file", [&] { return server::read_token_file(a.admin_token_file); });
   if (given("--instance")) c.instance = a.instance;
   if (given("--drain-timeout")) c.drain_timeout_s = a.drain_timeout;
   if (given("--backend")) c.backend = a.backend;
   if (given("--threads")) c.threads = a.threads;
   if (given("--memory-budget")) c.memory_budget = server::parse_byte_size(a.memory_budget);
-  if (given("--gpu-memory-budget")) {
-    try {
-      c.gpu_memory_budget = server::parse_gpu_budget(a.gpu_memory_budget);
-    } catch (const std::invalid_argument& e) {
-      throw CLI::ValidationError("--gpu-memory-budget", e.what());
-    }
-  }
+  if (given("--gpu-memory-budget"))
+    c.gpu_memory_budget = as_flag("--gpu-memory-budget", [&] { return server::parse_gpu_budget(a.gpu_memory_budget); });
   if (given("--max-sessions")) c.max_sessions = a.max_sessions;
   if (given("--max-sessions-per-client")) c.max_sessions_per_client = a.max_sessions_per_client;
   if (given("--slice-ms")) c.slice_ms = a.slice_ms;
