@@ -183,8 +183,11 @@ void Service::shutdown() {
 }
 
 void Service::drain(const std::string& why) {
-  if (draining_.exchange(true)) return;
+  if (draining_) return;
+  // The start time before the flag: drained() reads it once the flag is seen (a second caller racing this one
+  // writes about the same time, and returns at the exchange).
   drain_started_ns_ = std::chrono::steady_clock::now().time_since_epoch().count();
+  if (draining_.exchange(true)) return;
   metrics_.drain();
   std::vector<std::weak_ptr<ClientConnection>> conns;
   {
