@@ -63,17 +63,12 @@ cleanup() {
     for _ in $(seq 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
     kill -KILL "$p" 2>/dev/null || true
   done
-  # Instances a test restarted are not among pids: stop the ones cluster.json names too.
-  if [ -f "$dir/cluster.json" ]; then
-    for p in $(python3 -c 'import json,sys; print(*[i["pid"] for i in json.load(open(sys.argv[1]))["instances"]])' \
-                 "$dir/cluster.json" 2>/dev/null); do
-      kill -INT "$p" 2>/dev/null || true
-    done
-  fi
+  # (An instance that a test restarted is the test's to stop: tests/deploy/fleet.py does.)
 }
 trap cleanup EXIT
 trap 'exit 0' INT TERM
 
+umask 077  # the key, and the copy HAProxy reads, are the user's alone from the start
 if [ -z "$cert" ]; then
   cert=$dir/tls/cert.pem key=$dir/tls/key.pem
   if [ ! -s "$cert" ]; then
@@ -82,7 +77,7 @@ if [ -z "$cert" ]; then
   fi
 fi
 cat "$cert" "$key" > "$dir/tls/combined.pem"  # HAProxy wants both in one file
-chmod 600 "$key" "$dir/tls/combined.pem"
+umask 022
 
 # The instances first: each on an ephemeral port, named, trusting the proxy's X-Forwarded-For.
 names=(isowave-1 isowave-2 isowave-3)

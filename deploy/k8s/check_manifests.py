@@ -535,7 +535,7 @@ def check_haproxy_cfg(cfg, replicas, service, port, tls_port, hc, hvols):
     has(r"option httpchk GET /api/health( HTTP/1\.[01])?", "'option httpchk GET /api/health'")
     has(r"http-check expect status 200", "'http-check expect status 200'")
     has(r"timeout tunnel \d+[smhd]?", "'timeout tunnel'")
-    has(r"option redispatch( \d+)?", "'option redispatch'")
+    has(r"option redispatch( -?\d+)?", "'option redispatch'")
     has(r"retry-on .*\b503\b.*", "'retry-on ... 503' (a draining pod's answer, retried elsewhere)")
     has(r"retries 2", "'retries 2'")
     has(r"http-request set-header X-Forwarded-For %\[src\]|option forwardfor.*", "X-Forwarded-For")

@@ -460,10 +460,10 @@ int run_server(const ServerConfig& config) {
   // writes drain, exit 0). SIGTERM: drain first (Service::drain; also POST /api/admin/drain), then stop once no
   // session or HTTP render is left or after --drain-timeout. The listener goes on accepting while draining, so
   // that health checks see 503 `draining` and new sessions get a 503 the proxy retries elsewhere.
-  bool stopping = false;
+  // The signal handler and the drain watch may run on different socket threads.
+  std::atomic<bool> stopping{false};
   auto stop_now = [&](const char* why) {
-    if (stopping) return;
-    stopping = true;
+    if (stopping.exchange(true)) return;
     log::http()->info("shutdown: {}", why);
     listener->stop();
     service.shutdown();
@@ -486,7 +486,7 @@ int run_server(const ServerConfig& config) {
   // Polls the drain (it may also start from the admin API): 50 ms adds little to a drain that waits for renders.
   net::steady_timer drain_watch(ioc);
   std::function<void(beast::error_code)> watch = [&](beast::error_code wait_ec) {
-    if (wait_ec || stopping) return;
+    if (wait_ec || stopping.load()) return;
     if (service.draining()) {
       if (service.drained()) return stop_now("drained");
       if (service.drain_elapsed_s() >= config.drain_timeout_s) return stop_now("--drain-timeout reached");

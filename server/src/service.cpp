@@ -109,7 +109,8 @@ std::string npy_float32(const std::vector<float>& data, int height, int width) {
 
 Service::Service(ServerConfig config)
     : config_(std::move(config)),
-      auth_throttle_(config_.max_auth_failures, std::chrono::seconds(60)) {
+      auth_throttle_(config_.max_auth_failures, std::chrono::seconds(60)),
+      admin_throttle_(config_.max_auth_failures, std::chrono::seconds(60)) {
   log::set_level(config_.log_level);
   if (config_.private_static && config_.token.empty())
     throw std::invalid_argument("--private-static needs a token (--token or --token-file)");
@@ -154,7 +155,14 @@ Service::Service(ServerConfig config)
   scheduler_ = std::make_unique<RenderScheduler>(*backend_, metrics_, so);
   for (const auto& s : specs) {
     log::http()->info("dataset: {} = {}", s.name, s.path);
-    for (int d : s.preload_degrees) preloads_.push_back(registry_->tree(s.name, d, [this] { scheduler_->notify(); }));
+    for (int d : s.preload_degrees) {
+      // Counted, not kept: a future held here would keep its tree alive after an eviction.
+      preloads_pending_.fetch_add(1);
+      registry_->tree(s.name, d, [this] {
+        preloads_pending_.fetch_sub(1);
+        scheduler_->notify();
+      });
+    }
   }
   log::http()->info("backend: {}; instance: {}", backend_->device(), instance_);
 }
@@ -214,17 +222,15 @@ double Service::drain_elapsed_s() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
 }
 
-proto::Health Service::health() const {
+proto::Health Service::health(bool with_resident) const {
   proto::Health h;
   h.dataset_count = registry_->names().size();
   h.uptime_s = uptime_s();
-  for (const auto& s : registry_->describe_now())
+  if (with_resident)
+    for (const auto& s : registry_->describe_now())
     for (int d : s.degrees_built) h.resident.emplace_back(s.name, d);
-  const bool preloading = std::any_of(preloads_.begin(), preloads_.end(), [](const TreeFuture& f) {
-    return f.valid() && f.wait_for(std::chrono::seconds(0)) != std::future_status::ready;
-  });
   h.state = draining_ ? proto::HealthState::draining
-                      : preloading ? proto::HealthState::starting : proto::HealthState::ready;
+                      : preloads_pending_.load() > 0 ? proto::HealthState::starting : proto::HealthState::ready;
   return h;
 }
 

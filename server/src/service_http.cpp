@@ -57,7 +57,8 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
   };
   if (path == "/api/health") {
     // 503 unless ready: a proxy or Kubernetes sends no new work to a server still building or draining.
-    const proto::Health h = health();
+    // Open to probes; the dataset names it lists only to a holder of the token, when there is one.
+    const proto::Health h = health(config_.token.empty() || token_seen(r, false) == TokenSeen::right);
     HttpResponse resp = json_response(h.state == proto::HealthState::ready ? 200 : 503, proto::health_json(server_info(), h));
     resp.headers.emplace_back("Cache-Control", "no-store");
     return done(std::move(resp));
@@ -198,8 +199,8 @@ Abandon Service::http_render(const HttpRequest& r, Respond respond) {
           add_frame_headers(resp, out.header);
         }
         if (out.ok) metrics->frame_sent(proto::to_string(out.header.quality));
-        release();
         respond(std::move(resp));
+        release();  // after the answer is handed to the connection, so that a drain waits for it
         sched->post_cpu_task([sched, key] { sched->close_session(*key); });
       },
       share);
@@ -253,15 +254,19 @@ HttpResponse Service::admin_drain(const HttpRequest& r) {
     return error_response(proto::ErrorCode::forbidden, "the admin API is off (start the server with --admin-token-file)");
   // The admin token as a bearer only: a query string lands in access logs.
   const std::string key = throttle_key(client_of(r));
-  if (const int wait_s = auth_throttle_.blocked_for(key); wait_s > 0)
-    return error_response(proto::ErrorCode::busy, "too many wrong tokens from this address; retry in " +
-                                                      std::to_string(wait_s) + " s");
+  if (const int wait_s = admin_throttle_.blocked_for(key); wait_s > 0) {
+    HttpResponse resp = error_response(proto::ErrorCode::busy, "too many wrong admin tokens from this address; retry in " +
+                                                                   std::to_string(wait_s) + " s");
+    resp.headers.emplace_back("Retry-After", std::to_string(wait_s));
+    return resp;
+  }
   const auto it = r.headers.find("authorization");
   const std::string prefix = "Bearer ";
   const bool right = it != r.headers.end() && it->second.compare(0, prefix.size(), prefix) == 0 &&
                      constant_time_equal(std::string_view(it->second).substr(prefix.size()), config_.admin_token);
   if (!right) {
-    auth_throttle_.failed(key);
+    // As for the user token: only a token that was tried counts against the address.
+    if (it != r.headers.end()) admin_throttle_.failed(key);
     metrics_.error("unauthorized");
     return error_response(proto::ErrorCode::unauthorized, "POST /api/admin/drain needs the admin token "
                                                           "(--admin-token-file) as Authorization: Bearer");

@@ -46,7 +46,8 @@ class Fleet:
     def __init__(self, proxy="haproxy", datasets=12, extra=()):
         self.dir = tempfile.TemporaryDirectory(prefix="iso-fleet-")
         self.datasets = [f"d{i:02d}" for i in range(1, datasets + 1)]
-        serve = ["--threads", "1", "--log-level", "info", "--failure-backoff", "0"]
+        # Every test client is 127.0.0.1 (forwarded by the proxy): the per-client limit (16) would refuse them.
+        serve = ["--threads", "1", "--log-level", "info", "--failure-backoff", "0", "--max-sessions-per-client", "200"]
         for d in self.datasets:
             serve += ["--dataset", f"{d}=synth:sphere:{SIDE}"]
         serve += list(extra)
@@ -210,10 +211,11 @@ class Driver(threading.Thread):
     def instance(self):
         return self.frames[-1][1] if self.frames else None
 
-    def gap_after(self, t):
-        """Seconds from t to the first frame after it (None if none came)."""
-        for when, _ in self.frames:
-            if when > t:
+    def gap_after(self, t, away_from=None):
+        """Seconds from t to the first frame after it (from an instance other than `away_from`; a frame of the
+        old instance may still arrive just after t); None if none came."""
+        for when, instance in self.frames:
+            if when > t and instance != away_from:
                 return when - t
         return None
 

@@ -19,7 +19,7 @@ from fleet import CAMERA, Driver, Fleet, figures, percentile  # noqa: E402
 
 GAP_LIMIT_S = 3.0
 # Seconds of work on one core: the still is still rendering when the drain starts.
-EXPENSIVE = dict(roots="march", march_step=1 / 64, precision="double", culling=False, width=640, height=640)
+EXPENSIVE = dict(roots="march", march_step=1 / 64, precision="double", culling=False, width=960, height=960)
 
 
 class DrainTest(unittest.TestCase):
@@ -66,12 +66,13 @@ class DrainTest(unittest.TestCase):
                 t = time.monotonic()
                 try:
                     with urllib.request.urlopen(req, timeout=120) as r:
-                        answer.update(status=r.status, jpeg=r.read()[:2], s=time.monotonic() - t)
+                        answer.update(status=r.status, jpeg=r.read()[:2], s=time.monotonic() - t,
+                                  alive_when_answered=fleet.alive(victim))
                 except Exception as e:  # noqa: BLE001: the test reports it
                     answer.update(status=getattr(e, "code", repr(e)), s=time.monotonic() - t)
             t_still = threading.Thread(target=still, daemon=True)
             t_still.start()
-            time.sleep(1.0)
+            time.sleep(0.3)
             self.assertTrue(t_still.is_alive(), f"the still was answered before the drain: {answer}")
 
             t_term = time.monotonic()
@@ -79,6 +80,7 @@ class DrainTest(unittest.TestCase):
             time.sleep(0.2)
             status, health = fleet.health(victim)
             self.assertEqual((status, health["state"]), (503, "draining"), health)
+            self.assertTrue(t_still.is_alive(), f"the still was answered too soon to test the drain: {answer}")
             # A new WebSocket straight to it is refused (behind the proxy, retried on another server).
             self.assertEqual(self.raw_upgrade_status(fleet.instances[victim]["port"], moved[0]), 503)
             time.sleep(GAP_LIMIT_S)
@@ -87,9 +89,9 @@ class DrainTest(unittest.TestCase):
                 self.assertEqual(dr.errors, [], dr.dataset)
                 if home[dr.dataset] == victim:
                     self.assertEqual(dr.session.last_close[0], 1012, dr.dataset)
-                    gap = dr.gap_after(t_term)
-                    self.assertIsNotNone(gap, f"{dr.dataset}: no frame after the drain began")
-                    self.assertNotIn(victim, dr.instances_after(t_term + gap / 2), dr.dataset)
+                    gap = dr.gap_after(t_term, away_from=victim)
+                    self.assertIsNotNone(gap, f"{dr.dataset}: no frame from another instance after the drain began")
+                    self.assertNotIn(victim, dr.instances_after(t_term + gap), dr.dataset)
                     gaps.append(gap)
                 else:
                     self.assertEqual(dr.session.reconnects, 0, f"{dr.dataset} on another instance was disturbed")
@@ -98,12 +100,12 @@ class DrainTest(unittest.TestCase):
             with fleet.session(moved[0], reconnect_for=0) as s:
                 header, _ = s.render(camera=CAMERA, iso=300, width=32, height=24)
                 self.assertNotEqual(header["instance"], victim, "a new session went to the draining instance")
-            self.assertTrue(fleet.alive(victim), f"it exited with the still in flight: {answer}")
             t_still.join(120)
-            self.assertEqual(answer.get("status"), 200, answer)
+            self.assertEqual(answer.get("status"), 200, f"the still in flight was not answered in full: {answer}")
             self.assertEqual(answer.get("jpeg"), b"\xff\xd8")
             rc = fleet.wait_exit(victim, 10)
             exit_after = time.monotonic() - t_term
+            self.assertTrue(answer["alive_when_answered"], "it exited before the still was answered")
             self.assertEqual(rc, 0, fleet.tail(victim + ".restart.log"))
             figures(test="deploy_drain", sessions_moved=len(gaps), gap_p50_ms=round(percentile(gaps, 0.5) * 1e3),
                     gap_max_ms=round(max(gaps) * 1e3), still_s=round(answer["s"], 2),

@@ -16,6 +16,8 @@ import sys
 import threading
 import time
 import unittest
+import urllib.error
+import urllib.request
 from collections import Counter, defaultdict
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -63,6 +65,13 @@ class FleetTest:
         drivers = []
         probe = None
         try:
+            # The admin API is not for the public address: the proxy refuses it.
+            req = urllib.request.Request(fleet.url + "/api/admin/drain", data=b"", method="POST",
+                                         headers={"Authorization": "Bearer guess"})
+            with self.assertRaises(urllib.error.HTTPError) as refused:
+                urllib.request.urlopen(req, timeout=5, context=fleet.ssl)
+            self.assertEqual(refused.exception.code, 403)
+            self.assertEqual(refused.exception.headers.get("X-Isowave-Instance"), None, "it reached a server")
             for d in fleet.datasets:
                 for _ in range(2):
                     drivers.append(Driver(fleet, d))
@@ -98,9 +107,9 @@ class FleetTest:
             for dr in drivers:
                 self.assertEqual(dr.errors, [], f"{dr.dataset} ({home[dr.dataset]})")
                 if home[dr.dataset] == victim:
-                    gap = dr.gap_after(t_kill)
-                    self.assertIsNotNone(gap, f"{dr.dataset}: no frame after the kill")
-                    self.assertNotIn(victim, dr.instances_after(t_kill + gap / 2))
+                    gap = dr.gap_after(t_kill, away_from=victim)
+                    self.assertIsNotNone(gap, f"{dr.dataset}: no frame from a survivor after the kill")
+                    self.assertNotIn(victim, dr.instances_after(t_kill + gap))
                     gaps.append(gap)
                 else:
                     self.assertEqual(dr.session.reconnects, 0, f"{dr.dataset} on a survivor was disturbed")

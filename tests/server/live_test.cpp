@@ -682,6 +682,19 @@ TEST_F(Live, AdminDrainNeedsItsTokenThenClosesSessionsWith1012AndExits) {
   const std::string token_file = dir.path() + "/admin";
   std::ofstream(token_file) << "adm1n\n";
   // The user token is not the admin token, and the admin token is not a user token.
+  start_sphere({"--token", "user", "--admin-token-file", token_file, "--max-auth-failures", "2"});
+  ASSERT_EQ(wait_ready().status, 200);
+  // Health is open to probes, but names the datasets resident only to a holder of the token.
+  EXPECT_TRUE(json::parse(http_request(port(), "GET", "/api/health").body)["resident"].empty());
+  EXPECT_EQ(json::parse(http_request(port(), "GET", "/api/health?token=user").body)["resident"].size(), 1u);
+  // Wrong admin tokens are throttled on their own: they do not lock the client out of the user API.
+  for (int i = 0; i < 2; ++i)
+    EXPECT_EQ(http_request(port(), "POST", "/api/admin/drain", {}, {{"Authorization", "Bearer guess"}}).status, 401);
+  auto locked = http_request(port(), "POST", "/api/admin/drain", {}, {{"Authorization", "Bearer adm1n"}});
+  EXPECT_EQ(locked.status, 429) << locked.body;
+  EXPECT_TRUE(locked.headers.count("retry-after"));
+  EXPECT_EQ(http_request(port(), "GET", "/api/datasets?token=user").status, 200);
+  server_.reset();
   start_sphere({"--token", "user", "--admin-token-file", token_file});
   ASSERT_EQ(wait_ready().status, 200);
   WsClient c(port(), "/ws?dataset=sphere&token=user");

@@ -252,3 +252,13 @@ test('the page reconnects by itself when the server restarts on the same port', 
     if (restarted) await restarted.stop();
   }
 });
+
+test('a link to a dataset the server does not serve falls back to the first one listed', async () => {
+  await withPage('unknown-dataset', async ({ page, server, browser }) => {
+    // The page names its dataset in the WebSocket URL (for a proxy's routing); the server refuses an unknown one.
+    const stale = await h.openPage(browser, `${server.url}#dataset=removed`, VIEWPORT);
+    await h.waitForFrame(stale, { timeoutMs: 20000, what: 'a frame of the first dataset instead' });
+    assert.equal(await stale.evaluate(() => window.isowave.state.dataset), 'sphere');
+    assert.deepEqual(stale.consoleErrors.filter((e) => !/WebSocket|Failed to load resource|404/.test(e)), []);
+  });
+});

@@ -8,9 +8,9 @@
 // the same instant.
 const BACKOFF_START_MS = 100;
 const BACKOFF_CAP_MS = 1000;
-/** A close the server means as "come back now, elsewhere": going away (1001), service restart (1012), try
- *  again later (1013). Their first retry waits only the jitter. */
-const RECONNECT_AT_ONCE = new Set([1001, 1012, 1013]);
+/** A close the server means as "come back now, elsewhere": going away (1001), service restart (1012). Their
+ *  first retry waits only the jitter. */
+const RECONNECT_AT_ONCE = new Set([1001, 1012]);
 
 /** A wait in [base/2, base): exponential backoff with jitter. */
 export function jitteredDelay(baseMs, random = Math.random) {
@@ -130,7 +130,18 @@ export class Connection extends EventTarget {
           this.emitState('refused', 'Access refused: the token is missing or wrong. Open the link with ?token=… and reload.', 'unauthorized');
           return;
         }
-        reason = `The server answered but refused the WebSocket (HTTP ${probe.status}).`;
+        // A link to a dataset the server no longer serves: the upgrade naming it is refused (404). Connect
+        // without it; the page then falls back to the first dataset listed.
+        const listed = probe.ok ? ((await probe.json()).datasets || []).map((d) => d.name) : [];
+        if (probe.ok && this.dataset && !listed.includes(this.dataset)) {
+          this.dataset = '';
+          this.backoffMs = 0;
+          reason = 'The dataset of this link is not served here.';
+        } else {
+          reason = `The server answered but refused the WebSocket (HTTP ${probe.status}).`;
+        }
+      } else if (health.status === 503) {
+        reason = 'The server is starting or restarting.';
       }
     } catch {
       // fetch failing as well means the server is down or unreachable: the default reason.

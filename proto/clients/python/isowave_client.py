@@ -284,7 +284,7 @@ class WsSession:
         self._next_id = 1
         self._last_render = None  # the view: sent again after a reconnect
         self._awaited = None      # the request _wait is answering, sent again after a reconnect
-        self._closed = False
+        self._outage_since = None  # when the connection was lost, until a message comes in again
         self._asyncio = asyncio
         self._loop = asyncio.new_event_loop()
         try:
@@ -300,19 +300,32 @@ class WsSession:
     def _run(self, coro):
         return self._loop.run_until_complete(self._asyncio.wait_for(coro, self.timeout))
 
+    # Close codes after which the same request may succeed on a server the proxy picks: none (the connection
+    # dropped), going away, internal error, service restart, try again later, bad gateway.
+    RECONNECT_CODES = (None, 1001, 1006, 1011, 1012, 1013, 1014)
+
     def _reconnect(self, closed):
         """The server ended the connection: open it again and restore the view, or raise IsowaveError."""
-        self.last_close = (getattr(closed, "code", None), getattr(closed, "reason", ""))
-        if self._closed or self.reconnect_for <= 0:
-            raise IsowaveError("closed", f"the server closed the session ({self.last_close[0]})") from None
-        deadline = time.monotonic() + self.reconnect_for
+        code = getattr(closed, "code", None)
+        self.last_close = (code, getattr(closed, "reason", ""))
+        if self.reconnect_for <= 0 or code not in self.RECONNECT_CODES:
+            raise IsowaveError("closed", f"the server closed the session ({code} {self.last_close[1]})") from None
+        # One deadline per outage, not per try: a view that no server can render (a crash each time) is not
+        # replayed forever. It ends when a message comes in again (receive()).
+        now = time.monotonic()
+        if self._outage_since is None:
+            self._outage_since = now
+        deadline = self._outage_since + self.reconnect_for
         delay = self.BACKOFF_START_S
-        # 1001 (going away), 1012 (service restart), 1013 (try again later): come back at once, elsewhere.
-        at_once = self.last_close[0] in (1001, 1012, 1013)
+        # 1001 (going away), 1012 (service restart): come back at once, elsewhere.
+        at_once = code in (1001, 1012)
         resend = [m for m in (self._last_render, self._awaited) if m is not None]
         if len(resend) == 2 and resend[0] is resend[1]:
             resend.pop()
         while True:
+            if time.monotonic() >= deadline:
+                raise IsowaveError("unreachable", f"{self.ws_url}: no server answered for {self.reconnect_for:.0f} s "
+                                                  f"after the session was closed ({code})") from None
             time.sleep(random.uniform(0.5, 1.0) * (self.BACKOFF_START_S if at_once else delay))
             at_once = False
             try:
@@ -320,11 +333,14 @@ class WsSession:
                 for m in resend:
                     self._run(self._ws.send(json.dumps(m, allow_nan=False)))
                 break
-            except (OSError, self._asyncio.TimeoutError, self._websockets.exceptions.WebSocketException) as e:
-                if time.monotonic() >= deadline:
-                    raise IsowaveError("unreachable", f"{self.ws_url}: no server for {self.reconnect_for:.0f} s "
-                                                      f"after the session was closed: {e}") from None
-                delay = min(self.BACKOFF_CAP_S, delay * 2)
+            except self._websockets.exceptions.InvalidStatusCode as e:
+                # Refused for good (a token, a dataset no longer served): no retry. 429 and 5xx are passing.
+                if 400 <= e.status_code < 500 and e.status_code != 429:
+                    raise IsowaveError("refused", f"{self.ws_url}: reconnecting was refused with HTTP "
+                                                  f"{e.status_code}", status=e.status_code) from None
+            except (OSError, self._asyncio.TimeoutError, self._websockets.exceptions.WebSocketException):
+                pass
+            delay = min(self.BACKOFF_CAP_S, delay * 2)
         self.reconnects += 1
         self.hello = None
 
@@ -337,7 +353,6 @@ class WsSession:
     def close(self):
         if self._loop.is_closed():
             return
-        self._closed = True
         try:
             self._run(self._ws.close())
         finally:
@@ -350,12 +365,17 @@ class WsSession:
         self._next_id = max(self._next_id, int(message["id"]) + 1)
         if message.get("type") == "render":
             self._last_render = message
+        text = json.dumps(message, allow_nan=False)
         try:
-            self._run(self._ws.send(json.dumps(message, allow_nan=False)))
+            self._run(self._ws.send(text))
         except self._websockets.exceptions.ConnectionClosed as e:
             self._reconnect(e)  # sends the last render again, which may be this one
-            if message.get("type") != "render":
-                self._run(self._ws.send(json.dumps(message, allow_nan=False)))
+            while message.get("type") != "render":
+                try:
+                    self._run(self._ws.send(text))
+                    break
+                except self._websockets.exceptions.ConnectionClosed as again:
+                    self._reconnect(again)
         return message["id"]
 
     def receive(self):
@@ -363,6 +383,7 @@ class WsSession:
         while True:
             try:
                 msg = self._run(self._ws.recv())
+                self._outage_since = None
                 break
             except self._websockets.exceptions.ConnectionClosed as e:
                 self._reconnect(e)

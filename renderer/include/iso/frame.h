@@ -81,8 +81,9 @@ class FrameAllocator : public std::pmr::polymorphic_allocator<T> {
   };
   /// Copies of a frame keep the default resource, as pmr containers do.
   FrameAllocator select_on_container_copy_construction() const { return FrameAllocator(); }
-  template <class U>
-  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+  /// Trivial types only (the frame's bytes and floats): anything else is value-initialised as usual.
+  template <class U, std::enable_if_t<std::is_trivially_default_constructible_v<U>, int> = 0>  // C++17: nvcc
+  void construct(U* p) noexcept {
     ::new (static_cast<void*>(p)) U;
   }
   template <class U, class... Args>

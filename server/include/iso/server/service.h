@@ -130,8 +130,9 @@ class Service {
   bool drained() const;
   /// Seconds since the drain started (0 when not draining).
   double drain_elapsed_s() const;
-  /// What GET /api/health reports: starting while start-up preloads build, ready, or draining.
-  proto::Health health() const;
+  /// What GET /api/health reports: starting while start-up preloads build, ready, or draining. With a --token,
+  /// the trees resident (dataset names) only for a request that carries it (`with_resident`).
+  proto::Health health(bool with_resident = true) const;
   const std::string& instance() const { return instance_; }
 
   const ServerConfig& config() const { return config_; }
@@ -195,13 +196,15 @@ class Service {
   ServerConfig config_;
   Metrics metrics_;
   AuthThrottle auth_throttle_;
+  /// Wrong admin tokens, counted apart: guesses at the admin token must not lock a client out of the user API.
+  AuthThrottle admin_throttle_;
   std::vector<IpNetwork> trusted_proxies_;
   std::unique_ptr<ThreadPool> pool_;  ///< only with --threads; else the process-wide pool
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<DatasetRegistry> registry_;
   std::unique_ptr<RenderScheduler> scheduler_;
   std::string instance_;
-  std::vector<TreeFuture> preloads_;  ///< the start-up builds: health is `starting` until each is done
+  std::atomic<int> preloads_pending_{0};  ///< start-up builds not yet done: health is `starting` until none is
   std::atomic<bool> draining_{false};
   std::atomic<std::int64_t> drain_started_ns_{0};  ///< steady clock
   std::atomic<int> http_renders_{0};  ///< HTTP renders accepted and not yet answered or abandoned
