@@ -2,6 +2,7 @@
 // frames. Everything else is Service's (service.h). Modelled on Beast's advanced_server and chat-multi examples:
 // a strand per connection, one async_write in flight, timeouts on every read.
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
@@ -483,19 +484,17 @@ int run_server(const ServerConfig& config) {
     }
   };
   signals.async_wait(on_signal);
-  // Polls the drain (it may also start from the admin API): 50 ms adds little to a drain that waits for renders.
+  // Once a drain begins (SIGTERM or the admin API), polled until it ends: 50 ms adds little to a drain that
+  // waits for renders, and nothing wakes up while the server is not draining.
   net::steady_timer drain_watch(ioc);
   std::function<void(beast::error_code)> watch = [&](beast::error_code wait_ec) {
     if (wait_ec || stopping.load()) return;
-    if (service.draining()) {
-      if (service.drained()) return stop_now("drained");
-      if (service.drain_elapsed_s() >= config.drain_timeout_s) return stop_now("--drain-timeout reached");
-    }
+    if (service.drained()) return stop_now("drained");
+    if (service.drain_elapsed_s() >= config.drain_timeout_s) return stop_now("--drain-timeout reached");
     drain_watch.expires_after(std::chrono::milliseconds(50));
     drain_watch.async_wait(watch);
   };
-  drain_watch.expires_after(std::chrono::milliseconds(50));
-  drain_watch.async_wait(watch);
+  service.on_drain([&] { net::post(ioc, [&] { watch({}); }); });
 
   std::vector<std::thread> threads;
   for (int i = 1; i < io_threads; ++i) threads.emplace_back([&ioc] { ioc.run(); });

@@ -208,6 +208,7 @@ void Service::drain(const std::string& why) {
   // here (health is 503), gives it another server. Its frame in flight is dropped: the client asks again there.
   for (auto& w : conns)
     if (auto c = w.lock()) c->close(1012, "service restart");
+  if (on_drain_) on_drain_();
 }
 
 bool Service::drained() const {
@@ -228,7 +229,7 @@ proto::Health Service::health(bool with_resident) const {
   h.uptime_s = uptime_s();
   if (with_resident)
     for (const auto& s : registry_->describe_now())
-    for (int d : s.degrees_built) h.resident.emplace_back(s.name, d);
+      for (int d : s.degrees_built) h.resident.emplace_back(s.name, d);
   h.state = draining_ ? proto::HealthState::draining
                       : preloads_pending_.load() > 0 ? proto::HealthState::starting : proto::HealthState::ready;
   return h;

@@ -16,16 +16,20 @@ std::string Service::client_of(const HttpRequest& r) const {
                         trusted_proxies_);
 }
 
-Service::TokenSeen Service::token_seen(const HttpRequest& r, bool accept_cookie) const {
-  bool given = false;
+Service::TokenSeen Service::bearer_seen(const HttpRequest& r, std::string_view token) {
   auto it = r.headers.find("authorization");
-  if (it != r.headers.end()) {
-    given = true;
-    const std::string prefix = "Bearer ";
-    if (it->second.compare(0, prefix.size(), prefix) == 0 &&
-        constant_time_equal(std::string_view(it->second).substr(prefix.size()), config_.token))
-      return TokenSeen::right;
-  }
+  if (it == r.headers.end()) return TokenSeen::none;
+  constexpr std::string_view prefix = "Bearer ";
+  const std::string_view value = it->second;
+  return value.substr(0, prefix.size()) == prefix && constant_time_equal(value.substr(prefix.size()), token)
+             ? TokenSeen::right
+             : TokenSeen::wrong;
+}
+
+Service::TokenSeen Service::token_seen(const HttpRequest& r, bool accept_cookie) const {
+  const TokenSeen bearer = bearer_seen(r, config_.token);
+  if (bearer == TokenSeen::right) return TokenSeen::right;
+  bool given = bearer == TokenSeen::wrong;
   if (auto q = query_param(r.target, "token")) {
     given = true;
     if (constant_time_equal(*q, config_.token)) return TokenSeen::right;
@@ -45,10 +49,7 @@ std::optional<HttpResponse> Service::check_token(const HttpRequest& r, bool acce
   const std::string key = throttle_key(client);
   if (const int wait_s = auth_throttle_.blocked_for(key); wait_s > 0) {
     metrics_.error("busy");
-    HttpResponse resp = error_response(
-        proto::ErrorCode::busy, "too many wrong tokens from this address; retry in " + std::to_string(wait_s) + " s");
-    resp.headers.emplace_back("Retry-After", std::to_string(wait_s));
-    return resp;
+    return throttled_response("tokens", wait_s);
   }
   const TokenSeen seen = token_seen(r, accept_cookie);
   if (seen == TokenSeen::right) return std::nullopt;

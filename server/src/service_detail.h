@@ -22,6 +22,14 @@ inline HttpResponse error_response(proto::ErrorCode code, const std::string& mes
   return json_response(proto::http_status(code), proto::http_error_json(code, message, field));
 }
 
+/// 429 `busy` for an address that tried too many wrong `what` (tokens, admin tokens), with Retry-After.
+inline HttpResponse throttled_response(const std::string& what, int wait_s) {
+  HttpResponse r = error_response(proto::ErrorCode::busy, "too many wrong " + what + " from this address; retry in " +
+                                                              std::to_string(wait_s) + " s");
+  r.headers.emplace_back("Retry-After", std::to_string(wait_s));
+  return r;
+}
+
 inline std::string target_path(std::string_view target) {
   const auto q = target.find('?');
   return std::string(target.substr(0, q));

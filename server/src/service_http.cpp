@@ -149,9 +149,10 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
 Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   proto::RenderRequest req;
   try {
-    req = proto::parse_render_body(r.body, http_limits(), query_param(r.target, "dataset").has_value());
+    const auto url_dataset = query_param(r.target, "dataset");
+    req = proto::parse_render_body(r.body, http_limits(), url_dataset.has_value());
     req.quality = proto::Quality::still;  // scripts always get full quality
-    merge_url_dataset(r, req);
+    merge_url_dataset(url_dataset, req);
     resolve_dataset(req, {});
   } catch (const proto::ProtocolError& e) {
     metrics_.error(proto::to_string(e.code));
@@ -238,8 +239,7 @@ Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   return abandon;
 }
 
-void Service::merge_url_dataset(const HttpRequest& r, proto::RenderRequest& body) {
-  const auto url = query_param(r.target, "dataset");
+void Service::merge_url_dataset(const std::optional<std::string>& url, proto::RenderRequest& body) {
   if (!url || url->empty()) return;
   if (body.dataset.empty()) body.dataset = *url;
   else if (body.dataset != *url)
@@ -255,18 +255,12 @@ HttpResponse Service::admin_drain(const HttpRequest& r) {
   // The admin token as a bearer only: a query string lands in access logs.
   const std::string key = throttle_key(client_of(r));
   if (const int wait_s = admin_throttle_.blocked_for(key); wait_s > 0) {
-    HttpResponse resp = error_response(proto::ErrorCode::busy, "too many wrong admin tokens from this address; retry in " +
-                                                                   std::to_string(wait_s) + " s");
-    resp.headers.emplace_back("Retry-After", std::to_string(wait_s));
-    return resp;
+    return throttled_response("admin tokens", wait_s);
   }
-  const auto it = r.headers.find("authorization");
-  const std::string prefix = "Bearer ";
-  const bool right = it != r.headers.end() && it->second.compare(0, prefix.size(), prefix) == 0 &&
-                     constant_time_equal(std::string_view(it->second).substr(prefix.size()), config_.admin_token);
-  if (!right) {
+  const TokenSeen seen = bearer_seen(r, config_.admin_token);
+  if (seen != TokenSeen::right) {
     // As for the user token: only a token that was tried counts against the address.
-    if (it != r.headers.end()) admin_throttle_.failed(key);
+    if (seen == TokenSeen::wrong) admin_throttle_.failed(key);
     metrics_.error("unauthorized");
     return error_response(proto::ErrorCode::unauthorized, "POST /api/admin/drain needs the admin token "
                                                           "(--admin-token-file) as Authorization: Bearer");
@@ -279,8 +273,9 @@ HttpResponse Service::admin_drain(const HttpRequest& r) {
 void Service::http_pick(const HttpRequest& r, Respond respond) {
   proto::HttpPick pick;
   try {
-    pick = proto::parse_pick_body(r.body, http_limits(), query_param(r.target, "dataset").has_value());
-    merge_url_dataset(r, pick.render);
+    const auto url_dataset = query_param(r.target, "dataset");
+    pick = proto::parse_pick_body(r.body, http_limits(), url_dataset.has_value());
+    merge_url_dataset(url_dataset, pick.render);
     resolve_dataset(pick.render, {});
   } catch (const proto::ProtocolError& e) {
     metrics_.error(proto::to_string(e.code));

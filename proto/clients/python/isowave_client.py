@@ -312,16 +312,14 @@ class WsSession:
             raise IsowaveError("closed", f"the server closed the session ({code} {self.last_close[1]})") from None
         # One deadline per outage, not per try: a view that no server can render (a crash each time) is not
         # replayed forever. It ends when a message comes in again (receive()).
-        now = time.monotonic()
         if self._outage_since is None:
-            self._outage_since = now
+            self._outage_since = time.monotonic()
         deadline = self._outage_since + self.reconnect_for
         delay = self.BACKOFF_START_S
         # 1001 (going away), 1012 (service restart): come back at once, elsewhere.
         at_once = code in (1001, 1012)
+        # The view, and the text request being answered (request(): never a render).
         resend = [m for m in (self._last_render, self._awaited) if m is not None]
-        if len(resend) == 2 and resend[0] is resend[1]:
-            resend.pop()
         while True:
             if time.monotonic() >= deadline:
                 raise IsowaveError("unreachable", f"{self.ws_url}: no server answered for {self.reconnect_for:.0f} s "

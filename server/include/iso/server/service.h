@@ -125,6 +125,9 @@ class Service {
   /// its client reconnects at once, through the proxy to another server), HTTP renders in flight go on. The
   /// caller exits once drained() or after --drain-timeout (run_server). A second call does nothing.
   void drain(const std::string& why);
+  /// Called once, from drain(), when a drain begins (run_server starts watching for its end then). Set before
+  /// serving.
+  void on_drain(std::function<void()> started) { on_drain_ = std::move(started); }
   bool draining() const { return draining_.load(); }
   /// Draining, no HTTP render is left, and no WebSocket session (or a second has passed since they were sent 1012).
   bool drained() const;
@@ -166,6 +169,8 @@ class Service {
   /// one, or the right one.
   enum class TokenSeen { none, wrong, right };
   TokenSeen token_seen(const HttpRequest& request, bool accept_cookie) const;
+  /// The request's `Authorization: Bearer` header against `token` (the user's or the admin's).
+  static TokenSeen bearer_seen(const HttpRequest& request, std::string_view token);
   /// The client behind the request: its peer, or the address a trusted proxy forwards (client_address.h).
   std::string client_of(const HttpRequest& request) const;
   /// nullopt when the request's Host is this server's (browser_guard.h); else 403 `forbidden`.
@@ -183,7 +188,7 @@ class Service {
   std::optional<HttpResponse> draining_refusal() const;
   /// The dataset a request's URL names (/api/render?dataset=NAME, for a proxy's hashing) merged into its body's:
   /// the body may leave it out; if both name one, they must agree. Throws proto::ProtocolError.
-  static void merge_url_dataset(const HttpRequest& request, proto::RenderRequest& body);
+  static void merge_url_dataset(const std::optional<std::string>& url_dataset, proto::RenderRequest& body);
   void register_connection(const std::shared_ptr<ClientConnection>& c);
   /// A session slot (global and per client); false when either limit is reached, with the refusal in `why`.
   bool take_session_slot(const std::string& client, HttpResponse& why);
@@ -206,6 +211,7 @@ class Service {
   std::string instance_;
   std::atomic<int> preloads_pending_{0};  ///< start-up builds not yet done: health is `starting` until none is
   std::atomic<bool> draining_{false};
+  std::function<void()> on_drain_;
   std::atomic<std::int64_t> drain_started_ns_{0};  ///< steady clock
   std::atomic<int> http_renders_{0};  ///< HTTP renders accepted and not yet answered or abandoned
   std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
