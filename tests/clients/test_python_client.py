@@ -10,6 +10,8 @@ import http.server
 import io
 import json
 import os
+import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -519,6 +521,40 @@ class LiveTest(unittest.TestCase):
                 self.proc.wait(10)
         self.log.close()
         self.tmp.cleanup()
+
+    def _restart(self, *extra):
+        """Stops the server at once (SIGINT: 1001 to its sessions) and starts another on the same port."""
+        port = int(self.client.url.rsplit(":", 1)[1])
+        self.proc.send_signal(signal.SIGINT)
+        self.proc.wait(10)
+        self.proc = subprocess.Popen([ISOWAVE_BIN, "serve", "--listen", f"127.0.0.1:{port}",
+                                      "--dataset", "sphere=synth:sphere:48", *extra], stdout=self.log, stderr=self.log)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1):
+                    return
+            except OSError:
+                time.sleep(0.05)
+        self.fail(f"the restarted server did not listen: {self._log_text()}")
+
+    def test_ws_session_reconnects_restores_its_view_and_stops_at_a_refusal(self):
+        with self.client.ws_session("sphere", timeout=30, reconnect_for=20) as s:
+            first, _ = s.render(camera=self.camera, iso=300, width=64, height=48)
+            self._restart()
+            # The next request finds the connection closed, reconnects, and is answered by the new server.
+            again, jpeg = s.render(camera=self.camera, iso=300, width=64, height=48)
+            self.assertEqual(jpeg[:2], b"\xff\xd8")
+            self.assertEqual(s.reconnects, 1)
+            self.assertEqual(s.last_close[0], 1001)
+            self.assertEqual(again["width"], first["width"])
+            # A server that refuses the session (now it needs a token) ends the retries at once, not after 20 s.
+            self._restart("--token", "secret")
+            t = time.monotonic()
+            with self.assertRaises(ic.IsowaveError) as refused:
+                s.render(camera=self.camera, iso=300, width=64, height=48)
+            self.assertEqual((refused.exception.code, refused.exception.status), ("refused", 401))
+            self.assertLess(time.monotonic() - t, 5.0)
 
     def test_datasets_lists_sphere(self):
         names = [d["name"] for d in self.client.datasets()]

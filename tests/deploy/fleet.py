@@ -58,18 +58,20 @@ class Fleet:
                                       str(self.port), "--dir", self.dir.name, "--", *serve],
                                      cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
+        self.procs = {}  # instances this test restarted: name -> Popen
         path = os.path.join(self.dir.name, "cluster.json")
         deadline = time.monotonic() + 120
         while not os.path.exists(path):
             if self.proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"cluster-local.sh did not come up: {self.tail('cluster-local.out')}")
+                why = self.tail("cluster-local.out")
+                self.stop()  # whatever it started goes with it
+                raise RuntimeError(f"cluster-local.sh did not come up: {why}")
             time.sleep(0.05)
         with open(path) as f:
             self.info = json.load(f)
         self.url = self.info["url"].rstrip("/")
         self.ssl = ssl.create_default_context(cafile=self.info["ca"])
         self.instances = {i["name"]: dict(i) for i in self.info["instances"]}
-        self.procs = {}  # instances this test restarted: name -> Popen
 
     def tail(self, name, n=3000):
         try:

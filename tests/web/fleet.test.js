@@ -25,25 +25,29 @@ async function startFleet() {
   let log = '';
   child.stdout.on('data', (d) => { log += d; });
   child.stderr.on('data', (d) => { log += d; });
-  const info = await h.waitFor('deploy/cluster-local.sh to be ready', async () => {
-    if (child.exitCode !== null) throw new Error(`cluster-local.sh exited ${child.exitCode}:\n${log}`);
-    try { return JSON.parse(await readFile(path.join(dir, 'cluster.json'), 'utf8')); } catch { return null; }
-  }, 120000, 100);
-  return {
-    info,
-    get log() { return log; },
-    async stop() {
-      try { process.kill(-child.pid, 'SIGTERM'); } catch { /* already gone */ }
-      await h.waitFor('cluster-local.sh to stop', () => child.exitCode !== null || child.signalCode !== null, 20000).catch(() => {});
-      await rm(dir, { recursive: true, force: true });
-    },
+  const stop = async () => {
+    try { process.kill(-child.pid, 'SIGTERM'); } catch { /* already gone */ }
+    await h.waitFor('cluster-local.sh to stop', () => child.exitCode !== null || child.signalCode !== null, 20000).catch(() => {});
+    await rm(dir, { recursive: true, force: true });
   };
+  let info;
+  try {
+    info = await h.waitFor('deploy/cluster-local.sh to be ready', async () => {
+      if (child.exitCode !== null) throw new Error(`cluster-local.sh exited ${child.exitCode}:\n${log}`);
+      try { return JSON.parse(await readFile(path.join(dir, 'cluster.json'), 'utf8')); } catch { return null; }
+    }, 120000, 100);
+  } catch (err) {
+    await stop();  // whatever it started goes with it
+    throw err;
+  }
+  return { info, get log() { return log; }, stop };
 }
 
 test('through HAProxy the page survives the loss of its server without a reload', async () => {
   const fleet = await startFleet();
-  const browser = await h.launchBrowser({ ignoreHTTPSErrors: true });
+  let browser;
   try {
+    browser = await h.launchBrowser({ ignoreHTTPSErrors: true });
     const page = await h.openPage(browser, `${fleet.info.url}#dataset=sphere`);
     await h.waitForFrame(page, { timeoutMs: 60000, what: 'the first frame through the proxy' });
     const first = await page.evaluate(() => window.isowave.instance);
@@ -67,7 +71,7 @@ test('through HAProxy the page survives the loss of its server without a reload'
     console.error(fleet.log);
     throw err;
   } finally {
-    await browser.close();
+    if (browser) await browser.close();
     await fleet.stop();
   }
 });
