@@ -80,6 +80,13 @@ class Fleet:
         except OSError as e:
             return str(e)
 
+    def print_logs(self):
+        """Every instance's log (and its restart's) and the proxy's, on stderr: for a failing test."""
+        for n in self.instances:
+            print(f"---- {n} ----\n{self.tail(n + '.log', 1500)}\n{self.tail(n + '.restart.log', 1500)}",
+                  file=sys.stderr)
+        print(f"---- proxy ----\n{self.tail('proxy.log', 3000)}", file=sys.stderr)
+
     def client(self, **kw):
         return ic.Client(self.url, ssl_context=self.ssl, **kw)
 

@@ -111,7 +111,7 @@ class DrainTest(unittest.TestCase):
                     gap_max_ms=round(max(gaps) * 1e3), still_s=round(answer["s"], 2),
                     exit_after_sigterm_s=round(exit_after, 2))
         except BaseException:
-            self.dump(fleet)
+            fleet.print_logs()
             raise
         finally:
             for dr in drivers:
@@ -129,12 +129,6 @@ class DrainTest(unittest.TestCase):
                        "Sec-WebSocket-Version: 13\r\n\r\n").encode())
             line = s.recv(4096).split(b"\r\n", 1)[0].decode()
         return int(line.split()[1])
-
-    @staticmethod
-    def dump(fleet):
-        for n in fleet.instances:
-            print(f"---- {n} ----\n{fleet.tail(n + '.log', 1500)}\n{fleet.tail(n + '.restart.log', 1500)}",
-                  file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -156,9 +156,7 @@ class FleetTest:
                     duplicate_builds=duplicates, moved_datasets_split=len(moved_split),
                     resident_twice_after_return=len(twice), reconnected_sessions_stayed=stayed)
         except BaseException:
-            for n in fleet.instances:
-                print(f"---- {n} ----\n{fleet.tail(n + '.log', 1500)}", file=sys.stderr)
-            print(f"---- proxy ----\n{fleet.tail('proxy.log', 3000)}", file=sys.stderr)
+            fleet.print_logs()
             raise
         finally:
             if probe is not None:

@@ -41,7 +41,6 @@ export class Connection extends EventTarget {
     this.token = token;
     this.dataset = dataset;
     this.instance = '';
-    this.reconnects = 0;
     this.socket = null;
     this.hello = null;
     this.backoffMs = BACKOFF_START_MS;
@@ -94,7 +93,6 @@ export class Connection extends EventTarget {
         return;
       }
       if (message.type === 'hello' && !this.hello) {
-        if (this.instance && message.instance !== this.instance) this.reconnects += 1;
         this.hello = message;
         this.instance = message.instance || '';
         this.backoffMs = BACKOFF_START_MS;
