@@ -98,17 +98,20 @@ std::string Metrics::render_text(const Gauges& g) const {
     out += "isowave_http_requests_total{status=\"" + std::to_string(status) + "\"} " + std::to_string(n) + "\n";
   // Builds by dataset: summed over a fleet, a dataset's builds beyond one per degree are duplicates (its sessions
   // landed on more than one server: a failover, a proxy's redispatch).
-  const std::pair<const char*, std::uint64_t Builds::*> builds[] = {
-      {"isowave_tree_builds_total", &Builds::total},
-      {"isowave_tree_builds_cold_total", &Builds::cold},
-      {"isowave_tree_build_failures_total", &Builds::failed}};
-  const char* build_help[] = {"Render tree builds ended (built or failed), by dataset.",
-                              "Tree builds that first read the volume from disk (it was not resident), by dataset.",
-                              "Tree builds that failed, by dataset."};
-  for (std::size_t i = 0; i < 3; ++i) {
-    header(out, builds[i].first, "counter", build_help[i]);
+  struct BuildCounter {
+    const char* name;
+    std::uint64_t Builds::*count;
+    const char* help;
+  };
+  constexpr BuildCounter build_counters[] = {
+      {"isowave_tree_builds_total", &Builds::total, "Render tree builds ended (built or failed), by dataset."},
+      {"isowave_tree_builds_cold_total", &Builds::cold,
+       "Tree builds that first read the volume from disk (it was not resident), by dataset."},
+      {"isowave_tree_build_failures_total", &Builds::failed, "Tree builds that failed, by dataset."}};
+  for (const BuildCounter& c : build_counters) {
+    header(out, c.name, "counter", c.help);
     for (const auto& [name, b] : builds_)
-      out += std::string(builds[i].first) + "{dataset=\"" + name + "\"} " + std::to_string(b.*builds[i].second) + "\n";
+      out += std::string(c.name) + "{dataset=\"" + name + "\"} " + std::to_string(b.*c.count) + "\n";
   }
   header(out, "isowave_drains_total", "counter", "Drains started (SIGTERM, POST /api/admin/drain).");
   out += "isowave_drains_total " + std::to_string(drains_.load()) + "\n";
