@@ -30,12 +30,30 @@ class VolumeError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// Where a patient scan's index axes point, in DICOM's patient coordinates (LPS: +x towards the patient's left,
+/// +y posterior, +z superior; millimetres). The volume itself stays in index space (world = index × spacing);
+/// this only says how that space sits in the patient, for anatomical views and labels.
+struct PatientOrientation {
+  /// axes[n]: the unit LPS direction in which index n (i, j, k) grows. Orthonormal, right- or left-handed.
+  std::array<std::array<double, 3>, 3> axes{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
+  std::array<double, 3> origin{0, 0, 0};  ///< LPS position of sample (0,0,0), mm
+};
+
 /// nx × ny × nz float32 samples, x fastest (v[i + nx*(j + ny*k)]), with world spacing.
 struct Volume {
   std::array<int, 3> dims{0, 0, 0};
   std::array<double, 3> spacing{1.0, 1.0, 1.0};
   std::vector<float> samples;
   std::string source;  ///< where it came from (path or generator description), for reports
+  /// Set for scans that say how they lie in the patient (DICOM; NIfTI with a qform or sform code).
+  std::optional<PatientOrientation> orientation;
+  std::string unit;         ///< of the sample values: "HU" for rescaled CT, else what the file says, or ""
+  std::string modality;     ///< DICOM Modality ("CT", "MR", ...), "" for other formats
+  /// DICOM SeriesDescription. Never patient-identifying attributes: those are not read out of the loader.
+  std::string description;
+  /// What the loader left out or doubted without failing (e.g. "2 localizer images left out"), for the caller to
+  /// log or print. Like every message here, free of patient attributes.
+  std::vector<std::string> warnings;
 
   std::size_t voxel_count() const {
     return static_cast<std::size_t>(dims[0]) * static_cast<std::size_t>(dims[1]) * static_cast<std::size_t>(dims[2]);
@@ -56,6 +74,9 @@ struct LoadOptions {
   std::optional<SampleType> dtype;             ///< --dtype (raw files)
   std::optional<std::array<double, 3>> spacing;///< --spacing: overrides the file's spacing
   std::optional<Endian> endian;                ///< --endian (raw files; default little)
+  /// --series (DICOM folders with several series): a SeriesInstanceUID, or N for the N-th series (1-based) in
+  /// the order list_dicom_series gives.
+  std::optional<std::string> series;
 };
 
 /// Called with a fraction in [0,1] during long loads (decompression); may be empty.
@@ -64,7 +85,8 @@ using ProgressFn = std::function<void(double)>;
 /// Loads a volume, choosing the reader by extension:
 ///   .raw / .raw.gz  — dims and type from `name_XxYxZ_dtype[le|be].raw[.gz]` or from `opts`;
 ///   .nrrd / .nhdr   — NRRD (raw and gzip encodings);
-///   .nii / .nii.gz  — NIfTI-1 (either endianness, pixdim spacing, scl_slope/scl_inter);
+///   .nii / .nii.gz  — NIfTI-1 (either endianness, pixdim spacing, scl_slope/scl_inter, qform/sform orientation);
+///   a folder, a .zip or a .dcm/DICM file — a DICOM series (dicom.h; needs the build's GDCM support);
 ///   synth:NAME[:N]  — a synthetic field (see synthetic.h), e.g. "synth:sphere:64".
 /// Throws VolumeError with the path and the problem; never returns a partial volume.
 Volume load_volume(const std::string& path, const LoadOptions& opts = {}, const ProgressFn& progress = {});
