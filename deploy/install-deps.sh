@@ -13,6 +13,8 @@ packages=(
   libboost1.81-dev                  # Beast (HTTP + WebSocket) and Asio; 1.74's asio breaks under C++20
   libspdlog-dev                     # logs (with the external fmt)
   libgtest-dev libgmock-dev         # tests (built with the project)
+  libgdcm-dev                       # DICOM series (GDCM 3.0: decoders for JPEG lossless, JPEG 2000, RLE)
+  libarchive-dev                    # zipped DICOM series (read in memory, sizes capped)
   mricron-data                      # the bundled default dataset: the Colin27 T1 head (ch2.nii.gz)
 )
 if [ "${1:-}" = "--test" ]; then
@@ -22,6 +24,7 @@ if [ "${1:-}" = "--test" ]; then
     clang                                      # libFuzzer for tests/fuzz (clang 14)
     haproxy nginx openssl curl                 # tests/deploy: a 3-server fleet behind each proxy, over TLS
     python3-yaml                               # deploy/k8s/check.sh reads the manifests
+    python3-pydicom libgdcm-tools              # tests/dicom writes test series and re-encodes them (gdcmconv)
   )
   # Node for the browser test: Debian's, unless a node is already installed (npm ships with it then).
   command -v node >/dev/null || packages+=(nodejs npm)
