@@ -5,6 +5,12 @@ add_library(iso_renderer STATIC ${ISO_RENDERER_SOURCES})
 add_library(iso::renderer ALIAS iso_renderer)
 target_include_directories(iso_renderer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(iso_renderer PUBLIC Threads::Threads PRIVATE ZLIB::ZLIB)
+if(ISO_HAVE_GDCM)
+  # Private: GDCM's headers stay inside volume_dicom.cpp, so nothing that includes the renderer sees them.
+  target_include_directories(iso_renderer SYSTEM PRIVATE ${GDCM_INCLUDE_DIRS})
+  target_link_libraries(iso_renderer PRIVATE gdcmMSFF LibArchive::LibArchive)
+  target_compile_definitions(iso_renderer PRIVATE ISO_HAVE_GDCM)
+endif()
 # Host-compiler flags only: nvcc rejects each of them, and CUDA targets link this library too. The CUDA
 # backend sets its own device flags.
 if(ISOWAVE_NATIVE)

@@ -23,6 +23,7 @@
 #include <sys/mman.h>
 #endif
 
+#include "iso/dicom.h"
 #include "iso/synthetic.h"
 
 namespace iso {
@@ -335,17 +336,19 @@ Volume load_volume(const std::string& path, const LoadOptions& opts, const Progr
     return v;
   }
   std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw VolumeError(path + ": is a directory, not a volume file");
   // Say that the file is missing before anything about its name or format.
   if (!std::filesystem::exists(path, ec)) throw VolumeError(path + ": cannot open file (No such file or directory)");
   const std::string name = lower(std::filesystem::path(path).filename().string());
+  // A folder, a .zip, a .dcm or a file with the DICM preamble: a DICOM series (dicom.h).
+  if (is_dicom_source(path)) return load_dicom(path, opts, progress);
+  if (opts.series) throw VolumeError(path + ": --series applies to DICOM sources only");
   if (ends_with(name, ".nrrd") || ends_with(name, ".nhdr")) return load_nrrd(path, opts, progress);
   if (ends_with(name, ".nii") || ends_with(name, ".nii.gz")) return load_nifti(path, opts, progress);
   // Any other name is a raw file when the options say what it holds (e.g. "scan.bin --dims … --dtype …").
   if (ends_with(name, ".raw") || ends_with(name, ".raw.gz") || (opts.dims && opts.dtype))
     return load_raw(path, opts, progress);
-  throw VolumeError(path + ": unknown volume format (expected .raw, .raw.gz, .nrrd, .nhdr, .nii, .nii.gz or "
-                    "synth:NAME[:N]; for other raw files pass --dims and --dtype)");
+  throw VolumeError(path + ": unknown volume format (expected .raw, .raw.gz, .nrrd, .nhdr, .nii, .nii.gz, a DICOM "
+                    "folder, .zip or .dcm, or synth:NAME[:N]; for other raw files pass --dims and --dtype)");
 }
 
 }  // namespace iso

@@ -1,11 +1,14 @@
 /// \file volume_nifti.cpp
 /// NIfTI-1 single-file volumes (.nii, .nii.gz): the 348-byte header, then the voxels at vox_offset. The header's
 /// byte order is found from sizeof_hdr (348 read either way) and the voxels use the same order.
-/// Orientation (qform/sform) is not applied: voxel i runs fastest in the file, exactly as in our index space.
+/// Orientation (qform/sform) is not applied to the samples: voxel i runs fastest in the file, exactly as in our
+/// index space. It is carried as Volume::orientation (converted from NIfTI's RAS to DICOM's LPS), for anatomical
+/// views and labels.
 
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +26,10 @@ constexpr std::size_t kPixdimOffset = 76;     // float pixdim[8]
 constexpr std::size_t kVoxOffsetOffset = 108; // float vox_offset
 constexpr std::size_t kSclSlopeOffset = 112;  // float scl_slope
 constexpr std::size_t kSclInterOffset = 116;  // float scl_inter
+constexpr std::size_t kQformCodeOffset = 252; // short qform_code
+constexpr std::size_t kSformCodeOffset = 254; // short sform_code
+constexpr std::size_t kQuaternOffset = 256;   // float quatern_b, quatern_c, quatern_d, qoffset_x, qoffset_y, qoffset_z
+constexpr std::size_t kSrowOffset = 280;      // float srow_x[4], srow_y[4], srow_z[4]
 constexpr std::size_t kMagicOffset = 344;     // char magic[4]
 
 /// Reads header fields in the file's byte order.
@@ -77,6 +84,60 @@ const char* nifti_type_name(int code) {
     case 2304: return "rgba32";
     default: return "not a NIfTI-1 code";
   }
+}
+
+/// RAS (NIfTI) to LPS (DICOM): the first two coordinates change sign.
+std::array<double, 3> ras_to_lps(double x, double y, double z) { return {-x, -y, z}; }
+
+/// The orientation the sform says (its 3×3 part's columns, normalised), when it names one and is orthogonal.
+std::optional<PatientOrientation> sform_orientation(const HeaderReader& hdr) {
+  if (hdr.i16(kSformCodeOffset) <= 0) return std::nullopt;
+  double m[3][4];
+  for (std::size_t r = 0; r < 3; ++r)
+    for (std::size_t c = 0; c < 4; ++c) m[r][c] = hdr.f32(kSrowOffset + 16 * r + 4 * c);
+  PatientOrientation o;
+  for (std::size_t n = 0; n < 3; ++n) {
+    const double len = std::sqrt(m[0][n] * m[0][n] + m[1][n] * m[1][n] + m[2][n] * m[2][n]);
+    if (!std::isfinite(len) || len <= 0) return std::nullopt;
+    o.axes[n] = ras_to_lps(m[0][n] / len, m[1][n] / len, m[2][n] / len);
+  }
+  for (std::size_t a = 0; a < 3; ++a)
+    for (std::size_t b = a + 1; b < 3; ++b) {
+      const double d = o.axes[a][0] * o.axes[b][0] + o.axes[a][1] * o.axes[b][1] + o.axes[a][2] * o.axes[b][2];
+      if (std::abs(d) > 1e-3) return std::nullopt;  // sheared: not a rotation, try the qform
+    }
+  o.origin = ras_to_lps(m[0][3], m[1][3], m[2][3]);
+  for (double x : o.origin)
+    if (!std::isfinite(x)) return std::nullopt;
+  return o;
+}
+
+/// The orientation of the qform's quaternion (always a rotation, with qfac = pixdim[0] flipping k).
+std::optional<PatientOrientation> qform_orientation(const HeaderReader& hdr) {
+  if (hdr.i16(kQformCodeOffset) <= 0) return std::nullopt;
+  double b = hdr.f32(kQuaternOffset), c = hdr.f32(kQuaternOffset + 4), d = hdr.f32(kQuaternOffset + 8);
+  if (!std::isfinite(b) || !std::isfinite(c) || !std::isfinite(d)) return std::nullopt;
+  double a = 1.0 - (b * b + c * c + d * d);
+  if (a < 1e-7) {  // as nifti1_io.c: a quaternion of length > 1 is normalised, a = 0
+    const double s = 1.0 / std::sqrt(b * b + c * c + d * d);
+    b *= s, c *= s, d *= s;
+    a = 0;
+  } else {
+    a = std::sqrt(a);
+  }
+  const double qfac = hdr.f32(kPixdimOffset) < 0 ? -1.0 : 1.0;
+  const double r[3][3] = {{a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)},
+                          {2 * (b * c + a * d), a * a + c * c - b * b - d * d, 2 * (c * d - a * b)},
+                          {2 * (b * d - a * c), 2 * (c * d + a * b), a * a + d * d - c * c - b * b}};
+  PatientOrientation o;
+  for (std::size_t n = 0; n < 3; ++n) {
+    const double f = n == 2 ? qfac : 1.0;
+    o.axes[n] = ras_to_lps(r[0][n] * f, r[1][n] * f, r[2][n] * f);
+  }
+  o.origin = ras_to_lps(hdr.f32(kQuaternOffset + 12), hdr.f32(kQuaternOffset + 16), hdr.f32(kQuaternOffset + 20));
+  for (double x : o.origin)
+    if (!std::isfinite(x)) return std::nullopt;
+  return o;
 }
 
 }  // namespace
@@ -161,6 +222,10 @@ Volume load_nifti(const std::string& path, const LoadOptions& opts, const Progre
     const double a = slope, b = inter;
     for (float& s : v.samples) s = static_cast<float>(a * static_cast<double>(s) + b);
   }
+
+  // Orientation: the sform when it is a rotation, else the qform, else none (an unoriented volume).
+  v.orientation = sform_orientation(hdr);
+  if (!v.orientation) v.orientation = qform_orientation(hdr);
 
   if (opts.spacing) v.spacing = *opts.spacing;
   check_spacing(v.spacing, path);

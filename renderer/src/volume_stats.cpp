@@ -54,6 +54,18 @@ Volume downsample_average(const Volume& v, int factor) {
   if (out.dims[0] < 2 || out.dims[1] < 2 || out.dims[2] < 2)
     throw std::invalid_argument("downsampling by " + std::to_string(factor) + " leaves fewer than 2 samples on an axis");
   out.source = v.source + " averaged " + std::to_string(factor) + "³";
+  out.unit = v.unit;
+  out.modality = v.modality;
+  out.description = v.description;
+  out.warnings = v.warnings;
+  if (v.orientation) {
+    // Sample i of the average sits at the centre of its block: (i·F + (F−1)/2) original samples along each axis.
+    out.orientation = v.orientation;
+    for (int ax = 0; ax < 3; ++ax) {
+      const double shift = 0.5 * (factor - 1) * v.spacing[ax];
+      for (int c = 0; c < 3; ++c) out.orientation->origin[c] += shift * v.orientation->axes[ax][c];
+    }
+  }
   out.samples.assign(out.voxel_count(), 0.0f);
   for (int k = 0; k < out.dims[2]; ++k)
     for (int j = 0; j < out.dims[1]; ++j)

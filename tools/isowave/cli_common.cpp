@@ -32,13 +32,14 @@ std::array<double, 3> parse_vec3(const std::string& text, const std::string& fla
 
 void VolumeArgs::add_to(CLI::App& app) {
   app.add_option("VOLUME", path,
-                 "Volume file: name_XxYxZ_dtype.raw[.gz], .nrrd/.nhdr, .nii[.gz], or synth:NAME[:N] "
-                 "(sphere, torus, marschner-lobb, shepp-logan, ramp)")
+                 "Volume: name_XxYxZ_dtype.raw[.gz], .nrrd/.nhdr, .nii[.gz], a DICOM series (a folder, a .zip of one, "
+                 "or a multi-frame .dcm), or synth:NAME[:N] (sphere, torus, marschner-lobb, shepp-logan, ramp)")
       ->required();
   app.add_option("--dims", dims, "Raw files: X,Y,Z samples (overrides the file name)");
   app.add_option("--dtype", dtype, "Raw files: uint8 int8 uint16 int16 uint32 int32 float32 float64");
   app.add_option("--spacing", spacing, "World spacing sx,sy,sz (overrides the file's)");
   app.add_option("--endian", endian, "Raw files: little or big")->check(CLI::IsMember({"little", "big"}));
+  app.add_option("--series", series, "DICOM: the series to load, N (1-based, as `info` lists them) or its SeriesInstanceUID");
   app.add_option("--downsample", downsample, "Average blocks of F³ samples first (the paper's 64³/128³ foot)")
       ->check(CLI::Range(1, 16));
 }
@@ -58,6 +59,7 @@ LoadOptions VolumeArgs::load_options() const {
   if (!dtype.empty()) o.dtype = parse_sample_type(dtype);
   if (!spacing.empty()) o.spacing = parse_vec3(spacing, "--spacing");
   if (!endian.empty()) o.endian = endian == "big" ? Endian::big : Endian::little;
+  if (!series.empty()) o.series = series;
   return o;
 }
 
@@ -120,6 +122,8 @@ Loaded load_and_build(const VolumeArgs& v, const BuildArgs& b, bool keep_samples
   Progress progress(true);
   const auto t0 = std::chrono::steady_clock::now();
   out.volume = load_volume(v.path, v.load_options(), [&](double f) { progress.update("loading", f); });
+  progress.finish();
+  for (const auto& w : out.volume.warnings) std::fprintf(stderr, "isowave: warning: %s\n", w.c_str());
   if (v.downsample > 1) out.volume = downsample_average(out.volume, v.downsample);
   out.load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   BuildOptions opts = b.build_options();

@@ -17,7 +17,7 @@ namespace iso::cli {
 /// VOLUME and the loader flags (--dims, --dtype, --spacing, --endian).
 struct VolumeArgs {
   std::string path;
-  std::string dims, dtype, spacing, endian;
+  std::string dims, dtype, spacing, endian, series;
   int downsample = 1;
   void add_to(CLI::App& app);
   LoadOptions load_options() const;

@@ -4,7 +4,11 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
+
 #include "iso/cuda/cuda_backend.h"
+#include "iso/dicom.h"
 #include "iso/thread_pool.h"
 #include "isowave/cli_common.h"
 #include "isowave/commands.h"
@@ -17,7 +21,79 @@ struct InfoArgs {
   BuildArgs build;
   bool json = false;
   bool backends = false;
+  bool formats = false;
 };
+
+/// "L", "P", "S", ... : the patient direction an axis points to most, with its sign ("R" = -L).
+std::string direction_letters(const std::array<double, 3>& v) {
+  static const char* kPos[3] = {"L", "P", "S"};
+  static const char* kNeg[3] = {"R", "A", "I"};
+  std::string out;
+  // Every component above 0.1: an oblique axis reads like "LPs" would in other viewers, strongest first.
+  std::array<int, 3> order{0, 1, 2};
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return std::abs(v[a]) > std::abs(v[b]); });
+  for (int c : order)
+    if (std::abs(v[c]) > 0.1) out += v[c] > 0 ? kPos[c] : kNeg[c];
+  return out;
+}
+
+nlohmann::json orientation_json(const Volume& v) {
+  if (!v.orientation) return nullptr;
+  return {{"space", "LPS"}, {"axes", v.orientation->axes}, {"origin", v.orientation->origin}};
+}
+
+/// `info --formats`: what this build reads.
+void print_formats(bool json) {
+  const std::vector<std::string> syntaxes = dicom_transfer_syntaxes();
+  const char* kFormats[] = {"raw (name_XxYxZ_dtype[le|be].raw[.gz], or --dims/--dtype)", "NRRD (.nrrd, .nhdr; raw, gzip)",
+                            "NIfTI-1 (.nii, .nii.gz; qform/sform orientation)",
+                            "DICOM series (a folder, a .zip of one, or a multi-frame file)", "synth:NAME[:N]"};
+  if (json) {
+    nlohmann::json j;
+    j["formats"] = kFormats;
+    j["dicom"] = {{"supported", dicom_supported()}, {"transfer_syntaxes", syntaxes}};
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  std::printf("volume formats\n");
+  for (const char* f : kFormats) std::printf("  %s\n", f);
+  if (!dicom_supported()) {
+    std::printf("DICOM         not in this build (configure with libgdcm-dev and libarchive-dev installed)\n");
+    return;
+  }
+  std::printf("DICOM transfer syntaxes decoded (GDCM)\n");
+  for (const auto& t : syntaxes) std::printf("  %s\n", t.c_str());
+}
+
+/// The series of a DICOM source, one line each; true when the source holds several and none was chosen (then
+/// that list is the whole answer: there is no one volume to describe).
+bool print_series(const InfoArgs& a) {
+  const auto series = list_dicom_series(a.volume.path);
+  const bool choose = series.size() > 1 && a.volume.series.empty();
+  if (a.json) {
+    if (!choose) return false;
+    nlohmann::json j = nlohmann::json::array();
+    for (std::size_t i = 0; i < series.size(); ++i) {
+      const auto& s = series[i];
+      j.push_back({{"index", i + 1}, {"uid", s.uid}, {"number", s.number}, {"modality", s.modality},
+                   {"description", s.description}, {"images", s.images}, {"usable", s.usable},
+                   {"left_out", s.left_out}, {"size", s.size}, {"problem", s.problem}});
+    }
+    std::cout << nlohmann::json{{"source", a.volume.path}, {"series", j}}.dump(2) << "\n";
+    return true;
+  }
+  std::printf("DICOM series in %s\n", a.volume.path.c_str());
+  for (std::size_t i = 0; i < series.size(); ++i) {
+    const auto& s = series[i];
+    std::printf("  [%zu] series %s  %-3s  %d slices of %dx%d%s  \"%s\"  %s\n", i + 1,
+                s.number >= 0 ? std::to_string(s.number).c_str() : "?", s.modality.c_str(), s.usable, s.size[0],
+                s.size[1], s.left_out ? (" (" + std::to_string(s.left_out) + " left out)").c_str() : "",
+                s.description.c_str(), s.uid.c_str());
+    if (!s.problem.empty()) std::printf("      cannot be loaded: %s\n", s.problem.c_str());
+  }
+  if (choose) std::printf("choose one with --series N (or its UID)\n");
+  return choose;
+}
 
 /// `info --backends`: every backend this build has, its device and memory, or why it cannot be used here.
 void print_backends(bool json) {
@@ -58,6 +134,11 @@ nlohmann::json info_json(const Loaded& l) {
   const auto& st = t.stats();
   nlohmann::json j;
   j["source"] = t.source();
+  j["modality"] = l.volume.modality;
+  j["unit"] = l.volume.unit;
+  j["description"] = l.volume.description;
+  j["orientation"] = orientation_json(l.volume);
+  j["warnings"] = l.volume.warnings;
   j["dims"] = t.dims();
   j["spacing"] = t.spacing();
   j["value_range"] = t.value_range();
@@ -101,7 +182,17 @@ void print_text(const Loaded& l) {
   std::printf("source        %s\n", t.source().c_str());
   std::printf("dims          %d x %d x %d\n", d[0], d[1], d[2]);
   std::printf("spacing       %g, %g, %g\n", sp[0], sp[1], sp[2]);
-  std::printf("value range   %g .. %g\n", static_cast<double>(r[0]), static_cast<double>(r[1]));
+  std::printf("value range   %g .. %g%s\n", static_cast<double>(r[0]), static_cast<double>(r[1]),
+              l.volume.unit.empty() ? "" : (" " + l.volume.unit).c_str());
+  if (!l.volume.modality.empty())
+    std::printf("modality      %s%s\n", l.volume.modality.c_str(),
+                l.volume.description.empty() ? "" : ("  \"" + l.volume.description + "\"").c_str());
+  if (const auto& o = l.volume.orientation)
+    std::printf("orientation   i→%s j→%s k→%s (LPS), origin %g, %g, %g mm\n", direction_letters(o->axes[0]).c_str(),
+                direction_letters(o->axes[1]).c_str(), direction_letters(o->axes[2]).c_str(), o->origin[0],
+                o->origin[1], o->origin[2]);
+  else
+    std::printf("orientation   none (index space)\n");
   std::printf("field         degree %d, %s, wavelet %s\n", t.degree(), to_string(t.mode()).c_str(), t.wavelet().name().c_str());
   std::printf("levels        %d\n", t.level_count());
   std::printf("  %-5s %-6s %-18s %-18s %-12s %-12s\n", "level", "cell", "coefficients", "cells", "coef bytes", "bounds bytes");
@@ -137,9 +228,12 @@ void register_info(CLI::App& app) {
   args->build.add_to(*sub);
   sub->add_flag("--json", args->json, "Print JSON instead of text");
   sub->add_flag("--backends", args->backends, "List the render backends, their devices and memory, or why each is unavailable");
+  sub->add_flag("--formats", args->formats, "List the volume formats and DICOM transfer syntaxes this build reads");
   sub->callback([args] {
     if (args->backends) return print_backends(args->json);
+    if (args->formats) return print_formats(args->json);
     if (args->volume.path.empty()) throw CLI::RequiredError("VOLUME");
+    if (is_dicom_source(args->volume.path) && print_series(*args)) return;
     Loaded l = load_and_build(args->volume, args->build, false);
     if (args->json) std::cout << info_json(l).dump(2) << "\n";
     else print_text(l);

@@ -21,7 +21,7 @@ struct RenderArgs {
   VolumeArgs volume;
   BuildArgs build;
   std::vector<std::string> isos;
-  std::string eye, target, up = "0,0,1";
+  std::string eye, target, up;  // up empty: 0,0,1, or superior for a patient scan framed by default;
   double fovy = 40;
   double ortho = 0;
   std::string size = "800x600";
@@ -76,7 +76,7 @@ int parse_level(const std::string& text) {
 struct ViewArgs {
   std::array<int, 2> size{};
   std::array<double, 3> eye{}, target{}, up{};
-  bool has_eye = false;
+  bool has_eye = false, has_up = false;
 };
 
 // The request without its camera (and without isosurfaces when none were given): the flags' text checked
@@ -92,7 +92,8 @@ FrameRequest parse_request(const RenderArgs& a, ViewArgs& view) {
     view.eye = parse_vec3(a.eye, "--eye");
     view.target = parse_vec3(a.target, "--target");
   }
-  view.up = parse_vec3(a.up, "--up");
+  view.has_up = !a.up.empty();
+  if (view.has_up) view.up = parse_vec3(a.up, "--up");
   req.level = parse_level(a.level);
   req.lod_bias = a.lod_bias;
   req.roots = parse_root_method(a.roots);
@@ -123,13 +124,15 @@ void settle_isovalues(FrameRequest& req, const Loaded& l) {
                    static_cast<double>(range[0]), static_cast<double>(range[1]));
 }
 
-Camera make_camera(const RenderArgs& a, const ViewArgs& view, const RenderTree& tree) {
-  Camera camera = default_camera(tree, view.size[0], view.size[1], a.fovy);
+Camera make_camera(const RenderArgs& a, const ViewArgs& view, const RenderTree& tree,
+                   const std::optional<PatientOrientation>& orientation) {
+  Camera camera = default_camera(tree, view.size[0], view.size[1], a.fovy, orientation);
   if (view.has_eye) {
     camera.eye = {view.eye[0], view.eye[1], view.eye[2]};
     camera.target = {view.target[0], view.target[1], view.target[2]};
+    if (!view.has_up) camera.up = {0, 0, 1};  // the documented default for a given eye
   }
-  camera.up = {view.up[0], view.up[1], view.up[2]};
+  if (view.has_up) camera.up = {view.up[0], view.up[1], view.up[2]};
   if (a.ortho > 0) {
     camera.orthographic = true;
     camera.ortho_height = a.ortho;
@@ -201,7 +204,7 @@ void run_render(const RenderArgs& a) {
   FrameRequest req = parse_request(a, view);
   Loaded l = load_and_build(a.volume, a.build, a.isos.empty());
   settle_isovalues(req, l);
-  req.camera = make_camera(a, view, *l.tree);
+  req.camera = make_camera(a, view, *l.tree, l.volume.orientation);
 
   const TimedFrames t = render_frames(a, req, l.tree);
   write_frame_files(a, t.frame);
@@ -222,7 +225,7 @@ void register_render(CLI::App& app) {
   sub->add_option("--iso", a->isos, "Isosurface V[:r,g,b[:opacity]]; repeat for up to 4 (default: Otsu's threshold)");
   sub->add_option("--eye", a->eye, "Camera position x,y,z (world units)");
   sub->add_option("--target", a->target, "Point looked at x,y,z");
-  sub->add_option("--up", a->up, "Up vector x,y,z")->capture_default_str();
+  sub->add_option("--up", a->up, "Up vector x,y,z (default: 0,0,1; superior for patient scans without --eye)");
   sub->add_option("--fovy", a->fovy, "Vertical field of view, degrees")->check(CLI::Range(1.0, 170.0))->capture_default_str();
   sub->add_option("--ortho", a->ortho, "Orthographic camera with this image height in world units (default: perspective)")
       ->check(CLI::PositiveNumber);

@@ -39,7 +39,8 @@ IsoSurface parse_iso(const std::string& text) {
   return s;
 }
 
-Camera default_camera(const RenderTree& tree, int width, int height, double fovy_deg) {
+Camera default_camera(const RenderTree& tree, int width, int height, double fovy_deg,
+                      const std::optional<PatientOrientation>& orientation) {
   const auto d = tree.dims();
   const auto sp = tree.spacing();
   const Vec3<double> hi{(d[0] - 1) * sp[0], (d[1] - 1) * sp[1], (d[2] - 1) * sp[2]};
@@ -56,6 +57,14 @@ Camera default_camera(const RenderTree& tree, int width, int height, double fovy
   // A three-quarter view from +y: the anterior side for RAS-ordered scans such as the NIfTI templates.
   c.eye = c.target + normalize(Vec3<double>{0.6, 1.0, 0.4}) * dist;
   c.up = Vec3<double>{0, 0, 1};
+  if (orientation) {
+    // Model coordinates follow the index axes; a patient direction p (LPS) is m[n] = axes[n]·p there.
+    const auto& ax = orientation->axes;
+    const Vec3<double> anterior{-ax[0][1], -ax[1][1], -ax[2][1]};  // LPS (0,-1,0)
+    const Vec3<double> superior{ax[0][2], ax[1][2], ax[2][2]};    // LPS (0,0,1)
+    c.eye = c.target + normalize(anterior) * dist;
+    c.up = superior;
+  }
   return c;
 }
 

@@ -37,6 +37,7 @@ struct DicomSeriesInfo {
   int usable = 0;               ///< of those, slices a volume would be built from
   int left_out = 0;             ///< localizers and images of another orientation or size
   std::array<int, 2> size{0, 0};  ///< columns × rows of its slices
+  std::string problem;          ///< why it cannot be loaded (as load_dicom would throw it), "" when it can
 };
 
 /// The series in `path`, sorted by SeriesNumber then UID (this order is the N of LoadOptions::series).

@@ -1,0 +1,318 @@
+/// \file dicom_series.cpp
+/// Grouping, ordering and checking DICOM slices (dicom_series.h). The rules follow what radiology viewers do:
+/// slices are ordered by their position along the slice normal (file names and InstanceNumber lie), spacing must
+/// be uniform, and a volume that would be sheared (gantry tilt) or skewed (non-orthogonal axes) is refused
+/// rather than drawn wrongly.
+
+#include "dicom_series.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <tuple>
+
+namespace iso::dicom_detail {
+namespace {
+
+using Vec = std::array<double, 3>;
+
+double dot(const Vec& a, const Vec& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+Vec cross(const Vec& a, const Vec& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+Vec sub(const Vec& a, const Vec& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+double norm(const Vec& a) { return std::sqrt(dot(a, a)); }
+
+std::string mm(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g mm", v);
+  return buf;
+}
+
+bool is_localizer(const ImageHeader& h) {
+  std::string t = h.image_type;
+  for (char& c : t) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return t.find("LOCALIZER") != std::string::npos;
+}
+
+/// Images of one geometry share rows, columns and (to 1e-4) their orientation: the key groups them.
+using GeometryKey = std::tuple<int, int, std::array<long, 6>>;
+GeometryKey geometry_key(const ImageHeader& h) {
+  std::array<long, 6> o{};
+  for (int i = 0; i < 6; ++i) o[i] = h.has_orientation ? std::lround(h.orientation[i] * 1e4) : 0;
+  return {h.rows, h.columns, o};
+}
+
+/// A multi-frame image becomes one slice per frame: at its per-frame position, else stepped along the normal by
+/// SpacingBetweenSlices from the file's one position.
+void expand_frames(const ImageHeader& h, std::vector<ImageHeader>& out, const std::string& what) {
+  if (h.frames <= 1) {
+    out.push_back(h);
+    return;
+  }
+  const bool per_frame = h.frame_positions.size() == static_cast<std::size_t>(h.frames);
+  if (!per_frame && !(h.slice_spacing > 0))
+    throw VolumeError(h.file + ": a multi-frame image (" + std::to_string(h.frames) +
+                      " frames) without per-frame positions or SpacingBetweenSlices: its slice spacing is unknown");
+  (void)what;
+  const Vec row{h.orientation[0], h.orientation[1], h.orientation[2]};
+  const Vec col{h.orientation[3], h.orientation[4], h.orientation[5]};
+  const Vec n = cross(row, col);
+  for (int f = 0; f < h.frames; ++f) {
+    ImageHeader s = h;
+    s.frames = 1;
+    s.frame = f;
+    s.frame_positions.clear();
+    if (per_frame) {
+      s.position = h.frame_positions[static_cast<std::size_t>(f)];
+      s.has_position = true;
+    } else {
+      for (int i = 0; i < 3; ++i) s.position[i] = h.position[i] + f * h.slice_spacing * n[i];
+    }
+    out.push_back(std::move(s));
+  }
+}
+
+}  // namespace
+
+int parse_decimals(const std::string& text, double* out, int n) {
+  int count = 0;
+  std::size_t at = 0;
+  while (count < n && at <= text.size()) {
+    const std::size_t end = std::min(text.find('\\', at), text.size());
+    std::string part = text.substr(at, end - at);
+    // DICOM pads with spaces (and some writers with NULs); strtod must see the whole value or it is not one.
+    while (!part.empty() && (part.back() == ' ' || part.back() == '\0')) part.pop_back();
+    std::size_t lead = 0;
+    while (lead < part.size() && part[lead] == ' ') ++lead;
+    part = part.substr(lead);
+    if (part.empty()) break;
+    char* stop = nullptr;
+    const double v = std::strtod(part.c_str(), &stop);
+    if (stop != part.c_str() + part.size() || !std::isfinite(v)) break;
+    out[count++] = v;
+    at = end + 1;
+  }
+  return count;
+}
+
+std::vector<SeriesGroup> group_series(std::vector<ImageHeader> images) {
+  std::map<std::string, SeriesGroup> by_uid;
+  for (auto& h : images) {
+    auto& g = by_uid[h.series_uid];
+    g.uid = h.series_uid;
+    g.images.push_back(std::move(h));
+  }
+  std::vector<SeriesGroup> out;
+  for (auto& [uid, g] : by_uid) out.push_back(std::move(g));
+  std::sort(out.begin(), out.end(), [](const SeriesGroup& a, const SeriesGroup& b) {
+    const int na = a.images.front().series_number, nb = b.images.front().series_number;
+    return std::tie(na, a.uid) < std::tie(nb, b.uid);
+  });
+  return out;
+}
+
+SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
+  SlicePlan plan;
+  // Leave out localizers, then every image not of the most common geometry (rows, columns, orientation).
+  int localizers = 0;
+  std::map<GeometryKey, int> geometry_count;
+  for (const auto& h : series.images) {
+    if (is_localizer(h)) {
+      ++localizers;
+      continue;
+    }
+    geometry_count[geometry_key(h)] += h.frames;
+  }
+  if (geometry_count.empty())
+    throw VolumeError(what + ": the series holds only localizer images (" + std::to_string(localizers) + ")");
+  const auto main_geometry =
+      std::max_element(geometry_count.begin(), geometry_count.end(),
+                       [](const auto& a, const auto& b) { return a.second < b.second; })->first;
+  int other_geometry = 0;
+  std::vector<ImageHeader> slices;
+  for (const auto& h : series.images) {
+    if (is_localizer(h)) continue;
+    if (geometry_key(h) != main_geometry) {
+      other_geometry += h.frames;
+      continue;
+    }
+    expand_frames(h, slices, what);
+  }
+  plan.left_out = localizers + other_geometry;
+  if (localizers > 0) plan.warnings.push_back(std::to_string(localizers) + " localizer image(s) left out");
+  if (other_geometry > 0)
+    plan.warnings.push_back(std::to_string(other_geometry) + " image(s) of another size or orientation left out");
+
+  const ImageHeader& first = slices.front();
+  if (first.samples_per_pixel != 1)
+    throw VolumeError(first.file + ": colour images (SamplesPerPixel " + std::to_string(first.samples_per_pixel) +
+                      ", " + first.photometric + ") are not a scalar volume");
+  if (first.bits_allocated != 8 && first.bits_allocated != 16 && first.bits_allocated != 32)
+    throw VolumeError(first.file + ": BitsAllocated " + std::to_string(first.bits_allocated) +
+                      " is not supported (8, 16 or 32)");
+  if (first.bits_stored < 1 || first.bits_stored > first.bits_allocated)
+    throw VolumeError(first.file + ": BitsStored " + std::to_string(first.bits_stored) + " does not fit BitsAllocated " +
+                      std::to_string(first.bits_allocated));
+  if (first.rows < 1 || first.columns < 1)
+    throw VolumeError(first.file + ": the image has no rows or columns");
+  for (const auto& s : slices) {
+    if (!s.has_position || !s.has_orientation)
+      throw VolumeError(s.file + ": no ImagePositionPatient/ImageOrientationPatient: the slices cannot be ordered");
+    if (s.bits_allocated != first.bits_allocated || s.pixel_representation != first.pixel_representation ||
+        s.samples_per_pixel != 1)
+      throw VolumeError(s.file + ": pixel format differs from " + first.file + "'s");
+    for (int i = 0; i < 2; ++i)
+      if (std::abs(s.pixel_spacing[i] - first.pixel_spacing[i]) > 1e-4 * std::abs(first.pixel_spacing[i]))
+        throw VolumeError(s.file + ": PixelSpacing differs from " + first.file + "'s");
+  }
+
+  Vec row{first.orientation[0], first.orientation[1], first.orientation[2]};
+  Vec col{first.orientation[3], first.orientation[4], first.orientation[5]};
+  const double lr = norm(row), lc = norm(col);
+  if (std::abs(lr - 1) > 1e-3 || std::abs(lc - 1) > 1e-3)
+    throw VolumeError(first.file + ": ImageOrientationPatient is not made of unit vectors");
+  for (int i = 0; i < 3; ++i) row[i] /= lr, col[i] /= lc;
+  const double skew = dot(row, col);
+  if (std::abs(skew) > 1e-3) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, ": ImageOrientationPatient's row and column are not orthogonal (%.3f° apart): "
+                  "a skewed volume is not supported", std::acos(std::clamp(skew, -1.0, 1.0)) * 180 / 3.14159265358979);
+    throw VolumeError(first.file + buf);
+  }
+  const Vec normal = cross(row, col);
+
+  std::vector<double> along(slices.size());
+  for (std::size_t i = 0; i < slices.size(); ++i) along[i] = dot(slices[i].position, normal);
+  std::vector<std::size_t> order(slices.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return along[a] < along[b]; });
+  for (std::size_t i : order) plan.slices.push_back(slices[i]);
+  std::sort(along.begin(), along.end());
+  if (plan.slices.size() < 2)
+    throw VolumeError(what + ": " + std::to_string(plan.slices.size()) + " usable slice: a volume needs at least 2");
+
+  std::vector<double> gaps(along.size() - 1);
+  for (std::size_t i = 0; i + 1 < along.size(); ++i) gaps[i] = along[i + 1] - along[i];
+  std::vector<double> sorted_gaps = gaps;
+  std::nth_element(sorted_gaps.begin(), sorted_gaps.begin() + sorted_gaps.size() / 2, sorted_gaps.end());
+  const double spacing = sorted_gaps[sorted_gaps.size() / 2];
+  for (std::size_t i = 0; i < gaps.size(); ++i) {
+    const auto& a = plan.slices[i];
+    const auto& b = plan.slices[i + 1];
+    if (gaps[i] < 1e-3 * std::max(spacing, 1e-3))
+      throw VolumeError(b.file + ": at the same position as " + a.file +
+                        " (several acquisitions or echoes in one series are not supported)");
+    if (spacing > 0 && std::abs(gaps[i] - spacing) > 0.01 * spacing) {
+      const double ratio = gaps[i] / spacing;
+      const long whole = std::lround(ratio);
+      if (whole >= 2 && std::abs(ratio - double(whole)) < 0.01 * ratio)
+        throw VolumeError(what + ": " + std::to_string(whole - 1) + " slice(s) missing between " + a.file + " (at " +
+                          mm(along[i]) + ") and " + b.file + " (at " + mm(along[i + 1]) + "): a gap of " +
+                          mm(gaps[i]) + " where the spacing is " + mm(spacing));
+      throw VolumeError(what + ": slice spacing varies: " + mm(gaps[i]) + " between " + a.file + " and " + b.file +
+                        ", " + mm(spacing) + " elsewhere (more than 1% apart)");
+    }
+  }
+  // Positions must move along the normal: a sideways drift is a gantry tilt, and the volume would be sheared.
+  const Vec span = sub(plan.slices.back().position, plan.slices.front().position);
+  const double along_span = dot(span, normal);
+  const Vec drift = sub(span, Vec{along_span * normal[0], along_span * normal[1], along_span * normal[2]});
+  if (norm(drift) > 0.01 * std::abs(along_span) + 1e-3) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf, ": the slices drift %.3g mm sideways over %.3g mm (a gantry tilt of %.2f°%s): "
+                  "the volume would be sheared; resample it to an orthogonal grid first",
+                  norm(drift), std::abs(along_span), std::atan2(norm(drift), std::abs(along_span)) * 180 / 3.14159265358979,
+                  first.gantry_tilt != 0 ? ", GantryDetectorTilt says so" : "");
+    throw VolumeError(what + buf);
+  }
+
+  plan.dims = {first.columns, first.rows, static_cast<int>(plan.slices.size())};
+  plan.spacing = {first.pixel_spacing[1], first.pixel_spacing[0], spacing};
+  plan.orientation.axes = {row, col, normal};
+  plan.orientation.origin = plan.slices.front().position;
+  plan.has_orientation = true;
+  check_dims(plan.dims, what);
+  check_spacing(plan.spacing, what);
+  return plan;
+}
+
+DicomSeriesInfo describe_series(const SeriesGroup& series) {
+  DicomSeriesInfo info;
+  info.uid = series.uid;
+  const ImageHeader& h = series.images.front();
+  info.number = h.series_number;
+  info.modality = h.modality;
+  info.description = h.description;
+  for (const auto& img : series.images) info.images += img.frames;
+  try {
+    const SlicePlan plan = plan_series(series, "series");
+    info.usable = static_cast<int>(plan.slices.size());
+    info.left_out = plan.left_out;
+    info.size = {plan.dims[0], plan.dims[1]};
+  } catch (const VolumeError& e) {
+    info.problem = e.what();
+    info.size = {h.columns, h.rows};
+  }
+  return info;
+}
+
+const SeriesGroup& choose_series(const std::vector<SeriesGroup>& groups, const std::optional<std::string>& series,
+                                 const std::string& what) {
+  if (groups.empty()) throw VolumeError(what + ": no DICOM image found");
+  if (!series) {
+    if (groups.size() == 1) return groups.front();
+    std::string list;
+    for (std::size_t i = 0; i < groups.size(); ++i) {
+      const auto& h = groups[i].images.front();
+      list += (i ? "; " : "") + std::to_string(i + 1) + ": series " +
+              (h.series_number >= 0 ? std::to_string(h.series_number) : std::string("?")) + " " + h.modality + ", " +
+              std::to_string(groups[i].images.size()) + " image(s)";
+    }
+    throw VolumeError(what + ": holds " + std::to_string(groups.size()) +
+                      " series; choose one with --series N or series=UID (" + list + ")");
+  }
+  const std::string& s = *series;
+  if (!s.empty() && s.size() <= 6 && std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+    const long n = std::atol(s.c_str());
+    if (n >= 1 && n <= static_cast<long>(groups.size())) return groups[static_cast<std::size_t>(n - 1)];
+    throw VolumeError(what + ": series " + s + " does not exist (it holds " + std::to_string(groups.size()) +
+                      " series, numbered from 1)");
+  }
+  for (const auto& g : groups)
+    if (g.uid == s) return g;
+  throw VolumeError(what + ": no series has the SeriesInstanceUID '" + s + "'");
+}
+
+void decode_frame(const ImageHeader& h, const unsigned char* bytes, std::size_t size, float* out) {
+  const std::size_t count = static_cast<std::size_t>(h.rows) * static_cast<std::size_t>(h.columns);
+  const std::size_t width = static_cast<std::size_t>(h.bits_allocated / 8);
+  if (size < count * width)
+    throw VolumeError(h.file + ": pixel data holds " + std::to_string(size) + " bytes, the image needs " +
+                      std::to_string(count * width));
+  const int shift = std::clamp(h.high_bit + 1 - h.bits_stored, 0, h.bits_allocated - h.bits_stored);
+  const std::uint64_t mask = h.bits_stored >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << h.bits_stored) - 1;
+  const bool is_signed = h.pixel_representation == 1;
+  for (std::size_t i = 0; i < count; ++i) {
+    std::uint64_t raw = 0;
+    if (width == 1) {
+      raw = bytes[i];
+    } else if (width == 2) {
+      std::uint16_t v;
+      std::memcpy(&v, bytes + 2 * i, 2);
+      raw = v;
+    } else {
+      std::uint32_t v;
+      std::memcpy(&v, bytes + 4 * i, 4);
+      raw = v;
+    }
+    raw = (raw >> shift) & mask;
+    std::int64_t value = static_cast<std::int64_t>(raw);
+    if (is_signed && (raw >> (h.bits_stored - 1)) & 1) value -= std::int64_t{1} << h.bits_stored;
+    out[i] = static_cast<float>(double(value) * h.slope + h.intercept);
+  }
+}
+
+}  // namespace iso::dicom_detail

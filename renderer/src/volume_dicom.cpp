@@ -1,0 +1,467 @@
+/// \file volume_dicom.cpp
+/// DICOM sources read through GDCM (dicom.h): finding the files of a folder, a .zip (through libarchive, in
+/// memory, sizes capped) or one file; reading each header up to the pixel data for the series logic
+/// (dicom_series.cpp); then decoding the chosen slices' pixels. Only geometry, pixel format and the series'
+/// public description are read out of a header: patient attributes never leave GDCM's own data set.
+/// Built without GDCM (ISO_HAVE_GDCM undefined), every entry point says so.
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <sstream>
+
+#include "dicom_series.h"
+#include "iso/dicom.h"
+
+#ifdef ISO_HAVE_GDCM
+#include <archive.h>
+#include <archive_entry.h>
+#include <gdcmImage.h>
+#include <gdcmImageReader.h>
+#include <gdcmJPEG2000Codec.h>
+#include <gdcmJPEGCodec.h>
+#include <gdcmJPEGLSCodec.h>
+#include <gdcmRAWCodec.h>
+#include <gdcmRLECodec.h>
+#include <gdcmReader.h>
+#include <gdcmSequenceOfItems.h>
+#include <gdcmTrace.h>
+#include <gdcmTransferSyntax.h>
+#endif
+
+namespace iso {
+
+namespace fs = std::filesystem;
+
+bool is_dicom_source(const std::string& path) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) return true;
+  std::string lower = path;
+  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  auto ends = [&](const char* s) {
+    const std::size_t n = std::strlen(s);
+    return lower.size() >= n && lower.compare(lower.size() - n, n, s) == 0;
+  };
+  if (ends(".zip") || ends(".dcm") || ends(".dicom")) return true;
+  std::ifstream in(path, std::ios::binary);
+  char head[132];
+  if (!in.read(head, sizeof head)) return false;
+  return std::memcmp(head + 128, "DICM", 4) == 0;
+}
+
+#ifndef ISO_HAVE_GDCM
+
+namespace {
+[[noreturn]] void no_dicom(const std::string& path) {
+  throw VolumeError(path + ": this build of isowave reads no DICOM (GDCM was not found when it was configured; "
+                    "install libgdcm-dev and libarchive-dev and rebuild)");
+}
+}  // namespace
+
+bool dicom_supported() { return false; }
+std::vector<std::string> dicom_transfer_syntaxes() { return {}; }
+std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) { no_dicom(path); }
+Volume load_dicom(const std::string& path, const LoadOptions&, const ProgressFn&) { no_dicom(path); }
+
+#else
+
+namespace {
+
+using dicom_detail::ImageHeader;
+using dicom_detail::SeriesGroup;
+
+// Bounds on what one source may make the reader do: a hostile .zip (or folder) must not exhaust memory or time.
+constexpr std::size_t kMaxFiles = 100000;
+constexpr std::uint64_t kMaxFileBytes = std::uint64_t{2} << 30;     // one file or archive entry
+constexpr std::uint64_t kMaxArchiveBytes = std::uint64_t{16} << 30; // all entries of an archive, inflated, per pass
+constexpr std::size_t kMaxTextBytes = 4096;                          // a text attribute we read
+
+/// GDCM reports problems on std::cerr by default; its messages could quote header contents. Silence it once.
+void quiet_gdcm() {
+  static const bool done = [] {
+    gdcm::Trace::SetDebug(false);
+    gdcm::Trace::SetWarning(false);
+    gdcm::Trace::SetError(false);
+    return true;
+  }();
+  (void)done;
+}
+
+/// The files of a source: paths of a folder's files, entry names of an archive, or the one file.
+struct Source {
+  enum class Kind { folder, archive, file } kind = Kind::file;
+  std::string path;
+  std::vector<std::string> names;
+  std::string display(std::size_t i) const { return kind == Kind::archive ? path + ":" + names[i] : names[i]; }
+};
+
+bool is_zip(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char magic[4];
+  return in.read(magic, 4) && std::memcmp(magic, "PK\x03\x04", 4) == 0;
+}
+
+/// One pass over an archive's regular files: `fn(index, name, bytes)`; stops early when `fn` returns false.
+void for_each_archive_entry(const std::string& path,
+                            const std::function<bool(std::size_t, const std::string&, const std::string&)>& fn) {
+  std::unique_ptr<archive, int (*)(archive*)> a(archive_read_new(), &archive_read_free);
+  archive_read_support_format_zip(a.get());
+  if (archive_read_open_filename(a.get(), path.c_str(), 1 << 16) != ARCHIVE_OK)
+    throw VolumeError(path + ": cannot open the archive (" + archive_error_string(a.get()) + ")");
+  std::uint64_t total = 0;
+  std::size_t index = 0;
+  std::string bytes;
+  for (;;) {
+    archive_entry* entry = nullptr;
+    const int r = archive_read_next_header(a.get(), &entry);
+    if (r == ARCHIVE_EOF) break;
+    if (r != ARCHIVE_OK && r != ARCHIVE_WARN)
+      throw VolumeError(path + ": a damaged archive (" + std::string(archive_error_string(a.get())) + ")");
+    if (archive_entry_filetype(entry) != AE_IFREG) continue;
+    if (index >= kMaxFiles) throw VolumeError(path + ": more than " + std::to_string(kMaxFiles) + " files in the archive");
+    const char* raw_name = archive_entry_pathname(entry);
+    const std::string name = raw_name ? raw_name : "?";
+    bytes.clear();
+    char chunk[1 << 16];
+    for (la_ssize_t n; (n = archive_read_data(a.get(), chunk, sizeof chunk)) != 0;) {
+      if (n < 0) throw VolumeError(path + ":" + name + ": cannot be inflated (" + archive_error_string(a.get()) + ")");
+      total += static_cast<std::uint64_t>(n);
+      if (bytes.size() + static_cast<std::size_t>(n) > kMaxFileBytes || total > kMaxArchiveBytes)
+        throw VolumeError(path + ":" + name + ": the archive inflates past " +
+                          std::to_string(kMaxArchiveBytes >> 30) + " GiB (or one file past " +
+                          std::to_string(kMaxFileBytes >> 30) + " GiB)");
+      bytes.append(chunk, static_cast<std::size_t>(n));
+    }
+    if (!fn(index++, name, bytes)) break;
+  }
+}
+
+Source open_source(const std::string& path) {
+  Source s;
+  s.path = path;
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) {
+    s.kind = Source::Kind::folder;
+    for (auto it = fs::recursive_directory_iterator(path, fs::directory_options::skip_permission_denied, ec);
+         !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+      if (!it->is_regular_file(ec)) continue;
+      if (s.names.size() >= kMaxFiles) throw VolumeError(path + ": more than " + std::to_string(kMaxFiles) + " files");
+      s.names.push_back(it->path().string());
+    }
+    if (ec) throw VolumeError(path + ": cannot list the folder (" + ec.message() + ")");
+    std::sort(s.names.begin(), s.names.end());
+    return s;
+  }
+  if (!fs::exists(path, ec)) throw VolumeError(path + ": no such file or folder");
+  if (is_zip(path)) {
+    s.kind = Source::Kind::archive;
+    for_each_archive_entry(path, [&](std::size_t, const std::string& name, const std::string&) {
+      s.names.push_back(name);
+      return true;
+    });
+    return s;
+  }
+  s.names.push_back(path);
+  return s;
+}
+
+/// Visits the files of `s` whose index is in `wanted` (all when empty) as streams.
+void for_each_file(const Source& s, const std::vector<bool>& wanted,
+                   const std::function<void(std::size_t, std::istream&)>& fn) {
+  auto want = [&](std::size_t i) { return wanted.empty() || (i < wanted.size() && wanted[i]); };
+  if (s.kind == Source::Kind::archive) {
+    for_each_archive_entry(s.path, [&](std::size_t i, const std::string&, const std::string& bytes) {
+      if (want(i)) {
+        std::istringstream in(bytes);
+        fn(i, in);
+      }
+      return true;
+    });
+    return;
+  }
+  for (std::size_t i = 0; i < s.names.size(); ++i) {
+    if (!want(i)) continue;
+    std::error_code ec;
+    const auto size = fs::file_size(s.names[i], ec);
+    if (ec || size > kMaxFileBytes) continue;
+    std::ifstream in(s.names[i], std::ios::binary);
+    if (!in) {
+      if (s.kind == Source::Kind::file) throw VolumeError(s.names[i] + ": cannot open the file");
+      continue;
+    }
+    fn(i, in);
+  }
+}
+
+// --- reading attributes ---------------------------------------------------------------------------------------
+
+const gdcm::ByteValue* value_of(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element) {
+  const gdcm::Tag tag(group, element);
+  if (!ds.FindDataElement(tag)) return nullptr;
+  return ds.GetDataElement(tag).GetByteValue();
+}
+
+std::string text(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element) {
+  const gdcm::ByteValue* bv = value_of(ds, group, element);
+  const char* p = bv ? bv->GetPointer() : nullptr;
+  if (!p) return {};
+  std::string s(p, std::min<std::size_t>(bv->GetLength(), kMaxTextBytes));
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
+  // Keep what reaches messages and listings printable.
+  for (char& c : s)
+    if (static_cast<unsigned char>(c) < 0x20 && c != '\\') c = ' ';
+  return s;
+}
+
+int decimals(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element, double* out, int n) {
+  return dicom_detail::parse_decimals(text(ds, group, element), out, n);
+}
+
+int integer(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element, int fallback) {
+  double v = 0;
+  if (decimals(ds, group, element, &v, 1) != 1 || std::abs(v) > 1e9) return fallback;
+  return static_cast<int>(v);
+}
+
+/// An unsigned short (VR US), little endian as every transfer syntax GDCM hands us keeps it in memory.
+int ushort(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element, int fallback) {
+  const gdcm::ByteValue* bv = value_of(ds, group, element);
+  const char* p = bv ? bv->GetPointer() : nullptr;
+  if (!p || bv->GetLength() < 2) return fallback;
+  unsigned char b[2];
+  std::memcpy(b, p, 2);
+  return b[0] | (b[1] << 8);
+}
+
+/// The first item's data set of a sequence attribute, or null.
+const gdcm::DataSet* item(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element, std::size_t n,
+                          gdcm::SmartPointer<gdcm::SequenceOfItems>& holder) {
+  const gdcm::Tag tag(group, element);
+  if (!ds.FindDataElement(tag)) return nullptr;
+  holder = ds.GetDataElement(tag).GetValueAsSQ();
+  if (!holder || n == 0 || n > holder->GetNumberOfItems()) return nullptr;
+  return &holder->GetItem(n).GetNestedDataSet();
+}
+
+/// Enhanced multi-frame files keep geometry in functional groups: shared ones for all frames, per-frame ones
+/// for positions. Reads what the top level did not say.
+void read_functional_groups(const gdcm::DataSet& ds, ImageHeader& h) {
+  gdcm::SmartPointer<gdcm::SequenceOfItems> shared_sq, sub_sq, per_sq, pos_sq;
+  if (const gdcm::DataSet* shared = item(ds, 0x5200, 0x9229, 1, shared_sq)) {
+    if (const gdcm::DataSet* m = item(*shared, 0x0028, 0x9110, 1, sub_sq)) {
+      if (!h.has_pixel_spacing) h.has_pixel_spacing = decimals(*m, 0x0028, 0x0030, h.pixel_spacing.data(), 2) == 2;
+      decimals(*m, 0x0018, 0x0088, &h.slice_spacing, 1);
+    }
+    if (!h.has_orientation)
+      if (const gdcm::DataSet* o = item(*shared, 0x0020, 0x9116, 1, sub_sq))
+        h.has_orientation = decimals(*o, 0x0020, 0x0037, h.orientation.data(), 6) == 6;
+    if (const gdcm::DataSet* t = item(*shared, 0x0028, 0x9145, 1, sub_sq)) {
+      decimals(*t, 0x0028, 0x1053, &h.slope, 1);
+      decimals(*t, 0x0028, 0x1052, &h.intercept, 1);
+    }
+  }
+  const gdcm::Tag per_frame(0x5200, 0x9230);
+  if (h.frames > 1 && ds.FindDataElement(per_frame)) {
+    per_sq = ds.GetDataElement(per_frame).GetValueAsSQ();
+    if (per_sq && per_sq->GetNumberOfItems() == static_cast<gdcm::SequenceOfItems::SizeType>(h.frames)) {
+      for (int f = 1; f <= h.frames; ++f) {
+        const gdcm::DataSet* p = item(per_sq->GetItem(static_cast<std::size_t>(f)).GetNestedDataSet(), 0x0020, 0x9113, 1, pos_sq);
+        std::array<double, 3> pos{};
+        if (!p || decimals(*p, 0x0020, 0x0032, pos.data(), 3) != 3) {
+          h.frame_positions.clear();
+          break;
+        }
+        h.frame_positions.push_back(pos);
+      }
+      if (!h.frame_positions.empty() && !h.has_position) {
+        h.position = h.frame_positions.front();
+        h.has_position = true;
+      }
+    }
+  }
+}
+
+/// The header of one file, read up to its pixel data; false when it is not a DICOM image.
+bool read_header(std::istream& in, const std::string& display, std::size_t entry, ImageHeader& h) {
+  gdcm::Reader reader;
+  reader.SetStream(in);
+  try {
+    if (!reader.ReadUpToTag(gdcm::Tag(0x7fe0, 0x0010))) return false;
+  } catch (...) {
+    return false;
+  }
+  const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
+  h.file = display;
+  h.entry = entry;
+  h.rows = ushort(ds, 0x0028, 0x0010, 0);
+  h.columns = ushort(ds, 0x0028, 0x0011, 0);
+  if (h.rows == 0 || h.columns == 0) return false;  // not an image (a DICOMDIR, a report, ...)
+  h.series_uid = text(ds, 0x0020, 0x000e);
+  h.series_number = integer(ds, 0x0020, 0x0011, -1);
+  h.modality = text(ds, 0x0008, 0x0060);
+  h.description = text(ds, 0x0008, 0x103e);
+  h.image_type = text(ds, 0x0008, 0x0008);
+  h.photometric = text(ds, 0x0028, 0x0004);
+  h.frames = std::max(1, integer(ds, 0x0028, 0x0008, 1));
+  h.samples_per_pixel = ushort(ds, 0x0028, 0x0002, 1);
+  h.bits_allocated = ushort(ds, 0x0028, 0x0100, 0);
+  h.bits_stored = ushort(ds, 0x0028, 0x0101, h.bits_allocated);
+  h.high_bit = ushort(ds, 0x0028, 0x0102, h.bits_stored - 1);
+  h.pixel_representation = ushort(ds, 0x0028, 0x0103, 0);
+  h.has_position = decimals(ds, 0x0020, 0x0032, h.position.data(), 3) == 3;
+  h.has_orientation = decimals(ds, 0x0020, 0x0037, h.orientation.data(), 6) == 6;
+  h.has_pixel_spacing = decimals(ds, 0x0028, 0x0030, h.pixel_spacing.data(), 2) == 2;
+  decimals(ds, 0x0028, 0x1053, &h.slope, 1);
+  decimals(ds, 0x0028, 0x1052, &h.intercept, 1);
+  h.rescale_type = text(ds, 0x0028, 0x1054);
+  decimals(ds, 0x0018, 0x1120, &h.gantry_tilt, 1);
+  decimals(ds, 0x0018, 0x0088, &h.slice_spacing, 1);
+  read_functional_groups(ds, h);
+  if (!(h.slope != 0)) h.slope = 1;  // a zero slope would flatten the volume: it means "absent"
+  if (!h.has_pixel_spacing) h.pixel_spacing = {1, 1};
+  const char* ts = reader.GetFile().GetHeader().GetDataSetTransferSyntax().GetString();
+  h.transfer_syntax = ts ? ts : "";
+  return true;
+}
+
+struct Scan {
+  Source source;
+  std::vector<SeriesGroup> groups;
+};
+
+Scan scan(const std::string& path, const ProgressFn& progress) {
+  quiet_gdcm();
+  Scan s{open_source(path), {}};
+  std::vector<ImageHeader> headers;
+  const double n = std::max<std::size_t>(s.source.names.size(), 1);
+  for_each_file(s.source, {}, [&](std::size_t i, std::istream& in) {
+    ImageHeader h;
+    if (read_header(in, s.source.display(i), i, h)) headers.push_back(std::move(h));
+    if (progress) progress(0.3 * double(i + 1) / n);
+  });
+  if (headers.empty()) {
+    if (s.source.kind == Source::Kind::file) throw VolumeError(path + ": not a DICOM image");
+    throw VolumeError(path + ": no DICOM image found (" + std::to_string(s.source.names.size()) + " file(s) looked at)");
+  }
+  s.groups = dicom_detail::group_series(std::move(headers));
+  return s;
+}
+
+}  // namespace
+
+bool dicom_supported() { return true; }
+
+std::vector<std::string> dicom_transfer_syntaxes() {
+  const std::pair<gdcm::TransferSyntax::TSType, const char*> kSyntaxes[] = {
+      {gdcm::TransferSyntax::ImplicitVRLittleEndian, "implicit VR little endian"},
+      {gdcm::TransferSyntax::ExplicitVRLittleEndian, "explicit VR little endian"},
+      {gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian, "deflated explicit VR little endian"},
+      {gdcm::TransferSyntax::ExplicitVRBigEndian, "explicit VR big endian"},
+      {gdcm::TransferSyntax::JPEGBaselineProcess1, "JPEG baseline (lossy, 8 bit)"},
+      {gdcm::TransferSyntax::JPEGExtendedProcess2_4, "JPEG extended (lossy, 12 bit)"},
+      {gdcm::TransferSyntax::JPEGLosslessProcess14, "JPEG lossless"},
+      {gdcm::TransferSyntax::JPEGLosslessProcess14_1, "JPEG lossless, first-order prediction"},
+      {gdcm::TransferSyntax::JPEGLSLossless, "JPEG-LS lossless"},
+      {gdcm::TransferSyntax::JPEGLSNearLossless, "JPEG-LS near-lossless"},
+      {gdcm::TransferSyntax::JPEG2000Lossless, "JPEG 2000 lossless"},
+      {gdcm::TransferSyntax::JPEG2000, "JPEG 2000"},
+      {gdcm::TransferSyntax::RLELossless, "RLE lossless"},
+  };
+  gdcm::RAWCodec raw;
+  gdcm::JPEGCodec jpeg;
+  gdcm::JPEGLSCodec jpegls;
+  gdcm::JPEG2000Codec j2k;
+  gdcm::RLECodec rle;
+  std::vector<std::string> out;
+  for (const auto& [type, name] : kSyntaxes) {
+    const gdcm::TransferSyntax ts(type);
+    const bool decodes = raw.CanDecode(ts) || jpeg.CanDecode(ts) || jpegls.CanDecode(ts) || j2k.CanDecode(ts) ||
+                         rle.CanDecode(ts) || type == gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian;
+    if (decodes) out.push_back(std::string(name) + " (" + gdcm::TransferSyntax::GetTSString(type) + ")");
+  }
+  return out;
+}
+
+std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
+  const Scan s = scan(path, {});
+  std::vector<DicomSeriesInfo> out;
+  for (const auto& g : s.groups) out.push_back(dicom_detail::describe_series(g));
+  return out;
+}
+
+Volume load_dicom(const std::string& path, const LoadOptions& opts, const ProgressFn& progress) {
+  const Scan s = scan(path, progress);
+  const SeriesGroup& series = dicom_detail::choose_series(s.groups, opts.series, path);
+  const dicom_detail::SlicePlan plan = dicom_detail::plan_series(series, path);
+
+  Volume v;
+  v.dims = plan.dims;
+  v.spacing = opts.spacing ? *opts.spacing : plan.spacing;
+  check_spacing(v.spacing, path);
+  v.source = path;
+  v.orientation = plan.orientation;
+  v.warnings = plan.warnings;
+  const ImageHeader& first = plan.slices.front();
+  v.modality = first.modality;
+  v.description = first.description;
+  v.unit = !first.rescale_type.empty() ? first.rescale_type : (first.modality == "CT" ? "HU" : "");
+  if (first.photometric == "MONOCHROME1")
+    v.warnings.push_back("MONOCHROME1: low values display bright; the values are used as stored");
+  const std::size_t plane = static_cast<std::size_t>(v.dims[0]) * static_cast<std::size_t>(v.dims[1]);
+  v.samples.resize(plane * static_cast<std::size_t>(v.dims[2]));
+
+  // Which slices (and frames) each file supplies.
+  std::vector<bool> wanted(s.source.names.size(), false);
+  std::vector<std::vector<std::size_t>> slices_of(s.source.names.size());
+  for (std::size_t k = 0; k < plan.slices.size(); ++k) {
+    wanted[plan.slices[k].entry] = true;
+    slices_of[plan.slices[k].entry].push_back(k);
+  }
+  std::vector<char> pixels;
+  std::size_t done = 0;
+  for_each_file(s.source, wanted, [&](std::size_t entry, std::istream& in) {
+    const ImageHeader& h = plan.slices[slices_of[entry].front()];
+    gdcm::ImageReader reader;
+    reader.SetStream(in);
+    bool read = false;
+    try {
+      read = reader.Read();
+    } catch (...) {
+    }
+    if (!read) throw VolumeError(h.file + ": cannot read the image (truncated or damaged)");
+    const gdcm::Image& image = reader.GetImage();
+    const std::size_t frame_bytes = plane * static_cast<std::size_t>(h.bits_allocated / 8);
+    const std::size_t length = image.GetBufferLength();
+    if (image.GetPixelFormat().GetBitsAllocated() != h.bits_allocated || length < frame_bytes)
+      throw VolumeError(h.file + ": the pixel data does not match the header (" + std::to_string(length) + " bytes)");
+    pixels.resize(length);
+    bool decoded = false;
+    try {
+      decoded = image.GetBuffer(pixels.data());
+    } catch (...) {
+    }
+    if (!decoded)
+      throw VolumeError(h.file + ": cannot decode the pixel data (transfer syntax " + h.transfer_syntax +
+                        "; see `isowave info --formats`)");
+    for (std::size_t k : slices_of[entry]) {
+      const ImageHeader& slice = plan.slices[k];
+      const std::size_t offset = static_cast<std::size_t>(slice.frame) * frame_bytes;
+      if (offset + frame_bytes > length)
+        throw VolumeError(h.file + ": frame " + std::to_string(slice.frame + 1) + " is missing from the pixel data");
+      dicom_detail::decode_frame(slice, reinterpret_cast<const unsigned char*>(pixels.data()) + offset, frame_bytes,
+                                 v.samples.data() + k * plane);
+      ++done;
+    }
+    if (progress) progress(0.3 + 0.7 * double(done) / double(plan.slices.size()));
+  });
+  if (done != plan.slices.size())
+    throw VolumeError(path + ": " + std::to_string(plan.slices.size() - done) + " slice(s) could not be read back");
+  return v;
+}
+
+#endif  // ISO_HAVE_GDCM
+
+}  // namespace iso
