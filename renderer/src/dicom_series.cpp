@@ -4,7 +4,7 @@
 /// be uniform, and a volume that would be sheared (gantry tilt) or skewed (non-orthogonal axes) is refused
 /// rather than drawn wrongly.
 
-#include "dicom_series.h"
+#include "iso/dicom_series.h"
 
 #include <algorithm>
 #include <cmath>
@@ -64,6 +64,7 @@ void expand_frames(const ImageHeader& h, std::vector<ImageHeader>& out, const st
     ImageHeader s = h;
     s.frames = 1;
     s.frame = f;
+    s.file = h.file + " frame " + std::to_string(f + 1);
     s.frame_positions.clear();
     if (per_frame) {
       s.position = h.frame_positions[static_cast<std::size_t>(f)];

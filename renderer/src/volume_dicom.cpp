@@ -13,7 +13,7 @@
 #include <memory>
 #include <sstream>
 
-#include "dicom_series.h"
+#include "iso/dicom_series.h"
 #include "iso/dicom.h"
 
 #ifdef ISO_HAVE_GDCM

@@ -157,6 +157,10 @@ struct NiftiSpec {
   float slope = 0.0f, inter = 0.0f;
   float vox_offset = 352.0f;
   const char* magic = "n+1";
+  float qfac = 1.0f;
+  short qform_code = 0, sform_code = 0;
+  std::array<float, 6> quatern{};  ///< quatern_b, _c, _d, qoffset_x, _y, _z
+  std::array<float, 12> srow{};    ///< srow_x, srow_y, srow_z
 };
 
 Bytes nifti_file(const NiftiSpec& s, const Bytes& data) {
@@ -171,11 +175,15 @@ Bytes nifti_file(const NiftiSpec& s, const Bytes& data) {
   for (std::size_t i = 0; i < 8; ++i) put(40 + 2 * i, static_cast<std::int16_t>(s.dim[i]));
   put(70, static_cast<std::int16_t>(s.datatype));
   put(72, static_cast<std::int16_t>(s.bitpix));
-  put(76, 1.0f);  // pixdim[0] = qfac
+  put(76, s.qfac);  // pixdim[0]
   for (std::size_t i = 0; i < 3; ++i) put(80 + 4 * i, s.pixdim[i]);
   put(108, s.vox_offset);
   put(112, s.slope);
   put(116, s.inter);
+  put(252, static_cast<std::int16_t>(s.qform_code));
+  put(254, static_cast<std::int16_t>(s.sform_code));
+  for (std::size_t i = 0; i < 6; ++i) put(256 + 4 * i, s.quatern[i]);
+  for (std::size_t i = 0; i < 12; ++i) put(280 + 4 * i, s.srow[i]);
   std::memcpy(h.data() + 344, s.magic, 4);
   return concat(h, data);
 }
@@ -559,6 +567,66 @@ TEST(VolumeIo, NiftiEveryDatatypeScalingAndOffset) {
   const Bytes data = encode(iso::SampleType::i16, pattern(iso::SampleType::i16), false);
   write_file(dir.file("noscale.nii"), nifti_file(s, data));
   expect_samples(iso::load_volume(dir.file("noscale.nii")), pattern(iso::SampleType::i16));
+}
+
+// NIfTI's world is RAS (+x right, +y anterior); Volume::orientation is DICOM's LPS, so x and y change sign.
+TEST(VolumeIo, NiftiOrientationFromSformElseQformAsLps) {
+  TempDir dir;
+  const Bytes data(4 * 3 * 2 * 2, 0);
+  auto load = [&](const NiftiSpec& s, bool big) {
+    NiftiSpec spec = s;
+    spec.big = big;
+    write_file(dir.file("o.nii"), nifti_file(spec, data));
+    return iso::load_volume(dir.file("o.nii"));
+  };
+  using V = std::array<double, 3>;
+  for (bool big : {false, true}) {
+    NiftiSpec none;
+    EXPECT_FALSE(load(none, big).orientation.has_value());
+
+    // sform: i along RAS -x (towards the patient's left) at 2 mm, j along +z, k along +y; offset (10, 20, 30).
+    NiftiSpec sform;
+    sform.sform_code = 1;
+    sform.srow = {-2, 0, 0, 10, 0, 0, 3, 20, 0, 1.5f, 0, 30};
+    auto o = load(sform, big).orientation;
+    ASSERT_TRUE(o.has_value());
+    EXPECT_EQ(o->axes[0], (V{1, 0, 0}));
+    EXPECT_EQ(o->axes[1], (V{0, 0, 1}));
+    EXPECT_EQ(o->axes[2], (V{0, -1, 0}));
+    EXPECT_EQ(o->origin, (V{-10, -20, 30}));
+
+    // qform: 90° about z (b = c = 0, d = sin 45°), qfac -1 flips k: i → RAS +y, j → RAS -x, k → RAS -z.
+    NiftiSpec qform;
+    qform.qform_code = 1;
+    qform.qfac = -1;
+    qform.quatern = {0, 0, static_cast<float>(std::sqrt(0.5)), 1, 2, 3};
+    o = load(qform, big).orientation;
+    ASSERT_TRUE(o.has_value());
+    const V want[3] = {{0, -1, 0}, {1, 0, 0}, {0, 0, -1}};
+    for (int n = 0; n < 3; ++n)
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(o->axes[n][c], want[n][c], 1e-6) << "axis " << n << " component " << c;
+    EXPECT_EQ(o->origin, (V{-1, -2, 3}));
+
+    // A sheared sform is not a rotation: the qform is used instead.
+    NiftiSpec both = qform;
+    both.sform_code = 2;
+    both.srow = {1, 1, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0};
+    o = load(both, big).orientation;
+    ASSERT_TRUE(o.has_value());
+    EXPECT_NEAR(o->axes[0][1], -1, 1e-6);
+  }
+}
+
+TEST(DataNiftiOrientation, TemplateLiesRightAnteriorSuperior) {
+  // Both MNI templates store i towards the right, j anterior, k superior (srow diagonal +, RAS).
+  const std::string path = iso::test::shared_path("data/nifti/avg152T1_RL_nifti.nii.gz");
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " is missing";
+  const auto v = iso::load_volume(path);
+  ASSERT_TRUE(v.orientation.has_value());
+  EXPECT_EQ(v.orientation->axes[0], (std::array<double, 3>{-1, 0, 0}));
+  EXPECT_EQ(v.orientation->axes[1], (std::array<double, 3>{0, -1, 0}));
+  EXPECT_EQ(v.orientation->axes[2], (std::array<double, 3>{0, 0, 1}));
+  EXPECT_EQ(v.orientation->origin, (std::array<double, 3>{90, 126, -72}));
 }
 
 TEST(VolumeIo, NiftiErrorsExplainThemselves) {

@@ -1,5 +1,5 @@
 #pragma once
-/// \file dicom_series.h
+/// \file dicom_series.h (detail of dicom.h; public for its unit tests and the fuzzer)
 /// The DICOM series logic, apart from any file reading (so it is unit-tested on made-up headers and fuzzed with
 /// the reader): what one image's header says about its place in space, grouping images into series, and turning
 /// one series into an ordered, uniformly spaced stack of slices — or a VolumeError saying why it is not one.
