@@ -14,7 +14,7 @@ packages=(
   libspdlog-dev                     # logs (with the external fmt)
   libgtest-dev libgmock-dev         # tests (built with the project)
   libgdcm-dev                       # DICOM series (GDCM 3.0: decoders for JPEG lossless, JPEG 2000, RLE)
-  libarchive-dev                    # zipped DICOM series (read in memory, sizes capped)
+  libminizip-dev                    # zipped DICOM series (zlib's unzip: read in memory, sizes capped)
   mricron-data                      # the bundled default dataset: the Colin27 T1 head (ch2.nii.gz)
 )
 if [ "${1:-}" = "--test" ]; then

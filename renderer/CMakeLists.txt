@@ -8,7 +8,7 @@ target_link_libraries(iso_renderer PUBLIC Threads::Threads PRIVATE ZLIB::ZLIB)
 if(ISO_HAVE_GDCM)
   # Private: GDCM's headers stay inside volume_dicom.cpp, so nothing that includes the renderer sees them.
   target_include_directories(iso_renderer SYSTEM PRIVATE ${GDCM_INCLUDE_DIRS})
-  target_link_libraries(iso_renderer PRIVATE gdcmMSFF LibArchive::LibArchive)
+  target_link_libraries(iso_renderer PRIVATE gdcmMSFF PkgConfig::ISO_MINIZIP)
   target_compile_definitions(iso_renderer PRIVATE ISO_HAVE_GDCM)
 endif()
 # Host-compiler flags only: nvcc rejects each of them, and CUDA targets link this library too. The CUDA

@@ -1,5 +1,5 @@
 /// \file volume_dicom.cpp
-/// DICOM sources read through GDCM (dicom.h): finding the files of a folder, a .zip (through libarchive, in
+/// DICOM sources read through GDCM (dicom.h): finding the files of a folder, a .zip (through minizip, in
 /// memory, sizes capped) or one file; reading each header up to the pixel data for the series logic
 /// (dicom_series.cpp); then decoding the chosen slices' pixels. Only geometry, pixel format and the series'
 /// public description are read out of a header: patient attributes never leave GDCM's own data set.
@@ -17,8 +17,6 @@
 #include "iso/dicom.h"
 
 #ifdef ISO_HAVE_GDCM
-#include <archive.h>
-#include <archive_entry.h>
 #include <gdcmImage.h>
 #include <gdcmImageReader.h>
 #include <gdcmJPEG2000Codec.h>
@@ -30,6 +28,7 @@
 #include <gdcmSequenceOfItems.h>
 #include <gdcmTrace.h>
 #include <gdcmTransferSyntax.h>
+#include <unzip.h>
 #endif
 
 namespace iso {
@@ -57,7 +56,7 @@ bool is_dicom_source(const std::string& path) {
 namespace {
 [[noreturn]] void no_dicom(const std::string& path) {
   throw VolumeError(path + ": this build of isowave reads no DICOM (GDCM was not found when it was configured; "
-                    "install libgdcm-dev and libarchive-dev and rebuild)");
+                    "install libgdcm-dev and libminizip-dev and rebuild)");
 }
 }  // namespace
 
@@ -76,7 +75,7 @@ using dicom_detail::SeriesGroup;
 // Bounds on what one source may make the reader do: a hostile .zip (or folder) must not exhaust memory or time.
 constexpr std::size_t kMaxFiles = 100000;
 constexpr std::uint64_t kMaxFileBytes = std::uint64_t{2} << 30;     // one file or archive entry
-constexpr std::uint64_t kMaxArchiveBytes = std::uint64_t{16} << 30; // all entries of an archive, inflated, per pass
+constexpr std::uint64_t kMaxArchiveBytes = std::uint64_t{8} << 30;  // all entries of an archive, inflated, per pass
 constexpr std::size_t kMaxTextBytes = 4096;                          // a text attribute we read
 
 /// GDCM reports problems on std::cerr by default; its messages could quote header contents. Silence it once.
@@ -105,36 +104,41 @@ bool is_zip(const std::string& path) {
 }
 
 /// One pass over an archive's regular files: `fn(index, name, bytes)`; stops early when `fn` returns false.
+/// minizip (zlib's own unzip) reads it: stored and deflated entries, zip64; a CRC mismatch is an error.
 void for_each_archive_entry(const std::string& path,
                             const std::function<bool(std::size_t, const std::string&, const std::string&)>& fn) {
-  std::unique_ptr<archive, int (*)(archive*)> a(archive_read_new(), &archive_read_free);
-  archive_read_support_format_zip(a.get());
-  if (archive_read_open_filename(a.get(), path.c_str(), 1 << 16) != ARCHIVE_OK)
-    throw VolumeError(path + ": cannot open the archive (" + archive_error_string(a.get()) + ")");
+  std::unique_ptr<void, int (*)(unzFile)> zip(unzOpen64(path.c_str()), &unzClose);
+  if (!zip) throw VolumeError(path + ": cannot open the archive (not a zip file, or a damaged one)");
   std::uint64_t total = 0;
   std::size_t index = 0;
   std::string bytes;
-  for (;;) {
-    archive_entry* entry = nullptr;
-    const int r = archive_read_next_header(a.get(), &entry);
-    if (r == ARCHIVE_EOF) break;
-    if (r != ARCHIVE_OK && r != ARCHIVE_WARN)
-      throw VolumeError(path + ": a damaged archive (" + std::string(archive_error_string(a.get())) + ")");
-    if (archive_entry_filetype(entry) != AE_IFREG) continue;
+  for (int r = unzGoToFirstFile(zip.get()); r != UNZ_END_OF_LIST_OF_FILE; r = unzGoToNextFile(zip.get())) {
+    if (r != UNZ_OK) throw VolumeError(path + ": a damaged archive (its directory cannot be read)");
+    unz_file_info64 info{};
+    char raw_name[1024];
+    if (unzGetCurrentFileInfo64(zip.get(), &info, raw_name, sizeof raw_name, nullptr, 0, nullptr, 0) != UNZ_OK)
+      throw VolumeError(path + ": a damaged archive (an entry cannot be read)");
+    const std::string name = raw_name;
+    if (name.empty() || name.back() == '/') continue;  // a folder entry
     if (index >= kMaxFiles) throw VolumeError(path + ": more than " + std::to_string(kMaxFiles) + " files in the archive");
-    const char* raw_name = archive_entry_pathname(entry);
-    const std::string name = raw_name ? raw_name : "?";
+    if (unzOpenCurrentFile(zip.get()) != UNZ_OK)
+      throw VolumeError(path + ":" + name + ": cannot be read (encrypted, or an unsupported compression method)");
     bytes.clear();
     char chunk[1 << 16];
-    for (la_ssize_t n; (n = archive_read_data(a.get(), chunk, sizeof chunk)) != 0;) {
-      if (n < 0) throw VolumeError(path + ":" + name + ": cannot be inflated (" + archive_error_string(a.get()) + ")");
+    int n = 0;
+    while ((n = unzReadCurrentFile(zip.get(), chunk, sizeof chunk)) > 0) {
       total += static_cast<std::uint64_t>(n);
-      if (bytes.size() + static_cast<std::size_t>(n) > kMaxFileBytes || total > kMaxArchiveBytes)
-        throw VolumeError(path + ":" + name + ": the archive inflates past " +
-                          std::to_string(kMaxArchiveBytes >> 30) + " GiB (or one file past " +
-                          std::to_string(kMaxFileBytes >> 30) + " GiB)");
+      if (bytes.size() + static_cast<std::size_t>(n) > kMaxFileBytes || total > kMaxArchiveBytes) {
+        unzCloseCurrentFile(zip.get());
+        throw VolumeError(path + ":" + name + ": the archive inflates past " + std::to_string(kMaxArchiveBytes >> 30) +
+                          " GiB (or one file past " + std::to_string(kMaxFileBytes >> 30) + " GiB)");
+      }
       bytes.append(chunk, static_cast<std::size_t>(n));
     }
+    const int closed = unzCloseCurrentFile(zip.get());
+    if (n < 0 || closed != UNZ_OK)
+      throw VolumeError(path + ":" + name + (closed == UNZ_CRCERROR ? ": fails its CRC check (a damaged archive)"
+                                                                    : ": cannot be inflated (a damaged archive)"));
     if (!fn(index++, name, bytes)) break;
   }
 }
@@ -344,7 +348,9 @@ Scan scan(const std::string& path, const ProgressFn& progress) {
   });
   if (headers.empty()) {
     if (s.source.kind == Source::Kind::file) throw VolumeError(path + ": not a DICOM image");
-    throw VolumeError(path + ": no DICOM image found (" + std::to_string(s.source.names.size()) + " file(s) looked at)");
+    throw VolumeError(path + (s.source.kind == Source::Kind::folder ? ": a folder without any DICOM image ("
+                                                                   : ": an archive without any DICOM image (") +
+                      std::to_string(s.source.names.size()) + " file(s) looked at)");
   }
   s.groups = dicom_detail::group_series(std::move(headers));
   return s;

@@ -49,8 +49,10 @@ mkdir -p "$build"
 cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release -DISOWAVE_CUDA=ON -DISO_CUDA_ARCHITECTURES="$arch" \
   -DISOWAVE_NATIVE=OFF -DISO_CUDA_LINEINFO=ON -DCMAKE_CUDA_FLAGS="--resource-usage" -DISO_BUILD_TESTS=ON \
   '-DCMAKE_BUILD_RPATH=$ORIGIN/../lib' -DCMAKE_EXE_LINKER_FLAGS=-Wl,--disable-new-dtags -DISO_GPU_TESTS_STATIC_LIBSTDCXX=ON \
-  -DISO_SANITIZE= \
+  -DISO_SANITIZE= -DISOWAVE_DICOM=OFF \
   -DISO_SHARED_DIR="$shared" >"$build/stage-configure.log" 2>&1 || { tail -30 "$build/stage-configure.log"; exit 1; }
+# DICOM is off in the staged build: no GPU test reads it, and GDCM with its codecs and libcrypto would add about
+# 13 MB of staged libraries to what travels to the GPU machine.
 # The CUDA objects are removed first so that their ptxas report is in this build's log even when nothing changed.
 find "$build/cuda" -name '*.cu.o' -delete 2>/dev/null || true
 cmake --build "$build" -j "$jobs" --target isowave iso_gpu_tests iso_gpu_tests_nofma iso_gpu_bench \

@@ -335,7 +335,8 @@ TEST(VolumeIo, RawErrorsExplainThemselves) {
   // A missing file is reported as missing even when its name would not parse.
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("scan.raw")); }),
               HasSubstr("scan.raw: cannot open file (No such file or directory)"));
-  EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("")); }), HasSubstr("directory"));
+  // A folder is read as a DICOM series; one without DICOM images says so.
+  EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("")); }), HasSubstr("a folder without any DICOM image"));
   write_file(dir.file("what.xyz"), Bytes(24, 0));
   EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("what.xyz")); }), HasSubstr("unknown volume format"));
 }

@@ -37,9 +37,17 @@ std::string direction_letters(const std::array<double, 3>& v) {
   return out;
 }
 
+nlohmann::json vec3_json(const std::array<double, 3>& v) {
+  nlohmann::json j = nlohmann::json::array();
+  for (double x : v) j.push_back(x);
+  return j;
+}
+
 nlohmann::json orientation_json(const Volume& v) {
   if (!v.orientation) return nullptr;
-  return {{"space", "LPS"}, {"axes", v.orientation->axes}, {"origin", v.orientation->origin}};
+  nlohmann::json axes = nlohmann::json::array();
+  for (const auto& a : v.orientation->axes) axes.push_back(vec3_json(a));
+  return {{"space", "LPS"}, {"axes", axes}, {"origin", vec3_json(v.orientation->origin)}};
 }
 
 /// `info --formats`: what this build reads.
@@ -58,7 +66,7 @@ void print_formats(bool json) {
   std::printf("volume formats\n");
   for (const char* f : kFormats) std::printf("  %s\n", f);
   if (!dicom_supported()) {
-    std::printf("DICOM         not in this build (configure with libgdcm-dev and libarchive-dev installed)\n");
+    std::printf("DICOM         not in this build (configure with libgdcm-dev and libminizip-dev installed)\n");
     return;
   }
   std::printf("DICOM transfer syntaxes decoded (GDCM)\n");
