@@ -9,7 +9,7 @@ const ORBIT_RADIANS_PER_PX = 0.008;
 
 /**
  * host: { camera(): current camera, setCamera(camera, eventAt), endInteraction(), pick(xCss, yCss),
- *         mode(): 'turntable' | 'arcball', extent(): world extent }
+ *         mode(): 'turntable' | 'arcball', extent(): world extent, vertical(): the turntable's up axis }
  */
 export class CameraInput {
   constructor(element, host) {
@@ -73,7 +73,7 @@ export class CameraInput {
       const dx = p.x - g.last.x, dy = p.y - g.last.y;
       if (g.kind === 'pan') camera = pan(camera, dx, dy, p.height);
       else if (this.host.mode() === 'arcball') camera = orbitArcball(camera, this.unit(g.last), this.unit(p));
-      else camera = orbitTurntable(camera, -dx * ORBIT_RADIANS_PER_PX, dy * ORBIT_RADIANS_PER_PX);
+      else camera = orbitTurntable(camera, -dx * ORBIT_RADIANS_PER_PX, dy * ORBIT_RADIANS_PER_PX, this.host.vertical());
       g.last = p;
     }
     this.host.setCamera(camera, e.timeStamp);

@@ -1,6 +1,7 @@
 // The camera model: eye/target/up/fovy in world units (CONVENTIONS §4) and the moves the inputs ask for.
 // Pure functions returning new cameras, so the URL state and the tests can rebuild any view exactly.
 import { add, sub, scale, dot, cross, length, normalize, rotate } from './vec3.js';
+import { anatomicalDirection } from './anatomy.js';
 
 const Z_UP = [0, 0, 1];
 
@@ -19,9 +20,11 @@ function framingDistance(radius, fovyDeg, aspect) {
   return (1.08 * radius) / Math.sin(Math.min(halfV, halfH));
 }
 
-/** A three-quarter view of the whole volume box [0, extent], z up, from the +y side: in RAS-oriented
- *  medical volumes (+y anterior) that shows the face rather than the back of the head. */
-export function defaultCamera(extent, aspect = 4 / 3, fovy = 40) {
+/** The default view of the whole volume box [0, extent]. A patient scan (a valid `orientation`, see
+ *  anatomy.js) is seen from the front, superior up: the face. Any other volume gets a three-quarter view, z up,
+ *  from the +y side (in RAS-stored medical volumes without orientation, +y is anterior). */
+export function defaultCamera(extent, aspect = 4 / 3, fovy = 40, orientation = null) {
+  if (orientation) return anatomicalView(extent, orientation, 'anterior', aspect, fovy);
   return viewFromDirection(extent, normalize([0.62, 0.78, 0.4]), Z_UP, aspect, fovy);
 }
 
@@ -48,25 +51,33 @@ export function axisView(extent, name, aspect, fovy = 40) {
   return viewFromDirection(extent, v.direction, v.up, aspect, fovy);
 }
 
+/** An anatomical view of a patient scan ('anterior', 'left', 'superior', ... : anatomy.js ANATOMICAL_VIEWS). */
+export function anatomicalView(extent, orientation, name, aspect, fovy = 40) {
+  const v = anatomicalDirection(orientation, name);
+  return viewFromDirection(extent, v.direction, v.up, aspect, fovy);
+}
+
 /**
- * Turntable orbit: yaw about world z (so the vertical stays vertical), pitch about the camera's right axis,
- * the pitch clamped so the eye never passes over a pole (which would flip the picture upside down).
+ * Turntable orbit: yaw about the vertical (world z, or a patient scan's superior axis: it stays vertical),
+ * pitch about the camera's right axis, the pitch clamped so the eye never passes over a pole (which would flip
+ * the picture upside down).
  */
-export function orbitTurntable(camera, yaw, pitch) {
+export function orbitTurntable(camera, yaw, pitch, vertical = Z_UP) {
   const { right, up } = cameraBasis(camera);
   let offset = sub(camera.eye, camera.target);
   const distance = length(offset);
-  const elevation = Math.asin(Math.max(-1, Math.min(1, offset[2] / distance)));
+  const elevation = Math.asin(Math.max(-1, Math.min(1, dot(offset, vertical) / distance)));
   const limit = Math.PI / 2 - 1e-4;
   const newElevation = Math.max(-limit, Math.min(limit, elevation + pitch));
-  // Positive pitch lifts the eye: rotating about -right moves the offset towards +z.
+  // Positive pitch lifts the eye: rotating about -right moves the offset towards the vertical.
   offset = rotate(offset, right, -(newElevation - elevation));
   let newUp = rotate(up, right, -(newElevation - elevation));
-  offset = rotate(offset, Z_UP, yaw);
-  newUp = rotate(newUp, Z_UP, yaw);
-  // Keep z up on screen whenever the view is not straight down or up: the renderer re-orthogonalises it.
+  offset = rotate(offset, vertical, yaw);
+  newUp = rotate(newUp, vertical, yaw);
+  // Keep the vertical up on screen whenever the view is not straight down or up: the renderer
+  // re-orthogonalises it.
   const eye = add(camera.target, offset);
-  const up2 = Math.abs(normalize(offset)[2]) < 0.999 ? Z_UP : newUp;
+  const up2 = Math.abs(dot(normalize(offset), vertical)) < 0.999 ? [...vertical] : newUp;
   return { ...camera, eye, up: up2 };
 }
 

@@ -12,8 +12,19 @@ const formatNumber = (x) => (Math.abs(x) >= 1000 || Number.isInteger(x) ? String
 const formatTriple = (v, sep = '×') => v.map((x) => formatNumber(x)).join(sep);
 
 export function describeDataset(d) {
-  return `${formatTriple(d.dims)} samples, spacing ${formatTriple(d.spacing)}, values ${formatNumber(d.value_range[0])} … ${formatNumber(d.value_range[1])}`;
+  const unit = d.unit ? ` ${d.unit}` : '';
+  const what = [d.modality, d.description].filter(Boolean).join(' · ');
+  return `${what ? what + ': ' : ''}${formatTriple(d.dims)} samples, spacing ${formatTriple(d.spacing)}, values ${formatNumber(d.value_range[0])} … ${formatNumber(d.value_range[1])}${unit}`;
 }
+
+const SKIN = [0.93, 0.76, 0.64];
+const BONE = [0.96, 0.93, 0.85];
+/** CT presets (HU; why these values: web/README.md). */
+export const CT_PRESETS = {
+  skin: [{ value: -500, color: SKIN, opacity: 1 }],
+  bone: [{ value: 300, color: BONE, opacity: 1 }],
+  'skin+bone': [{ value: -500, color: SKIN, opacity: 0.35 }, { value: 300, color: BONE, opacity: 1 }],
+};
 
 /** A value for a new surface: away from the existing ones, at a populated part of the histogram. */
 export function suggestNewIsovalue(dataset, existing) {
@@ -29,8 +40,8 @@ export function suggestNewIsovalue(dataset, existing) {
 }
 
 /**
- * host: { state(): the view state, dataset(): the current dataset's description, update(change(state),
- *   {interactive, eventAt}), endInteraction(), selectDataset(name) }
+ * host: { state(): the view state, dataset(): the current dataset's description, orientation(): its patient
+ *   orientation or null, update(change(state), {interactive, eventAt}), endInteraction(), selectDataset(name) }
  */
 export class Controls {
   constructor(host) {
@@ -39,6 +50,8 @@ export class Controls {
     this.isoList = $('iso-list');
     this.addButton = $('add-iso');
     this.datasetSelect.addEventListener('change', () => host.selectDataset(this.datasetSelect.value));
+    this.presetBox = $('ct-presets');
+    this.presetBox.querySelectorAll('[data-preset]').forEach((b) => b.addEventListener('click', () => this.applyPreset(b.dataset.preset)));
     this.addButton.addEventListener('click', () => this.addSurface());
     for (const [id, key, parse] of [['degree', 'degree', Number], ['level', 'level', (v) => (v === 'auto' ? 'auto' : Number(v))],
       ['roots', 'roots', String], ['precision', 'precision', String], ['orbit', 'orbit', String]]) {
@@ -73,6 +86,8 @@ export class Controls {
     $('roots').value = s.roots;
     $('precision').value = s.precision;
     $('orbit').value = s.orbit;
+    $('orbit').querySelector('[value=turntable]').textContent = this.host.orientation() ? 'turntable (superior up)' : 'turntable (z stays up)';
+    this.renderPresets(d, s);
     this.isoList.replaceChildren(...s.iso.map((iso, index) => this.surfaceEditor(iso, index, d)));
     this.addButton.disabled = s.iso.length >= MAX_ISOSURFACES;
     // The server draws its suggested surface for an empty list, so the last surface stays.
@@ -138,6 +153,29 @@ export class Controls {
       (this.isoList.querySelector('.value-slider') || this.addButton).focus();
     });
     return box;
+  }
+
+  /** Presets for HU datasets; one outside the values is disabled. */
+  renderPresets(d, s) {
+    this.presetBox.hidden = d.unit !== 'HU';
+    if (this.presetBox.hidden) return;
+    const [lo, hi] = d.value_range;
+    this.presetBox.querySelectorAll('[data-preset]').forEach((b) => {
+      const preset = CT_PRESETS[b.dataset.preset];
+      const values = preset.map((p) => `${p.value} HU`).join(' and ');
+      const outside = preset.some((p) => p.value <= lo || p.value >= hi);
+      b.disabled = outside;
+      b.title = outside ? `${values}: outside this scan's values` : `Isosurfaces at ${values}`;
+      const same = preset.length === s.iso.length && preset.every((p, i) => p.value === s.iso[i].value);
+      b.setAttribute('aria-pressed', String(same));
+    });
+  }
+
+  applyPreset(name) {
+    const preset = CT_PRESETS[name];
+    if (!preset) return;
+    this.host.update((s) => { s.iso = preset.map((p) => ({ value: p.value, color: [...p.color], opacity: p.opacity })); });
+    this.render();
   }
 
   addSurface() {

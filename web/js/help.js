@@ -5,9 +5,9 @@ export const SHORTCUTS = [
   { keys: ['Shift + arrows'], text: 'pan', camera: true },
   { keys: ['+', '−'], text: 'zoom in / out', camera: true },
   { keys: ['R'], text: 'reset the view' },
-  { keys: ['1', '2'], text: 'view from +X / −X' },
-  { keys: ['3', '4'], text: 'view from +Y / −Y' },
-  { keys: ['5', '6'], text: 'view from +Z (top) / −Z (bottom)' },
+  { keys: ['1', '2'], text: 'view from +X / −X', anatomical: 'anterior / posterior view' },
+  { keys: ['3', '4'], text: 'view from +Y / −Y', anatomical: "view from the patient's left / right" },
+  { keys: ['5', '6'], text: 'view from +Z (top) / −Z (bottom)', anatomical: 'superior / inferior view (anterior up)' },
   { keys: ['A'], text: 'switch turntable / free (arcball) rotation' },
   { keys: ['C'], text: 'copy a link to this view' },
   { keys: ['S'], text: 'save the frame' },
@@ -23,9 +23,14 @@ const MOUSE = [
 export class HelpDialog {
   constructor(dialog) {
     this.dialog = dialog;
-    const rows = SHORTCUTS.map((s) => [s.keys.map((k) => `<kbd>${k}</kbd>`).join(' '), s.text])
+    this.setAnatomical(false);
+  }
+
+  /** Patient scans: the view keys are anatomical views. */
+  setAnatomical(anatomical) {
+    const rows = SHORTCUTS.map((s) => [s.keys.map((k) => `<kbd>${k}</kbd>`).join(' '), (anatomical && s.anatomical) || s.text])
       .concat(MOUSE.map(([a, b]) => [a, b]));
-    dialog.querySelector('tbody').innerHTML = rows.map(([a, b]) => `<tr><td>${a}</td><td>${b}</td></tr>`).join('');
+    this.dialog.querySelector('tbody').innerHTML = rows.map(([a, b]) => `<tr><td>${a}</td><td>${b}</td></tr>`).join('');
   }
 
   toggle() {
@@ -52,8 +57,9 @@ export function installShortcuts(actions) {
       ArrowDown: () => (e.shiftKey ? actions.pan(0, 30) : actions.orbit(0, -step)),
       '+': () => actions.zoom(0.9), '=': () => actions.zoom(0.9), '-': () => actions.zoom(1.1), _: () => actions.zoom(1.1),
       r: actions.reset, R: actions.reset,
-      1: () => actions.axis('+x'), 2: () => actions.axis('-x'), 3: () => actions.axis('+y'),
-      4: () => actions.axis('-y'), 5: () => actions.axis('+z'), 6: () => actions.axis('-z'),
+      // The view buttons' slots: +X … −Z, or Anterior … Inferior for a patient scan.
+      1: () => actions.axis(0), 2: () => actions.axis(1), 3: () => actions.axis(2),
+      4: () => actions.axis(3), 5: () => actions.axis(4), 6: () => actions.axis(5),
       a: actions.toggleOrbit, A: actions.toggleOrbit, c: actions.copyLink, C: actions.copyLink,
       s: actions.saveFrame, S: actions.saveFrame, '?': actions.help,
     };

@@ -3,7 +3,10 @@ import { Connection } from './connection.js';
 import { RenderPacer } from './render-pacer.js';
 import { FrameView } from './frame-view.js';
 import { CameraInput } from './camera-input.js';
-import { defaultCamera, axisView, orbitTurntable, pan, zoom } from './camera.js';
+import { defaultCamera, axisView, anatomicalView, orbitTurntable, pan, zoom } from './camera.js';
+import { validOrientation, superiorAxis, ANATOMICAL_VIEWS } from './anatomy.js';
+import { OrientationTriad } from './orientation-triad.js';
+import { Uploader } from './upload.js';
 import { Controls, defaultSurface } from './controls.js';
 import { HashWriter, decodeViewState } from './url-state.js';
 import { PickPanel } from './pick.js';
@@ -25,15 +28,25 @@ const statusBar = new StatusBar($('status'));
 const pickPanel = new PickPanel($('pick-panel'));
 const help = new HelpDialog($('help'));
 const hashWriter = new HashWriter();
+const triad = new OrientationTriad(document.querySelector('main.view'));
 
 let datasets = [];
 let state = null; // {dataset, camera, iso, degree, level, roots, precision, orbit}; null until datasets arrive
 let gestureTimer = null;
 let lastPick = null;
 let copiedLink = '';
+let pendingOpen = ''; // an uploaded dataset to open once the server lists it
 const frameLog = []; // the last frames shown, with their timings: the overlay's raw data, for tests
 
 const currentDataset = () => datasets.find((d) => d.name === state?.dataset);
+const orientations = new WeakMap(); // listing → checked orientation or null
+function orientationOf(d) {
+  if (d && !orientations.has(d)) orientations.set(d, validOrientation(d.orientation));
+  return d ? orientations.get(d) : null;
+}
+const Z_UP = [0, 0, 1];
+/** The view buttons (and keys 1–6) as index.html has them: the axis views of unoriented datasets. */
+const AXIS_SLOTS = [...document.querySelectorAll('[data-slot]')].map((b) => ({ name: b.dataset.view, label: b.textContent, title: b.title }));
 const aspect = () => frameView.pixelSize.width / frameView.pixelSize.height;
 
 function validLevel(level, dataset) {
@@ -46,7 +59,7 @@ function stateFrom(wanted) {
   const sameDataset = d.name === wanted.dataset;
   return {
     dataset: d.name,
-    camera: sameDataset && wanted.camera ? wanted.camera : defaultCamera(d.extent, aspect()),
+    camera: sameDataset && wanted.camera ? wanted.camera : defaultCamera(d.extent, aspect(), 40, orientationOf(d)),
     iso: sameDataset && wanted.iso && wanted.iso.length ? wanted.iso : [defaultSurface(d)],
     degree: wanted.degree ?? 3,
     level: validLevel(wanted.level ?? 'auto', d),
@@ -74,12 +87,30 @@ function requestFrame({ interactive = false, eventAt = performance.now(), force 
   connection.setDataset(state.dataset);
   pacer.request(renderBody(), { quality: interactive ? 'interactive' : 'still', eventAt, force });
   hashWriter.update(state);
+  triad.update(state.camera, orientationOf(currentDataset()));
+}
+
+/** Controls, view buttons and help for the state's dataset. */
+function renderControls() {
+  controls.render();
+  const anatomical = !!orientationOf(currentDataset());
+  const slots = anatomical ? ANATOMICAL_VIEWS.map((v, i) => ({ ...v, title: `${v.title} (${i + 1})` })) : AXIS_SLOTS;
+  document.querySelectorAll('[data-slot]').forEach((b) => {
+    const v = slots[Number(b.dataset.slot)];
+    b.dataset.view = v.name;
+    b.textContent = v.label;
+    b.title = v.title;
+  });
+  help.setAnatomical(anatomical);
 }
 
 const host = {
   state: () => state,
   dataset: currentDataset,
   extent: () => currentDataset()?.extent || [1, 1, 1],
+  orientation: () => orientationOf(currentDataset()),
+  /** The turntable's vertical: a patient scan's superior axis, else z. */
+  vertical: () => (host.orientation() ? superiorAxis(host.orientation()) : Z_UP),
   mode: () => state?.orbit || 'turntable',
   camera: () => state.camera,
   update(change, { interactive = false, eventAt } = {}) {
@@ -97,7 +128,7 @@ const host = {
     const d = datasets.find((x) => x.name === name);
     if (!d || !state) return;
     state = { ...stateFrom({ ...state, dataset: name, camera: null, iso: null }), dataset: name };
-    controls.render();
+    renderControls();
     pickPanel.element.hidden = true;
     requestFrame();
   },
@@ -125,11 +156,17 @@ function setView(camera) {
 }
 
 const actions = {
-  orbit: (yaw, pitch) => state && keyboardCamera(orbitTurntable(state.camera, yaw, pitch)),
+  orbit: (yaw, pitch) => state && keyboardCamera(orbitTurntable(state.camera, yaw, pitch, host.vertical())),
   pan: (dx, dy) => state && keyboardCamera(pan(state.camera, dx, dy, $('view').clientHeight)),
   zoom: (factor) => state && keyboardCamera(zoom(state.camera, factor, host.extent())),
-  reset: () => state && setView(defaultCamera(host.extent(), aspect(), state.camera.fovy)),
-  axis: (name) => state && setView(axisView(host.extent(), name, aspect(), state.camera.fovy)),
+  reset: () => state && setView(defaultCamera(host.extent(), aspect(), state.camera.fovy, host.orientation())),
+  /** slot 0..5: +X … −Z, or for a patient scan Anterior, Posterior, Left, Right, Superior, Inferior. */
+  axis(slot) {
+    if (!state) return;
+    const o = host.orientation();
+    setView(o ? anatomicalView(host.extent(), o, ANATOMICAL_VIEWS[slot].name, aspect(), state.camera.fovy)
+      : axisView(host.extent(), AXIS_SLOTS[slot].name, aspect(), state.camera.fovy));
+  },
   toggleOrbit: () => state && host.update((s) => { s.orbit = s.orbit === 'arcball' ? 'turntable' : 'arcball'; $('orbit').value = s.orbit; }),
   help: () => help.toggle(),
   async copyLink() {
@@ -170,7 +207,7 @@ const actions = {
 };
 installShortcuts(actions);
 
-document.querySelectorAll('[data-view]').forEach((b) => b.addEventListener('click', () => actions.axis(b.dataset.view)));
+document.querySelectorAll('[data-slot]').forEach((b) => b.addEventListener('click', () => actions.axis(Number(b.dataset.slot))));
 $('reset-view').addEventListener('click', actions.reset);
 $('copy-link').addEventListener('click', actions.copyLink);
 $('save-frame').addEventListener('click', actions.saveFrame);
@@ -181,8 +218,19 @@ connection.addEventListener('state', (e) => {
   const { state: s, text } = e.detail;
   statusBar.connection(s === 'open' ? 'ok' : s === 'refused' ? 'error' : 'warn', text);
 });
+const uploader = new Uploader({
+  baseUrl: location.href,
+  status: statusBar,
+  opened(info) {
+    // Opened once the server lists it.
+    pendingOpen = info.name;
+    connection.send({ type: 'datasets', id: pacer.nextId++ });
+  },
+});
+
 connection.addEventListener('open', (e) => {
   pacer.stillDelayMs = e.detail.still_delay_ms ?? 150;
+  uploader.configure(e.detail.uploads);
   connection.send({ type: 'datasets', id: pacer.nextId++ });
 });
 connection.addEventListener('close', () => pacer.reset());
@@ -193,7 +241,12 @@ connection.addEventListener('message', (e) => {
     if (!datasets.length) return statusBar.connection('error', 'The server has no datasets to show.');
     controls.setDatasets(datasets);
     if (!state || !currentDataset()) state = stateFrom(state || decodeViewState(location.hash));
-    controls.render();
+    if (pendingOpen && datasets.some((d) => d.name === pendingOpen)) {
+      state = { ...stateFrom({ ...state, dataset: pendingOpen, camera: null, iso: null }), dataset: pendingOpen };
+      pickPanel.element.hidden = true;
+      pendingOpen = '';
+    }
+    renderControls();
     // After a reconnect this is the view we had; the server has forgotten our session. Asked as interactive
     // so a quick low-resolution picture comes first; the server follows it with the full still by itself.
     requestFrame({ interactive: true, force: true });
@@ -233,7 +286,7 @@ addEventListener('hashchange', () => {
   if (!datasets.length || !hashWriter.isForeign()) return;
   hashWriter.accept();
   state = stateFrom(decodeViewState(location.hash));
-  controls.render();
+  renderControls();
   requestFrame();
 });
 
@@ -247,6 +300,8 @@ window.isowave = {
   get copiedLink() { return copiedLink; },
   get connected() { return connection.isOpen; },
   get instance() { return connection.instance; },
+  get triad() { return triad.labels; },
+  get uploading() { return uploader.busy; },
   stats: overlay.stats,
   frameLog,
   pacer,
