@@ -21,6 +21,7 @@ add_library(iso_server_core STATIC
   src/service.cpp
   src/service_access.cpp
   src/service_http.cpp
+  src/service_upload.cpp
   src/static_files.cpp
   src/ws_session.cpp)
 add_library(iso::server_core ALIAS iso_server_core)

@@ -12,6 +12,7 @@ std::string to_string(ErrorCode code) {
     case ErrorCode::busy: return "busy";
     case ErrorCode::unauthorized: return "unauthorized";
     case ErrorCode::forbidden: return "forbidden";
+    case ErrorCode::conflict: return "conflict";
     case ErrorCode::internal: return "internal";
   }
   return "internal";
@@ -26,6 +27,7 @@ int http_status(ErrorCode code) {
     case ErrorCode::busy: return 429;
     case ErrorCode::unauthorized: return 401;
     case ErrorCode::forbidden: return 403;
+    case ErrorCode::conflict: return 409;
     case ErrorCode::internal: return 500;
   }
   return 500;

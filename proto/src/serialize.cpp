@@ -123,29 +123,42 @@ std::string hello_json(const ServerInfo& info, std::int64_t id) {
          {"backends", info.backends},
          {"limits", limits_json(info.limits)},
          {"interactive_budget_ms", info.interactive_budget_ms},
-         {"still_delay_ms", info.still_delay_ms}};
+         {"still_delay_ms", info.still_delay_ms},
+         {"uploads", {{"enabled", info.uploads_enabled}, {"max_bytes", info.uploads_enabled ? info.max_upload_bytes : 0}}}};
   return dump(j);
 }
 
+static json dataset_object(const DatasetInfo& d) {
+  json extent = json::array();
+  for (int a = 0; a < 3; ++a) extent.push_back(finite((d.dims[a] > 0 ? d.dims[a] - 1 : 0) * d.spacing[a]));
+  json entry{{"name", d.name},
+             {"source", d.source},
+             {"loaded", d.loaded},
+             {"dims", d.dims},
+             {"spacing", finite3(d.spacing)},
+             {"extent", extent},
+             {"value_range", json::array({finite(d.value_range[0]), finite(d.value_range[1])})},
+             {"histogram", d.histogram},
+             {"suggested_isovalue", finite(d.suggested_isovalue)},
+             {"degrees_built", d.degrees_built},
+             {"levels", d.levels}};
+  if (!d.error.empty()) entry["error"] = d.error;
+  if (!d.modality.empty()) entry["modality"] = d.modality;
+  if (!d.unit.empty()) entry["unit"] = d.unit;
+  if (!d.description.empty()) entry["description"] = d.description;
+  if (d.orientation) {
+    json axes = json::array();
+    for (const auto& a : d.orientation->axes) axes.push_back(finite3(a));
+    entry["orientation"] = json{{"space", "LPS"}, {"axes", std::move(axes)}, {"origin", finite3(d.orientation->origin)}};
+  }
+  return entry;
+}
+
+std::string dataset_json(const DatasetInfo& d) { return dump(dataset_object(d)); }
+
 std::string datasets_json(const std::vector<DatasetInfo>& datasets, std::optional<std::int64_t> id) {
   json list = json::array();
-  for (const auto& d : datasets) {
-    json extent = json::array();
-    for (int a = 0; a < 3; ++a) extent.push_back(finite((d.dims[a] > 0 ? d.dims[a] - 1 : 0) * d.spacing[a]));
-    json entry{{"name", d.name},
-                        {"source", d.source},
-                        {"loaded", d.loaded},
-                        {"dims", d.dims},
-                        {"spacing", finite3(d.spacing)},
-                        {"extent", extent},
-                        {"value_range", json::array({finite(d.value_range[0]), finite(d.value_range[1])})},
-                        {"histogram", d.histogram},
-                        {"suggested_isovalue", finite(d.suggested_isovalue)},
-                        {"degrees_built", d.degrees_built},
-                        {"levels", d.levels}};
-    if (!d.error.empty()) entry["error"] = d.error;
-    list.push_back(std::move(entry));
-  }
+  for (const auto& d : datasets) list.push_back(dataset_object(d));
   json j;
   if (id) {
     j["type"] = "datasets";

@@ -1,6 +1,8 @@
 // Parsing what `isowave serve` is told: dataset specs, byte sizes, the JSON config file, a data folder.
 #include "iso/server/config.h"
 
+#include "iso/dicom.h"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -46,10 +48,7 @@ int parse_int(const std::string& text, const std::string& what) {
   }
 }
 
-bool valid_name(const std::string& n) {
-  if (n.empty() || n.size() > 64 || n[0] == '.') return false;
-  return std::all_of(n.begin(), n.end(), [](unsigned char c) { return std::isalnum(c) || c == '_' || c == '-' || c == '.'; });
-}
+bool valid_name(const std::string& n) { return valid_dataset_name(n); }
 
 void apply_option(DatasetSpec& spec, const std::string& key, const std::string& value) {
   const std::string what = "dataset '" + spec.name + "' option " + key;
@@ -87,13 +86,74 @@ void apply_option(DatasetSpec& spec, const std::string& key, const std::string& 
       if (d < 1 || d > 3) throw std::invalid_argument(what + ": degrees are 1, 2 or 3");
       spec.preload_degrees.push_back(d);
     }
+  } else if (key == "series") {
+    // A SeriesInstanceUID (digits and dots, at most 64) or N, the N-th series (1-based) of the source.
+    const bool ok = !value.empty() && value.size() <= 64 &&
+                    std::all_of(value.begin(), value.end(), [](unsigned char c) { return std::isdigit(c) || c == '.'; });
+    if (!ok) throw std::invalid_argument(what + ": use a series number N (1, 2, ...) or a SeriesInstanceUID");
+    if (value.find('.') == std::string::npos && parse_int(value, what) < 1)
+      throw std::invalid_argument(what + ": series numbers start at 1");
+    spec.load.series = value;
   } else {
     throw std::invalid_argument("dataset '" + spec.name + "': unknown option '" + key +
-                                "' (use spacing, dims, dtype, endian, downsample, mode, levels, cell_ranges, preload)");
+                                "' (use spacing, dims, dtype, endian, downsample, mode, levels, cell_ranges, preload, "
+                                "series)");
   }
 }
 
+/// `text` as a dataset name: characters outside [A-Za-z0-9_.-] become '_', at most `limit` characters, no
+/// leading '.'.
+std::string sanitized_name(std::string name, std::size_t limit = 64) {
+  for (auto& ch : name)
+    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.')) ch = '_';
+  if (name.size() > limit) name.resize(limit);
+  if (!name.empty() && name[0] == '.') name[0] = '_';
+  return name;
+}
+
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() > suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+const char* const kVolumeSuffixes[] = {".raw.gz", ".raw", ".nrrd", ".nhdr", ".nii.gz", ".nii"};
+
+/// The datasets of one DICOM source: one per series (see scan_data_dir).
+std::vector<DatasetSpec> dicom_specs(const std::string& path, const std::string& base) {
+  const auto series = list_dicom_series(path);
+  std::vector<DatasetSpec> out;
+  if (series.empty()) return out;
+  if (series.size() == 1) {
+    DatasetSpec spec;
+    spec.name = base;
+    spec.path = path;
+    spec.load.series = series[0].uid;
+    out.push_back(std::move(spec));
+    return out;
+  }
+  // SeriesNumber when every series has its own, else the position (1-based, the order series=N counts).
+  std::vector<int> numbers;
+  for (const auto& s : series) numbers.push_back(s.number);
+  std::vector<int> sorted = numbers;
+  std::sort(sorted.begin(), sorted.end());
+  const bool use_numbers =
+      !sorted.empty() && sorted.front() >= 0 && std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end();
+  for (std::size_t i = 0; i < series.size(); ++i) {
+    DatasetSpec spec;
+    const std::string n = std::to_string(use_numbers ? numbers[i] : static_cast<int>(i + 1));
+    spec.name = base.substr(0, 63 - n.size()) + "-" + n;
+    spec.path = path;
+    spec.load.series = series[i].uid;
+    out.push_back(std::move(spec));
+  }
+  return out;
+}
+
 }  // namespace
+
+bool valid_dataset_name(const std::string& n) {
+  if (n.empty() || n.size() > 64 || n[0] == '.') return false;
+  return std::all_of(n.begin(), n.end(), [](unsigned char c) { return std::isalnum(c) || c == '_' || c == '-' || c == '.'; });
+}
 
 DatasetSpec parse_dataset_spec(const std::string& text) {
   const auto eq = text.find('=');
@@ -228,6 +288,14 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       else if (k == "interactive_quality") c.interactive_jpeg_quality = v.get<int>();
       else if (k == "max_frame_cost") c.max_frame_cost = v.get<double>();
       else if (k == "max_frame_ms") c.max_frame_ms = v.get<int>();
+      else if (k == "hide_descriptions") c.hide_descriptions = v.get<bool>();
+      else if (k == "allow_upload") c.allow_upload = v.get<bool>();
+      else if (k == "upload_token_file") c.upload_token = read_token_file(v.get<std::string>());
+      else if (k == "max_upload_bytes")
+        c.max_upload_bytes = v.is_string() ? parse_byte_size(v.get<std::string>()) : v.get<std::size_t>();
+      else if (k == "max_uploads") c.max_uploads = v.get<int>();
+      else if (k == "min_upload_rate")
+        c.min_upload_rate = v.is_string() ? parse_byte_size(v.get<std::string>()) : v.get<std::size_t>();
       else throw std::invalid_argument("unknown key");
     } catch (const std::exception& e) {
       throw std::invalid_argument("config file '" + path + "', key '" + k + "': " + e.what());
@@ -245,32 +313,86 @@ std::string read_token_file(const std::string& path) {
   return token;
 }
 
-std::vector<DatasetSpec> scan_data_dir(const std::string& dir) {
+std::vector<DatasetSpec> scan_data_dir(const std::string& dir, std::vector<std::string>* problems) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw std::invalid_argument("--data-dir '" + dir + "' is not a folder");
-  static const char* kSuffixes[] = {".raw.gz", ".raw", ".nrrd", ".nhdr", ".nii.gz", ".nii"};
   std::vector<DatasetSpec> out;
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    if (!entry.is_regular_file()) continue;
-    const std::string file = entry.path().filename().string();
-    for (const char* suffix : kSuffixes) {
-      const std::string s = suffix;
-      if (file.size() <= s.size() || file.compare(file.size() - s.size(), s.size(), s) != 0) continue;
-      std::string name = file.substr(0, file.size() - s.size());
-      for (auto& ch : name)
-        if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.')) ch = '_';
-      if (name.size() > 64) name.resize(64);
-      if (!name.empty() && name[0] == '.') name[0] = '_';
+  std::vector<fs::path> entries;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) entries.push_back(entry.path());
+  std::sort(entries.begin(), entries.end());
+  for (const auto& entry : entries) {
+    const std::string file = entry.filename().string();
+    if (file.empty() || file[0] == '.') continue;  // hidden, and uploads in progress
+    const bool folder = fs::is_directory(entry, ec);
+    if (!folder && !fs::is_regular_file(entry, ec)) continue;
+    bool volume = false;
+    for (const char* suffix : kVolumeSuffixes) {
+      if (folder || !ends_with(file, suffix)) continue;
       DatasetSpec spec;
-      spec.name = name;
-      spec.path = entry.path().string();
+      spec.name = sanitized_name(file.substr(0, file.size() - std::string(suffix).size()));
+      spec.path = entry.string();
       out.push_back(std::move(spec));
+      volume = true;
       break;
+    }
+    if (volume || !is_dicom_source(entry.string())) continue;
+    std::string base = file;
+    for (const char* ext : {".zip", ".ZIP", ".dcm", ".DCM"})
+      if (ends_with(base, ext)) base.resize(base.size() - 4);
+    try {
+      for (auto& spec : dicom_specs(entry.string(), sanitized_name(base, 56))) out.push_back(std::move(spec));
+    } catch (const std::exception& e) {
+      if (problems) problems->push_back(file + ": " + e.what());
     }
   }
   std::sort(out.begin(), out.end(), [](const DatasetSpec& a, const DatasetSpec& b) { return a.name < b.name; });
   return out;
+}
+
+std::optional<std::string> check_dataset(const DatasetSpec& spec) {
+  namespace fs = std::filesystem;
+  const std::string& path = spec.path;
+  if (path.rfind("synth:", 0) == 0) return std::nullopt;
+  std::error_code ec;
+  const auto status = fs::status(path, ec);
+  if (ec || !fs::exists(status)) return "'" + path + "' does not exist";
+  if (fs::is_directory(status)) {
+    fs::directory_iterator it(path, ec);
+    if (ec) return "the folder '" + path + "' cannot be read: " + ec.message();
+  } else {
+    if (!fs::is_regular_file(status)) return "'" + path + "' is not a file or a folder";
+    std::ifstream in(path, std::ios::binary);
+    char byte;
+    if (!in || !in.read(&byte, 1)) return "'" + path + "' cannot be read (permissions, or an empty file)";
+  }
+  bool known = false;
+  for (const char* suffix : kVolumeSuffixes) known = known || ends_with(path, suffix);
+  if (known) return std::nullopt;
+  if (!is_dicom_source(path))
+    return "'" + path + "': the format is not recognised (raw with dims in the name, .nrrd, .nhdr, .nii, "
+           ".nii.gz, or DICOM: a folder, a .zip, a .dcm)";
+  if (!dicom_supported()) return "'" + path + "' is DICOM, and this build reads no DICOM (built without GDCM)";
+  std::vector<DicomSeriesInfo> series;
+  try {
+    series = list_dicom_series(path);
+  } catch (const std::exception& e) {
+    return std::string(e.what());
+  }
+  if (series.empty()) return "'" + path + "' holds no DICOM series";
+  if (!spec.load.series) {
+    if (series.size() == 1) return std::nullopt;
+    std::string list;
+    for (std::size_t i = 0; i < series.size() && i < 10; ++i)
+      list += (i ? "; " : "") + std::to_string(i + 1) + ": number " + std::to_string(series[i].number) + ", " +
+              std::to_string(series[i].usable) + " slices";
+    return "'" + path + "' holds " + std::to_string(series.size()) + " series (" + list +
+           "): choose one with series=N or series=UID";
+  }
+  const std::string& want = *spec.load.series;
+  for (std::size_t i = 0; i < series.size(); ++i)
+    if (series[i].uid == want || std::to_string(i + 1) == want) return std::nullopt;
+  return "'" + path + "' has no series '" + want + "' (it holds " + std::to_string(series.size()) + ")";
 }
 
 DatasetSpec default_dataset() {

@@ -31,14 +31,21 @@ std::string file_name(const std::string& path) {
   return slash == std::string::npos ? path : path.substr(slash + 1);
 }
 
-/// `text` with every mention of the server-side `path` reduced to its file name: errors go to clients, which must
-/// not learn where the server keeps its data.
-std::string without_path(std::string text, const std::string& path) {
-  const std::string name = file_name(path);
-  if (path.empty() || name == path) return text;
-  for (auto at = text.find(path); at != std::string::npos; at = text.find(path, at + name.size()))
-    text.replace(at, path.size(), name);
-  return text;
+/// The summary of a loaded volume (name, source and the tree fields are the caller's).
+DatasetSummary summary_of(const Volume& v) {
+  DatasetSummary s;
+  s.dims = v.dims;
+  s.spacing = v.spacing;
+  const auto range = v.value_range();
+  s.value_range = {range[0], range[1]};
+  s.histogram = histogram_256(v, range);
+  s.suggested_isovalue = suggest_isovalue(v);
+  s.modality = v.modality;
+  s.unit = v.unit;
+  s.description = v.description;
+  s.orientation = v.orientation;
+  s.loaded = true;
+  return s;
 }
 
 double ms_since(std::chrono::steady_clock::time_point t0) {
@@ -46,6 +53,20 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }
 
 }  // namespace
+
+std::string without_path(std::string text, const std::string& path) {
+  const std::string name = file_name(path);
+  if (path.empty() || name == path) return text;
+  for (auto at = text.find(path); at != std::string::npos; at = text.find(path, at + name.size()))
+    text.replace(at, path.size(), name);
+  // The folder alone too (a DICOM series names files inside it: "/data/ct1/IM0003" → "ct1/IM0003").
+  const auto slash = path.find_last_of('/');
+  if (slash != std::string::npos && slash > 0) {
+    const std::string folder = path.substr(0, slash + 1);
+    for (auto at = text.find(folder); at != std::string::npos; at = text.find(folder, at)) text.erase(at, folder.size());
+  }
+  return text;
+}
 
 DatasetRegistry::DatasetRegistry(std::vector<DatasetSpec> datasets, std::size_t memory_budget_bytes,
                                  RegistryOptions options)
@@ -96,6 +117,31 @@ void DatasetRegistry::stop() {
 bool DatasetRegistry::contains(const std::string& name) const {
   std::lock_guard<std::mutex> lock(mutex_);
   return entries_.count(name) != 0;
+}
+
+bool DatasetRegistry::add(DatasetSpec spec, std::shared_ptr<const Volume> volume) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (entries_.count(spec.name)) return false;
+  Entry e;
+  e.summary = summary_of(*volume);
+  e.summary.name = spec.name;
+  e.summary.source = file_name(spec.path);
+  e.volume = std::move(volume);
+  e.volume_last_use = ++clock_;
+  e.spec = std::move(spec);
+  const std::string name = e.spec.name;
+  entries_.emplace(name, std::move(e));
+  log::registry()->info("dataset added: {} {}x{}x{}", name, entries_.at(name).summary.dims[0],
+                        entries_.at(name).summary.dims[1], entries_.at(name).summary.dims[2]);
+  evict_to_budget(name, 0);
+  return true;
+}
+
+std::optional<DatasetSummary> DatasetRegistry::summary(const std::string& name) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = entries_.find(name);
+  if (it == entries_.end()) return std::nullopt;
+  return it->second.summary;
 }
 
 std::vector<std::string> DatasetRegistry::names() const {
@@ -156,7 +202,8 @@ TreeFuture DatasetRegistry::tree(const std::string& name, int degree, std::funct
   if (auto failed = e.failed_builds.find(degree); failed != e.failed_builds.end()) {
     if (std::chrono::steady_clock::now() < failed->second.until) {
       std::promise<TreePtr> p;
-      p.set_exception(std::make_exception_ptr(std::runtime_error(failed->second.error)));
+      p.set_exception(failed->second.load ? std::make_exception_ptr(DatasetLoadError(failed->second.error))
+                                          : std::make_exception_ptr(std::runtime_error(failed->second.error)));
       lock.unlock();
       if (on_ready) on_ready();
       return p.get_future().share();
@@ -234,22 +281,28 @@ std::shared_ptr<const Volume> DatasetRegistry::ensure_volume(const std::string& 
   const auto t0 = std::chrono::steady_clock::now();
   log::registry()->info("load start: {} from {}", name, spec.path);
   int last_decile = -1;
-  Volume v = load_volume(spec.path, spec.load, [&](double f) {
-    const int decile = static_cast<int>(f * 10);
-    if (decile != last_decile) {
-      last_decile = decile;
-      log::registry()->debug("load progress: {} {}%", name, decile * 10);
-    }
-  });
-  if (spec.downsample > 1) v = downsample_average(v, spec.downsample);
-  auto vol = std::make_shared<const Volume>(std::move(v));
-  DatasetSummary s;
-  s.dims = vol->dims;
-  s.spacing = vol->spacing;
-  const auto range = vol->value_range();
-  s.value_range = {range[0], range[1]};
-  s.histogram = histogram_256(*vol, range);
-  s.suggested_isovalue = suggest_isovalue(*vol);
+  std::shared_ptr<const Volume> vol;
+  try {
+    Volume v = load_volume(spec.path, spec.load, [&](double f) {
+      const int decile = static_cast<int>(f * 10);
+      if (decile != last_decile) {
+        last_decile = decile;
+        log::registry()->debug("load progress: {} {}%", name, decile * 10);
+      }
+    });
+    if (spec.downsample > 1) v = downsample_average(v, spec.downsample);
+    vol = std::make_shared<const Volume>(std::move(v));
+  } catch (const std::bad_alloc&) {
+    log::registry()->error("load failed: {}: out of memory", name);
+    throw DatasetLoadError("dataset '" + name + "' (" + file_name(spec.path) + ") does not fit in memory");
+  } catch (const std::exception& e) {
+    // Every reading problem (VolumeError, a filesystem error, a bad option) is the dataset's: the log keeps the
+    // full message, the client gets it without the server's folders.
+    log::registry()->error("load failed: {}: {}", name, e.what());
+    throw DatasetLoadError(without_path(e.what(), spec.path));
+  }
+  DatasetSummary s = summary_of(*vol);
+  for (const auto& w : vol->warnings) log::registry()->warn("load warning: {}: {}", name, without_path(w, spec.path));
   log::registry()->info("load done: {} {}x{}x{} range [{}, {}] in {:.0f} ms", name, s.dims[0], s.dims[1], s.dims[2],
                         s.value_range[0], s.value_range[1], ms_since(t0));
   std::lock_guard<std::mutex> lock(mutex_);
@@ -257,8 +310,7 @@ std::shared_ptr<const Volume> DatasetRegistry::ensure_volume(const std::string& 
   e.volume = vol;
   e.failed_load.reset();
   s.name = e.summary.name;
-  s.source = e.summary.source;
-  s.loaded = true;  // and no error: a later load that works clears an earlier failure
+  s.source = e.summary.source;  // loaded, and no error: a later load that works clears an earlier failure
   s.degrees_built = e.summary.degrees_built;
   s.levels = e.summary.levels;
   e.summary = std::move(s);
@@ -275,6 +327,7 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
   TreePtr tree;
   std::exception_ptr error;
   std::string error_text;
+  bool load_failed = false;
   bool cold = false;
   try {
     {
@@ -308,6 +361,11 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
   } catch (const Cancelled&) {
     log::registry()->info("build cancelled: {} degree {} (shutting down)", name, degree);
     return;  // stop() tells the future and drops the waiters
+  } catch (const DatasetLoadError& e) {
+    // Logged by ensure_volume; its message is already free of server folders.
+    error_text = e.what();
+    load_failed = true;
+    error = std::make_exception_ptr(DatasetLoadError(error_text));
   } catch (const std::exception& e) {
     // The log keeps the full message; the waiters (clients) get it without the server's directories.
     log::registry()->error("build failed: {} degree {}: {}", name, degree, e.what());
@@ -340,7 +398,7 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
       promise->set_exception(error);
       e.summary.error = error_text;
       e.trees.erase(degree);
-      e.failed_builds[degree] = Failure{error_text, std::chrono::steady_clock::now() + options_.failure_backoff};
+      e.failed_builds[degree] = Failure{error_text, std::chrono::steady_clock::now() + options_.failure_backoff, load_failed};
     }
   }
   if (options_.on_build) options_.on_build(name, cold, tree != nullptr);
@@ -411,11 +469,11 @@ void DatasetRegistry::describe_async(std::function<void(std::vector<DatasetSumma
       try {
         ensure_volume(name);
       } catch (const std::exception& e) {
-        log::registry()->error("load failed: {}: {}", name, e.what());
         std::lock_guard<std::mutex> lock(mutex_);
         Entry& entry = entries_.at(name);
-        entry.summary.error = without_path(e.what(), entry.spec.path);
-        entry.failed_load = Failure{entry.summary.error, std::chrono::steady_clock::now() + options_.failure_backoff};
+        entry.summary.error = without_path(e.what(), entry.spec.path);  // ensure_volume logged it
+        entry.failed_load =
+            Failure{entry.summary.error, std::chrono::steady_clock::now() + options_.failure_backoff, true};
       }
     }
     done(describe_now());

@@ -13,7 +13,10 @@
 #include <netinet/tcp.h>
 #include <sys/socket.h>
 
+#include <array>
 #include <atomic>
+#include <type_traits>
+#include <variant>
 #include <cerrno>
 #include <cstring>
 #include <deque>
@@ -72,7 +75,8 @@ void fail(beast::error_code ec, const char* what) {
   else log::http()->info("{}: {}", what, ec.message());
 }
 
-HttpRequest to_request(const http::request<http::string_body>& req, const tcp::socket& socket) {
+template <class Body>
+HttpRequest to_request(const http::request<Body>& req, const tcp::socket& socket) {
   HttpRequest r;
   beast::error_code ec;
   const auto peer = socket.remote_endpoint(ec);
@@ -84,7 +88,7 @@ HttpRequest to_request(const http::request<http::string_body>& req, const tcp::s
     for (auto& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     r.headers[name] = std::string(f.value());
   }
-  r.body = req.body();
+  if constexpr (std::is_same_v<Body, http::string_body>) r.body = req.body();
   return r;
 }
 
@@ -257,22 +261,41 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   }
 
  private:
+  /// The header first (any Content-Length: the body's limit depends on the request), then either an upload
+  /// streamed to a file or the usual body into a string of at most --max-body-bytes.
   void read() {
-    parser_.emplace();
-    parser_->body_limit(service_.config().max_body_bytes);
-    parser_->header_limit(16 * 1024);
+    header_parser_.emplace();
+    header_parser_->header_limit(16 * 1024);
+    header_parser_->body_limit(boost::none);  // checked below, once the request is known
     stream_.expires_after(std::chrono::seconds(service_.config().request_timeout_s));
+    http::async_read_header(stream_, buffer_, *header_parser_,
+                            beast::bind_front_handler(&HttpConnection::on_header, shared_from_this()));
+  }
+
+  void on_header(beast::error_code ec, std::size_t) {
+    if (ec) return fail(ec, "http read");
+    const auto& h = header_parser_->get();
+    if (Service::is_upload(std::string_view(h.method_string()), std::string_view(h.target())) &&
+        !websocket::is_upgrade(h))
+      return begin_upload();
+    const std::size_t limit = service_.config().max_body_bytes;
+    if (header_parser_->content_length() && *header_parser_->content_length() > limit) return body_too_large(h.version());
+    parser_.emplace(std::move(*header_parser_));
+    header_parser_.reset();
+    parser_->body_limit(limit);  // a chunked body is counted as it comes
     http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpConnection::on_read, shared_from_this()));
   }
 
+  void body_too_large(unsigned version) {
+    HttpResponse r;
+    r.status = 413;
+    r.body = proto::http_error_json(proto::ErrorCode::too_large, "request body over " +
+                                                                     std::to_string(service_.config().max_body_bytes) + " bytes");
+    write(std::move(r), version, false, false);
+  }
+
   void on_read(beast::error_code ec, std::size_t) {
-    if (ec == http::error::body_limit) {
-      HttpResponse r;
-      r.status = 413;
-      r.body = proto::http_error_json(proto::ErrorCode::too_large, "request body over " +
-                                                                       std::to_string(service_.config().max_body_bytes) + " bytes");
-      return write(std::move(r), 11, false, false);
-    }
+    if (ec == http::error::body_limit) return body_too_large(11);
     if (ec) return fail(ec, "http read");
     auto req = parser_->release();
     if (websocket::is_upgrade(req)) {
@@ -306,6 +329,127 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (abandon) watch_for_hangup(std::move(abandon));
   }
 
+  // ---- uploads: POST /api/datasets, the body streamed to a file under --data-dir ----
+
+  void begin_upload() {
+    const auto& h = header_parser_->get();
+    const unsigned version = h.version();
+    const auto length = header_parser_->content_length();
+    auto verdict = service_.begin_upload(to_request(h, stream_.socket()),
+                                         length ? std::optional<std::uint64_t>(*length) : std::nullopt);
+    if (auto* refusal = std::get_if<HttpResponse>(&verdict)) return refuse_upload(std::move(*refusal), version);
+    upload_ = std::get<UploadPtr>(std::move(verdict));
+    upload_parser_.emplace(std::move(*header_parser_));
+    header_parser_.reset();
+    upload_parser_->body_limit(upload_->max_bytes());  // a chunked or unannounced body is cut off past it
+    beast::error_code ec;
+    upload_parser_->get().body().open(upload_->temp_path().c_str(), beast::file_mode::write_new, ec);
+    if (ec) {
+      auto r = service_.upload_refused(upload_, 500, proto::ErrorCode::internal, "cannot store the upload: " + ec.message());
+      upload_.reset();
+      return refuse_upload(std::move(r), version);
+    }
+    upload_started_ = std::chrono::steady_clock::now();
+    upload_bytes_ = 0;
+    const auto expect = upload_parser_->get()[http::field::expect];
+    if (beast::iequals(expect, "100-continue")) {
+      // The client waits for this before it sends the body (curl does for large ones).
+      auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, version);
+      stream_.expires_after(std::chrono::seconds(service_.config().request_timeout_s));
+      return http::async_write(stream_, *cont, [self = shared_from_this(), cont](beast::error_code wec, std::size_t) {
+        if (wec) {
+          self->upload_.reset();
+          return fail(wec, "http write");
+        }
+        self->read_upload();
+      });
+    }
+    read_upload();
+  }
+
+  /// The body, a piece at a time: each piece must come within --request-timeout, and once the upload has taken
+  /// that long it must average --min-upload-rate.
+  void read_upload() {
+    if (upload_parser_->is_done()) return on_upload_read({}, 0);  // an empty body (Content-Length: 0)
+    stream_.expires_after(std::chrono::seconds(service_.config().request_timeout_s));
+    http::async_read_some(stream_, buffer_, *upload_parser_,
+                          beast::bind_front_handler(&HttpConnection::on_upload_read, shared_from_this()));
+  }
+
+  void on_upload_read(beast::error_code ec, std::size_t bytes) {
+    const unsigned version = upload_parser_->get().version();
+    upload_bytes_ += bytes;
+    if (ec == http::error::body_limit) {
+      auto r = service_.upload_refused(upload_, 413, proto::ErrorCode::too_large,
+                                       "the upload is over the server's --max-upload-bytes (" +
+                                           std::to_string(upload_->max_bytes()) + ")");
+      return end_upload(std::move(r), version);
+    }
+    if (ec) {
+      // A stall (no byte for --request-timeout: the stream closed the socket), the client gone (a truncated
+      // body) or a failed socket: nothing can be answered, the ticket removes the file.
+      log::http()->info("upload '{}' ended before its body was whole ({} bytes): {}", upload_->name(), upload_bytes_,
+                        ec.message());
+      upload_.reset();
+      upload_parser_.reset();
+      return;
+    }
+    if (upload_parser_->is_done()) {
+      upload_parser_->get().body().close();
+      const bool keep_alive = upload_parser_->keep_alive();
+      upload_parser_.reset();
+      stream_.expires_never();  // loading is not reading: the worker answers when it is done
+      answered_ = false;
+      UploadPtr upload = std::move(upload_);
+      service_.finish_upload(std::move(upload), [self = shared_from_this(), version, keep_alive](HttpResponse&& resp) {
+        net::post(self->stream_.get_executor(), [self, version, keep_alive, r = std::move(resp)]() mutable {
+          self->write(std::move(r), version, keep_alive, false);
+        });
+      });
+      return;
+    }
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - upload_started_).count();
+    const double grace = service_.config().request_timeout_s;
+    if (elapsed > grace && double(upload_bytes_) < double(upload_->min_rate()) * elapsed) {
+      auto r = service_.upload_refused(upload_, 408, proto::ErrorCode::bad_request,
+                                       "the upload is too slow: " + std::to_string(upload_bytes_ >> 10) + " KiB in " +
+                                           std::to_string(static_cast<int>(elapsed)) + " s, under the server's "
+                                           "--min-upload-rate (" + std::to_string(upload_->min_rate() >> 10) + " KiB/s)");
+      return end_upload(std::move(r), version);
+    }
+    read_upload();
+  }
+
+  /// An upload refused before its body was read: the answer, then the connection ends (the body is not read).
+  void refuse_upload(HttpResponse&& r, unsigned version) {
+    header_parser_.reset();
+    write(std::move(r), version, false, false, /*linger=*/true);
+  }
+
+  /// An upload refused while its body came: the file goes with the ticket, the connection ends after the answer.
+  void end_upload(HttpResponse&& r, unsigned version) {
+    upload_parser_.reset();  // closes the file
+    upload_.reset();         // removes it
+    write(std::move(r), version, false, false, /*linger=*/true);
+  }
+
+  /// After an answer sent before the request's body was read: a client still sending it would get a reset (and
+  /// might lose the answer) if the socket closed at once, so up to 1 MiB or 2 s in all of it is read and dropped
+  /// first.
+  void linger() {
+    if (lingered_ == 0) stream_.expires_after(std::chrono::seconds(2));  // once: 2 s for the whole of it
+    auto buf = std::make_shared<std::array<char, 16384>>();
+    stream_.async_read_some(net::buffer(*buf), [self = shared_from_this(), buf](beast::error_code ec, std::size_t n) {
+      self->lingered_ += n + 1;
+      if (ec || self->lingered_ > (1u << 20)) {
+        beast::error_code ignored;
+        self->stream_.socket().close(ignored);
+        return;
+      }
+      self->linger();
+    });
+  }
+
   /// While a render is made for this connection, waits for the socket to become readable: a peer that closed it
   /// (EOF, a reset) has gone, and its render is abandoned at once rather than finished for nobody. Bytes that
   /// arrive instead (a pipelined request) are left in the socket for the next read.
@@ -323,14 +467,15 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
         });
   }
 
-  void write(HttpResponse&& r, unsigned version, bool keep_alive, bool head) {
+  void write(HttpResponse&& r, unsigned version, bool keep_alive, bool head, bool linger = false) {
     auto res = std::make_shared<http::response<http::string_body>>(to_beast(std::move(r), version, keep_alive, head));
     stream_.expires_after(std::chrono::seconds(service_.config().request_timeout_s));
-    http::async_write(stream_, *res, [self = shared_from_this(), res, keep_alive](beast::error_code ec, std::size_t) {
+    http::async_write(stream_, *res, [self = shared_from_this(), res, keep_alive, linger](beast::error_code ec, std::size_t) {
       if (ec) return fail(ec, "http write");
       if (!keep_alive) {
         beast::error_code ignored;
         self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+        if (linger) self->linger();
         return;
       }
       self->read();
@@ -339,7 +484,13 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
 
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::empty_body>> header_parser_;
   std::optional<http::request_parser<http::string_body>> parser_;
+  std::optional<http::request_parser<http::file_body>> upload_parser_;
+  UploadPtr upload_;  ///< the upload being read (its temporary file goes when this does)
+  std::chrono::steady_clock::time_point upload_started_;
+  std::uint64_t upload_bytes_ = 0;
+  std::size_t lingered_ = 0;
   Service& service_;
   Slot slot_;
   bool answered_ = false;  ///< the answer to the request being served was posted (strand only)

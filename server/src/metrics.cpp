@@ -115,6 +115,9 @@ std::string Metrics::render_text(const Gauges& g) const {
   }
   header(out, "isowave_drains_total", "counter", "Drains started (SIGTERM, POST /api/admin/drain).");
   out += "isowave_drains_total " + std::to_string(drains_.load()) + "\n";
+  header(out, "isowave_uploads_total", "counter", "Uploads (POST /api/datasets) ended, by result: accepted or refused.");
+  out += "isowave_uploads_total{result=\"accepted\"} " + std::to_string(uploads_accepted_.load()) + "\n";
+  out += "isowave_uploads_total{result=\"refused\"} " + std::to_string(uploads_refused_.load()) + "\n";
   header(out, "isowave_dataset_resident_bytes", "gauge", "Host bytes held per dataset (volume and trees).");
   for (const auto& [name, b] : g.dataset_bytes)
     out += "isowave_dataset_resident_bytes{dataset=\"" + name + "\"} " + std::to_string(b) + "\n";

@@ -6,6 +6,7 @@
 
 #include "iso/render_tree.h"
 #include "iso/server/admission.h"
+#include "iso/server/dataset_registry.h"
 #include "iso/server/jpeg_encoder.h"
 #include "iso/server/scheduler.h"
 #include "logging.h"
@@ -95,6 +96,13 @@ std::optional<RenderScheduler::Flight> RenderScheduler::start_flight(std::uint64
   try {
     if (!job.tree.valid()) throw std::runtime_error("no render tree was requested");
     f.tree = job.tree.get();
+  } catch (const DatasetLoadError& e) {
+    // The dataset's volume cannot be read (its message names the file and the problem): not the server failing.
+    fail.code = proto::ErrorCode::bad_request;
+    fail.field = "dataset";
+    fail.message = std::string("dataset '") + job.request.dataset + "' cannot be loaded: " + e.what();
+    finish(key, std::move(fail));
+    return std::nullopt;
   } catch (const std::exception& e) {
     fail.code = proto::ErrorCode::internal;
     fail.field = "dataset";

@@ -6,6 +6,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
+#include <set>
 #include <stdexcept>
 
 #include "iso/cpu_renderer.h"
@@ -110,8 +112,26 @@ std::string npy_float32(const std::vector<float>& data, int height, int width) {
 Service::Service(ServerConfig config)
     : config_(std::move(config)),
       auth_throttle_(config_.max_auth_failures, std::chrono::seconds(60)),
-      admin_throttle_(config_.max_auth_failures, std::chrono::seconds(60)) {
+      admin_throttle_(config_.max_auth_failures, std::chrono::seconds(60)),
+      upload_throttle_(config_.max_auth_failures, std::chrono::seconds(60)) {
   log::set_level(config_.log_level);
+  if (config_.allow_upload) {
+    if (config_.data_dir.empty())
+      throw std::invalid_argument("--allow-upload needs --data-dir (uploads are stored there)");
+    if (config_.upload_token.empty())
+      throw std::invalid_argument("--allow-upload needs --upload-token-file (the token an upload must carry)");
+    if (config_.upload_token == config_.token || config_.upload_token == config_.admin_token)
+      throw std::invalid_argument("--upload-token-file: the upload token must differ from --token and the admin token");
+    if (config_.max_uploads < 1) throw std::invalid_argument("--max-uploads must be 1 or more");
+    if (config_.max_upload_bytes < 1024) throw std::invalid_argument("--max-upload-bytes must be at least 1 KiB");
+    const auto probe = config_.data_dir + "/.upload-probe-" + std::to_string(::getpid());
+    if (FILE* f = std::fopen(probe.c_str(), "wb")) {
+      std::fclose(f);
+      std::remove(probe.c_str());
+    } else {
+      throw std::invalid_argument("--allow-upload: cannot write into --data-dir '" + config_.data_dir + "'");
+    }
+  }
   if (config_.private_static && config_.token.empty())
     throw std::invalid_argument("--private-static needs a token (--token or --token-file)");
   // The page's cookie carries the token as it is: only characters a cookie value may hold.
@@ -126,8 +146,19 @@ Service::Service(ServerConfig config)
     trusted_proxies_.push_back(*net);
   }
   std::vector<DatasetSpec> specs = config_.datasets;
+  // Every configured path is checked now: one line for each that cannot be served and why. Those stay listed
+  // (with their error once a client asks), the server starts with the rest.
+  std::set<std::string> unusable;
+  for (const auto& s : specs)
+    if (auto why = check_dataset(s)) {
+      log::http()->warn("dataset unusable: {}: {}", s.name, *why);
+      unusable.insert(s.name);
+    }
   if (!config_.data_dir.empty()) {
-    for (auto& s : scan_data_dir(config_.data_dir)) {
+    std::vector<std::string> problems;
+    auto found = scan_data_dir(config_.data_dir, &problems);
+    for (const auto& p : problems) log::http()->warn("data dir: left out {}", p);
+    for (auto& s : found) {
       const bool taken = std::any_of(specs.begin(), specs.end(), [&](const DatasetSpec& d) { return d.name == s.name; });
       if (!taken) specs.push_back(std::move(s));
     }
@@ -154,7 +185,8 @@ Service::Service(ServerConfig config)
   so.instance = instance_;
   scheduler_ = std::make_unique<RenderScheduler>(*backend_, metrics_, so);
   for (const auto& s : specs) {
-    log::http()->info("dataset: {} = {}", s.name, s.path);
+    log::http()->info("dataset: {} = {}{}", s.name, s.path, s.load.series ? " series " + *s.load.series : std::string());
+    if (unusable.count(s.name)) continue;  // no preload of what cannot load
     for (int d : s.preload_degrees) {
       // Counted, not kept: a future held here would keep its tree alive after an eviction.
       preloads_pending_.fetch_add(1);
@@ -165,6 +197,11 @@ Service::Service(ServerConfig config)
     }
   }
   log::http()->info("backend: {}; instance: {}", backend_->device(), instance_);
+  if (config_.allow_upload) {
+    upload_thread_ = std::thread([this] { upload_worker_loop(); });
+    log::http()->info("uploads: on, into {} (at most {} bytes, {} at once)", config_.data_dir, config_.max_upload_bytes,
+                      config_.max_uploads);
+  }
 }
 
 Service::~Service() { shutdown(); }
@@ -181,6 +218,16 @@ void Service::shutdown() {
   // build is cancelled and its waiters dropped (they call the scheduler), then the scheduler cancels the frames,
   // joins its threads and drops its sessions (they hold connections), then every WebSocket gets 1001; the caller
   // stops the io_context after a short drain, and destroys this before it.
+  // Uploads waiting to load are dropped (their tickets remove their files); one loading ends first.
+  std::deque<std::function<void()>> uploads;
+  {
+    std::lock_guard<std::mutex> lock(uploads_mutex_);
+    upload_stop_ = true;
+    uploads.swap(upload_jobs_);
+  }
+  upload_cv_.notify_all();
+  uploads.clear();
+  if (upload_thread_.joinable()) upload_thread_.join();
   log::http()->info("shutdown: cancelling builds");
   registry_->stop();
   log::http()->info("shutdown: stopping the scheduler");
@@ -258,6 +305,8 @@ proto::ServerInfo Service::server_info() const {
   info.limits = limits();
   info.interactive_budget_ms = config_.interactive_budget_ms;
   info.still_delay_ms = config_.still_delay_ms;
+  info.uploads_enabled = config_.allow_upload;
+  info.max_upload_bytes = config_.max_upload_bytes;
   return info;
 }
 
@@ -290,8 +339,12 @@ proto::Limits Service::http_limits() const {
 }
 
 
-proto::DatasetInfo Service::to_info(const DatasetSummary& s) {
+proto::DatasetInfo Service::to_info(const DatasetSummary& s, bool hide_descriptions) {
   proto::DatasetInfo d;
+  d.modality = s.modality;
+  d.unit = s.unit;
+  if (!hide_descriptions) d.description = s.description;
+  if (s.orientation) d.orientation = proto::DatasetInfo::Orientation{s.orientation->axes, s.orientation->origin};
   d.name = s.name;
   d.source = s.source;
   d.loaded = s.loaded;

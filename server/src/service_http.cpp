@@ -40,18 +40,22 @@ void add_frame_headers(HttpResponse& r, const proto::FrameHeader& h) {
 
 }  // namespace
 
+void Service::annotate(HttpResponse& resp, std::string_view method, std::string_view path, std::string_view from) {
+  // Which server of a fleet answered (a frame's header says it too).
+  resp.headers.emplace_back("X-Isowave-Instance", instance_);
+  metrics_.http_request(resp.status);
+  metrics_.bytes_sent(resp.body.size());
+  // One line per error answered (the body says what; client text is cut short).
+  if (resp.status >= 400)
+    log::http()->info("{} {} from {}: {} {}", method, path.substr(0, 200), from, resp.status,
+                      resp.content_type == "application/json" ? resp.body.substr(0, 300) : std::string());
+}
+
 Abandon Service::handle_http(HttpRequest r, Respond respond) {
   const std::string path = target_path(r.target);
   // Returns an empty Abandon, so that `return done(...)` answers and ends the route in one.
   auto done = [this, respond, method = r.method, path, from = r.remote_address](HttpResponse&& resp) -> Abandon {
-    // Which server of a fleet answered (a frame's header says it too).
-    resp.headers.emplace_back("X-Isowave-Instance", instance_);
-    metrics_.http_request(resp.status);
-    metrics_.bytes_sent(resp.body.size());
-    // One line per error answered (the body says what; client text is cut short).
-    if (resp.status >= 400)
-      log::http()->info("{} {} from {}: {} {}", method, path.substr(0, 200), from, resp.status,
-                        resp.content_type == "application/json" ? resp.body.substr(0, 300) : std::string());
+    annotate(resp, method, path, from);
     respond(std::move(resp));
     return {};
   };
@@ -74,6 +78,11 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
       if (r.method != "POST") return done(error_response(proto::ErrorCode::bad_request, "use POST for /api/admin/drain"));
       return done(admin_drain(r));
     }
+    // An upload is read by the Beast layer (is_upload, begin_upload); one that reaches here came another way.
+    if (is_upload(r.method, r.target))
+      return done(error_response(proto::ErrorCode::forbidden, config_.allow_upload
+                                                                  ? "uploads are read as a stream: send the file as the body of POST /api/datasets?name=NAME"
+                                                                  : "uploads are off (start the server with --allow-upload)"));
     if (r.method == "POST") {
       const auto ct = r.headers.find("content-type");
       if (ct == r.headers.end() || !is_json_content_type(ct->second)) {
@@ -97,10 +106,11 @@ Abandon Service::handle_http(HttpRequest r, Respond respond) {
     return done(std::move(resp));
   }
   if (path == "/api/datasets") {
-    if (r.method != "GET") return done(error_response(proto::ErrorCode::bad_request, "use GET for /api/datasets"));
-    registry_->describe_async([done](std::vector<DatasetSummary> all) {
+    if (r.method != "GET")
+      return done(error_response(proto::ErrorCode::bad_request, "use GET for /api/datasets (POST uploads one)"));
+    registry_->describe_async([done, hide = config_.hide_descriptions](std::vector<DatasetSummary> all) {
       std::vector<proto::DatasetInfo> infos;
-      for (const auto& s : all) infos.push_back(to_info(s));
+      for (const auto& s : all) infos.push_back(to_info(s, hide));
       done(json_response(200, proto::datasets_json(infos, std::nullopt)));
     });
     return {};
@@ -297,6 +307,8 @@ void Service::http_pick(const HttpRequest& r, Respond respond) {
         respond(json_response(200, proto::pick_json(to_pick_result(h, pick.render.id))));
       } catch (const std::invalid_argument& e) {
         respond(error_response(proto::ErrorCode::bad_request, e.what()));
+      } catch (const DatasetLoadError& e) {
+        respond(error_response(proto::ErrorCode::bad_request, e.what(), "dataset"));
       } catch (const std::exception& e) {
         respond(error_response(proto::ErrorCode::internal, e.what()));
       }

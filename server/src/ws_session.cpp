@@ -117,9 +117,9 @@ void WsSession::on_text(std::string_view text) {
     case proto::MessageType::datasets: {
       std::weak_ptr<ClientConnection> weak = connection_;
       const std::int64_t id = m.id;
-      service_.registry().describe_async([weak, id](std::vector<DatasetSummary> all) {
+      service_.registry().describe_async([weak, id, hide = service_.config().hide_descriptions](std::vector<DatasetSummary> all) {
         std::vector<proto::DatasetInfo> infos;
-        for (const auto& s : all) infos.push_back(Service::to_info(s));
+        for (const auto& s : all) infos.push_back(Service::to_info(s, hide));
         if (auto c = weak.lock()) c->send_text(proto::datasets_json(infos, id));
       });
       return;
@@ -236,6 +236,8 @@ void WsSession::handle_pick(const proto::PickRequest& pick) {
       c->send_text(proto::pick_json(Service::to_pick_result(h, pick.id)));
     } catch (const std::invalid_argument& e) {
       c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, field));
+    } catch (const DatasetLoadError& e) {
+      c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, "dataset"));
     } catch (const std::exception& e) {
       c->send_text(proto::error_json(proto::ErrorCode::internal, e.what(), pick.id));
     }

@@ -64,6 +64,9 @@ if(TARGET isowave)
   iso_python_server_test(flooding_client tests/server/test_flooding_client.py)
   # SIGTERM during a tree build, an HTTP render and an upload of frames: exit 0 within 2 s, staged.
   iso_python_server_test(shutdown tests/server/test_shutdown.py)
+  # What the listing says of a patient scan (orientation, modality, unit, description, --hide-descriptions, no
+  # patient attribute), DICOM series in --data-dir, unusable datasets (a clear 400, one start-up line), uploads.
+  iso_python_server_test(datasets_uploads tests/server/test_datasets_uploads.py)
   # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (websockets client).
   iso_python_server_test(ws_messages tests/server/test_ws_messages.py)
 endif()

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "iso/server/config.h"
+#include "iso/server/dataset_registry.h"
 #include "iso/server/service.h"
 #include "iso/server/static_files.h"
 
@@ -120,6 +121,98 @@ TEST(Config, ConfigFileTakesTheFileAndThreadKeysOfTheFlags) {
     EXPECT_NE(std::string(e.what()).find("token_file"), std::string::npos) << e.what();
   }
   fs::remove_all(dir);
+}
+
+TEST(Config, DatasetSpecSeriesIsANumberOrAUid) {
+  EXPECT_EQ(parse_dataset_spec("ct=/data/exam,series=2").load.series, std::optional<std::string>("2"));
+  EXPECT_EQ(parse_dataset_spec("ct=/data/exam,series=1.2.840.113619.2.55,preload=3").load.series,
+            std::optional<std::string>("1.2.840.113619.2.55"));
+  EXPECT_FALSE(parse_dataset_spec("ct=/data/exam").load.series);
+  for (const char* bad : {"ct=/x,series=", "ct=/x,series=0", "ct=/x,series=abc", "ct=/x,series=../1", "ct=/x,series=-1"})
+    EXPECT_THROW(parse_dataset_spec(bad), std::invalid_argument) << bad;
+}
+
+TEST(Config, ConfigFileTakesTheUploadAndListingKeys) {
+  const fs::path dir = fs::temp_directory_path() / ("iso-config-upload-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "up") << "uptoken\n";
+  const fs::path file = dir / "c.json";
+  std::ofstream(file) << R"({"allow_upload": true, "upload_token_file": ")" << (dir / "up").string()
+                      << R"(", "max_upload_bytes": "2MiB", "max_uploads": 3, "min_upload_rate": "64KiB",
+                           "hide_descriptions": true, "datasets": [{"name": "ct", "path": "/x", "series": 2}]})";
+  ServerConfig c;
+  ASSERT_NO_THROW(load_config_file(file.string(), c));
+  EXPECT_TRUE(c.allow_upload);
+  EXPECT_EQ(c.upload_token, "uptoken");
+  EXPECT_EQ(c.max_upload_bytes, std::size_t(2) << 20);
+  EXPECT_EQ(c.max_uploads, 3);
+  EXPECT_EQ(c.min_upload_rate, std::size_t(64) << 10);
+  EXPECT_TRUE(c.hide_descriptions);
+  ASSERT_EQ(c.datasets.size(), 1u);
+  EXPECT_EQ(c.datasets[0].load.series, std::optional<std::string>("2"));
+  ServerConfig d;
+  EXPECT_FALSE(d.allow_upload) << "uploads are off by default";
+  EXPECT_EQ(d.max_upload_bytes, std::size_t(1) << 30);
+  fs::remove_all(dir);
+}
+
+TEST(Config, CheckDatasetNamesWhatIsWrongWithoutLoading) {
+  const fs::path dir = fs::temp_directory_path() / ("iso-check-" + std::to_string(::getpid()));
+  fs::create_directories(dir / "empty_folder");
+  std::ofstream(dir / "table.csv") << "1,2\n";
+  std::ofstream(dir / "head.nii.gz") << "x";
+  auto why = [&](const std::string& path) {
+    DatasetSpec s;
+    s.name = "d";
+    s.path = path;
+    return check_dataset(s);
+  };
+  EXPECT_FALSE(why("synth:sphere:16"));
+  EXPECT_FALSE(why((dir / "head.nii.gz").string())) << "a known suffix looks usable until read";
+  ASSERT_TRUE(why((dir / "missing.nrrd").string()));
+  EXPECT_NE(why((dir / "missing.nrrd").string())->find("does not exist"), std::string::npos);
+  ASSERT_TRUE(why((dir / "table.csv").string()));
+  EXPECT_NE(why((dir / "table.csv").string())->find("not recognised"), std::string::npos);
+  EXPECT_TRUE(why((dir / "empty_folder").string())) << "a folder without DICOM";
+  // --data-dir skips hidden entries (uploads in progress) and offers the volumes by name.
+  std::ofstream(dir / ".upload-1-abc.part") << "NRRD";
+  std::ofstream(dir / "foot_8x8x8_uint8.raw") << std::string(512, '\0');
+  std::vector<std::string> problems;
+  const auto specs = scan_data_dir(dir.string(), &problems);
+  std::vector<std::string> names;
+  for (const auto& s : specs) names.push_back(s.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"foot_8x8x8_uint8", "head"}));
+  EXPECT_EQ(problems.size(), 1u) << "the folder without DICOM is reported";
+  fs::remove_all(dir);
+}
+
+TEST(Upload, FormatFromTheMagicBytes) {
+  EXPECT_EQ(upload_format("NRRD0004\ntype: float\n"), ".nrrd");
+  EXPECT_EQ(upload_format(std::string("\x1f\x8b\x08\x00", 4)), ".nii.gz");
+  EXPECT_EQ(upload_format(std::string("PK\x03\x04rest", 8)), ".zip");
+  std::string nii(352, '\0');
+  nii[0] = 0x5c;  // 348 little endian
+  nii[1] = 0x01;
+  nii.replace(344, 4, std::string("n+1\0", 4));
+  EXPECT_EQ(upload_format(nii), ".nii");
+  std::string big = nii;
+  big[0] = 0;
+  big[3] = 0x5c;
+  big[2] = 0x01;
+  big[1] = 0;
+  EXPECT_EQ(upload_format(big), ".nii") << "big-endian NIfTI";
+  std::string pair = nii;
+  pair.replace(344, 4, std::string("ni1\0", 4));
+  EXPECT_EQ(upload_format(pair), "") << "a header whose samples are in a second file";
+  EXPECT_EQ(upload_format(nii.substr(0, 300)), "") << "too short for a header";
+  EXPECT_EQ(upload_format("%PDF-1.4"), "");
+  EXPECT_EQ(upload_format(""), "");
+}
+
+TEST(Registry, WithoutPathKeepsFileNamesOnly) {
+  EXPECT_EQ(without_path("/srv/data/ct1/IM0003: truncated", "/srv/data/ct1"), "ct1/IM0003: truncated");
+  EXPECT_EQ(without_path("cannot open /srv/data/x.nii", "/srv/data/x.nii"), "cannot open x.nii");
+  EXPECT_EQ(without_path("synth fails", "synth:sphere:4"), "synth fails");
 }
 
 class StaticFiles : public ::testing::Test {

@@ -172,6 +172,24 @@ class Client:
     def datasets(self):
         return self._json("GET", "/api/datasets")["datasets"]
 
+    def upload(self, name, path, upload_token):
+        """POST /api/datasets?name=NAME with the file at `path` (a NRRD, NIfTI .nii/.nii.gz or a zipped DICOM series)
+        streamed as the body, with the server's upload token (--upload-token-file, not --token); the new dataset's
+        entry (201), or IsowaveError (400 not a volume, 401, 409 the name is taken, 413 too big, 503 busy)."""
+        size = os.path.getsize(path)
+        headers = {"Content-Type": "application/octet-stream", "Content-Length": str(size),
+                   "Authorization": f"Bearer {upload_token}"}
+        with open(path, "rb") as f:
+            req = urllib.request.Request(self.url + "/api/datasets?name=" + urllib.parse.quote(name, safe=""),
+                                         data=f, headers=headers, method="POST")
+            try:
+                with urllib.request.urlopen(req, timeout=self.timeout, context=self.ssl_context) as resp:
+                    return json.loads(resp.read().decode("utf-8"))
+            except urllib.error.HTTPError as e:
+                raise _error_from_body(e.code, e.read()) from None
+            except urllib.error.URLError as e:
+                raise IsowaveError("unreachable", f"{self.url}: {e.reason}") from None
+
     def dataset(self, name):
         for d in self.datasets():
             if d["name"] == name:

@@ -20,9 +20,9 @@ namespace iso::proto {
 
 constexpr int kProtocolVersion = 1;
 
-enum class ErrorCode { bad_json, bad_request, unknown_dataset, too_large, busy, unauthorized, forbidden, internal };
+enum class ErrorCode { bad_json, bad_request, unknown_dataset, too_large, busy, unauthorized, forbidden, conflict, internal };
 std::string to_string(ErrorCode code);
-/// The HTTP status of an error answered over HTTP: 400, 400, 404, 413, 429, 401, 403, 500.
+/// The HTTP status of an error answered over HTTP: 400, 400, 404, 413, 429, 401, 403, 409, 500.
 int http_status(ErrorCode code);
 
 /// A client message that cannot be served. `field` is the JSON path of the offending field ("camera.eye[1]"),
@@ -145,6 +145,9 @@ struct ServerInfo {
   Limits limits;
   int interactive_budget_ms = 40;
   int still_delay_ms = 150;
+  /// POST /api/datasets (--allow-upload): whether uploads are taken, and the largest body (--max-upload-bytes).
+  bool uploads_enabled = false;
+  std::uint64_t max_upload_bytes = 0;
 };
 std::string hello_json(const ServerInfo& info, std::int64_t id);
 
@@ -160,7 +163,20 @@ struct DatasetInfo {
   double suggested_isovalue = 0;
   std::vector<int> degrees_built;
   int levels = 0;                     ///< level count of a built tree (0 until one is built)
+  std::string modality;               ///< DICOM Modality ("CT", "MR"); empty for other formats (then left out)
+  std::string unit;                   ///< of the sample values ("HU" for rescaled CT); empty: left out
+  /// DICOM SeriesDescription; empty (left out) when there is none or the server hides them (--hide-descriptions).
+  std::string description;
+  /// How the index axes lie in the patient (LPS): axes[n] the unit direction of index axis n, origin the LPS
+  /// position of sample (0,0,0) in mm. Absent for volumes that do not say (raw, NRRD, synthetic).
+  struct Orientation {
+    std::array<std::array<double, 3>, 3> axes{};
+    std::array<double, 3> origin{};
+  };
+  std::optional<Orientation> orientation;
 };
+/// One dataset's JSON object as in the `datasets` list (also the 201 answer of an upload).
+std::string dataset_json(const DatasetInfo& dataset);
 /// `{"type":"datasets","id":..,"datasets":[...]}`; with `id` empty, the bare HTTP form `{"datasets":[...]}`.
 std::string datasets_json(const std::vector<DatasetInfo>& datasets, std::optional<std::int64_t> id);
 

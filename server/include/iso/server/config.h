@@ -80,10 +80,20 @@ struct ServerConfig {
   int still_delay_ms = 150;
   int interactive_jpeg_quality = 60;
   double min_interactive_ratio = 0.25;
+  // What a listing says.
+  bool hide_descriptions = false;    ///< leave DICOM series descriptions out of `datasets` (they may name people)
+  // Uploads (POST /api/datasets): off unless allow_upload, which needs data_dir and an upload token.
+  bool allow_upload = false;
+  std::string upload_token;          ///< --upload-token-file: a bearer token of its own (not --token's)
+  std::size_t max_upload_bytes = std::size_t(1) << 30;
+  int max_uploads = 2;               ///< uploads streaming or loading at once; one more gets 503
+  /// Bytes per second an upload must average once it has run --request-timeout seconds (and no gap between its
+  /// bytes may be longer than that): a slow upload cannot hold a slot for hours.
+  std::size_t min_upload_rate = std::size_t(256) << 10;
 };
 
 /// Parses `name=path[,key=value…]` (keys: spacing=sx,sy,sz dims=X,Y,Z dtype endian downsample mode levels
-/// cell_ranges=on|off preload=1,2,3). A value may contain commas: text up to the next `key=` belongs to the previous key.
+/// cell_ranges=on|off preload=1,2,3 series=N|UID). A value may contain commas: text up to the next `key=` belongs to the previous key.
 /// Throws std::invalid_argument naming the problem.
 DatasetSpec parse_dataset_spec(const std::string& text);
 
@@ -101,8 +111,20 @@ std::size_t parse_byte_size(const std::string& text);
 std::size_t parse_gpu_budget(const std::string& text);
 
 /// The datasets in `dir` that load_volume can read (raw with dims in the name, NRRD, NIfTI), named by their file
-/// name without extensions (characters outside [A-Za-z0-9_.-] become '_'); sorted by name.
-std::vector<DatasetSpec> scan_data_dir(const std::string& dir);
+/// name without extensions (characters outside [A-Za-z0-9_.-] become '_'), and the series of every DICOM source
+/// in it (a sub-folder, a .zip, a .dcm): one series is named after its source, each of several NAME-N (N its
+/// SeriesNumber, or its position when numbers are missing or repeat) with DatasetSpec::load.series its UID.
+/// Hidden entries (a leading '.', e.g. uploads in progress) are skipped. A DICOM source whose series cannot be
+/// listed is left out, with "ENTRY: why" appended to `problems` when given. Sorted by name.
+std::vector<DatasetSpec> scan_data_dir(const std::string& dir, std::vector<std::string>* problems = nullptr);
+
+/// Why `spec` cannot be served, checked without loading it: its path does not exist or cannot be read, its format
+/// is not one load_volume knows, a DICOM source lists no series, several series and none chosen (series=), or a
+/// chosen series that is not there. nullopt when it looks usable (synth: specs always do).
+std::optional<std::string> check_dataset(const DatasetSpec& spec);
+
+/// A name an upload may take (as --dataset names: 1-64 of [A-Za-z0-9_.-], no leading '.').
+bool valid_dataset_name(const std::string& name);
 
 /// The bundled default: Debian mricron-data's Colin27 T1 head when installed, else a 128³ Shepp–Logan phantom.
 DatasetSpec default_dataset();

@@ -47,7 +47,22 @@ struct DatasetSummary {
   double suggested_isovalue = 0;
   std::vector<int> degrees_built;
   int levels = 0;
+  // What the volume says about itself (volume.h): never patient-identifying attributes, the loader reads none.
+  std::string modality, unit, description;
+  std::optional<PatientOrientation> orientation;
 };
+
+/// A dataset whose volume cannot be read (a missing or unreadable file, an unknown format, a malformed file or
+/// DICOM series, not enough memory for it): the message names the file (never its folder) and the problem. The
+/// clients' fault or the operator's, not the server's: answered as `bad_request`, not `internal`.
+class DatasetLoadError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// `text` with every mention of the server-side `path` (and of its folder) reduced to the file name: errors go
+/// to clients, which must not learn where the server keeps its data.
+std::string without_path(std::string text, const std::string& path);
 
 struct RegistryOptions {
   /// How long a failed build or load is answered with its error before it is tried again.
@@ -65,6 +80,11 @@ class DatasetRegistry {
   DatasetRegistry& operator=(const DatasetRegistry&) = delete;
 
   bool contains(const std::string& name) const;
+  /// Registers a dataset at run time (an upload) whose volume is already loaded: its summary is known at once.
+  /// False (nothing changed) when the name is taken.
+  bool add(DatasetSpec spec, std::shared_ptr<const Volume> volume);
+  /// One dataset's summary as known now; nullopt for an unknown name.
+  std::optional<DatasetSummary> summary(const std::string& name) const;
   std::vector<std::string> names() const;
 
   /// The tree of `name` at `degree`; starts loading/building it when needed. `on_ready` runs on the worker
@@ -103,6 +123,7 @@ class DatasetRegistry {
   struct Failure {
     std::string error;
     std::chrono::steady_clock::time_point until;
+    bool load = false;  ///< the volume could not be read (DatasetLoadError), not the tree built
   };
   struct Entry {
     DatasetSpec spec;

@@ -43,6 +43,8 @@ class Metrics {
   /// A render tree build that ended (dataset_registry.h, RegistryOptions::on_build).
   void tree_build(const std::string& dataset, bool cold, bool ok);
   void drain() { drains_.fetch_add(1, std::memory_order_relaxed); }
+  /// An upload (POST /api/datasets) that ended: accepted (a dataset now), or refused (any error, the client gone).
+  void upload(bool accepted) { (accepted ? uploads_accepted_ : uploads_refused_).fetch_add(1, std::memory_order_relaxed); }
 
   /// Values read when /metrics is asked for: queue depth, resident bytes per dataset and per device.
   struct Gauges {
@@ -63,6 +65,7 @@ class Metrics {
   };
   std::map<std::string, Builds> builds_;  ///< by dataset
   std::atomic<std::uint64_t> bytes_sent_{0}, dropped_{0}, drains_{0};
+  std::atomic<std::uint64_t> uploads_accepted_{0}, uploads_refused_{0};
   std::atomic<int> sessions_{0};
 };
 

@@ -13,7 +13,11 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <condition_variable>
+#include <deque>
 #include <set>
+#include <thread>
+#include <variant>
 #include <string>
 #include <vector>
 
@@ -65,6 +69,35 @@ class ClientConnection {
 };
 
 class Service;
+
+/// An upload (POST /api/datasets) that Service::begin_upload accepted: its name reserved, an upload slot and one
+/// of its client's slots held, the temporary file under --data-dir its body is streamed to. Whatever way it ends
+/// (loaded, refused, the client gone, the server stopping), the destructor removes the temporary file and gives
+/// everything back; only a dataset the upload became stays.
+class Upload {
+ public:
+  Upload(Service& service, std::string name, std::string client, std::string temp_path, std::size_t max_bytes);
+  ~Upload();
+  Upload(const Upload&) = delete;
+  Upload& operator=(const Upload&) = delete;
+  const std::string& name() const { return name_; }
+  /// Where the Beast layer writes the body (the file does not exist yet: it is created, never overwritten).
+  const std::string& temp_path() const { return temp_path_; }
+  std::size_t max_bytes() const { return max_bytes_; }
+  /// Bytes per second the body must average once it has taken --request-timeout seconds.
+  std::size_t min_rate() const;
+  /// Counted once, as accepted or refused (a ticket dropped unfinished counts as refused).
+  void finish(bool accepted);
+
+ private:
+  friend class Service;
+  Service& service_;
+  std::string name_, client_, temp_path_;
+  std::vector<std::string> more_files_;  ///< the renamed copy being loaded, removed as well unless it became the dataset
+  std::size_t max_bytes_;
+  bool counted_ = false;
+};
+using UploadPtr = std::shared_ptr<Upload>;
 
 /// One WebSocket session's state: its default dataset, its scheduler session, its rate limit.
 class WsSession : public std::enable_shared_from_this<WsSession> {
@@ -158,13 +191,38 @@ class Service {
   /// Gives a request without isosurfaces the dataset's suggested isovalue (known once its volume is loaded,
   /// which the tree build does); leaves it empty otherwise, and validation then names `iso`.
   void add_suggested_isovalue(proto::RenderRequest& request) const;
-  static proto::DatasetInfo to_info(const DatasetSummary& s);
+  /// The summary as clients see it: without the series description under --hide-descriptions.
+  static proto::DatasetInfo to_info(const DatasetSummary& s, bool hide_descriptions);
+  proto::DatasetInfo to_info(const DatasetSummary& s) const { return to_info(s, config_.hide_descriptions); }
+
+  // ---- Uploads (POST /api/datasets?name=NAME, the raw file as the body) ----
+  /// Whether a request is an upload: the Beast layer then reads its header only and calls begin_upload.
+  static bool is_upload(std::string_view method, std::string_view target);
+  /// Checks an upload's header (`request` has no body; `content_length` as declared, nullopt when chunked or
+  /// absent), in this order: Host and Origin (403), uploads off (403), the upload token (401; wrong ones
+  /// throttled: 429), draining (503), the name (400 bad, 409 taken), Content-Length over --max-upload-bytes
+  /// (413), --max-uploads at once (503), the client's --max-sessions-per-client (429). The refusal, or the
+  /// accepted upload.
+  std::variant<HttpResponse, UploadPtr> begin_upload(const HttpRequest& request, std::optional<std::uint64_t> content_length);
+  /// The body is whole in upload->temp_path(): it is recognised by its magic bytes, loaded on the upload worker
+  /// (never a socket thread), moved to --data-dir/NAME.EXT and registered; 201 with its dataset entry, or 400
+  /// naming the problem (409 when the name was taken meanwhile, 413 over the memory budget).
+  void finish_upload(UploadPtr upload, Respond respond);
+  /// The answer to an upload whose body did not arrive whole (413 streamed past the limit, 408 too slow);
+  /// counted as refused.
+  HttpResponse upload_refused(const UploadPtr& upload, int status, proto::ErrorCode code, const std::string& message);
   /// "unknown dataset 'Head' (served: head, foot)".
   std::string unknown_dataset_message(const std::string& name) const;
   static proto::PickResult to_pick_result(const PickHit& hit, std::int64_t id);
 
  private:
   friend class WsSession;
+  friend class Upload;
+  /// What every HTTP answer gets: X-Isowave-Instance, the metrics, one log line for an error.
+  void annotate(HttpResponse& resp, std::string_view method, std::string_view path, std::string_view from);
+  /// The upload worker's job: what finish_upload answers.
+  HttpResponse load_upload(Upload& upload);
+  void upload_worker_loop();
   /// The request's token against --token: none given (no header, query or, with `accept_cookie`, cookie), a wrong
   /// one, or the right one.
   enum class TokenSeen { none, wrong, right };
@@ -221,7 +279,22 @@ class Service {
   std::atomic<int> session_slots_{0};  ///< sessions open plus upgrades allowed and still in their handshake
   std::mutex clients_mutex_;
   std::map<std::string, int> client_slots_;  ///< per client_key: its sessions plus its HTTP renders in progress
+  /// Wrong upload tokens, counted apart from the user's and the admin's.
+  AuthThrottle upload_throttle_;
+  std::mutex uploads_mutex_;
+  std::set<std::string> upload_names_;  ///< names of uploads in progress (a second one is refused: 409)
+  int uploads_active_ = 0;              ///< uploads streaming or loading (--max-uploads)
+  std::uint64_t upload_serial_ = 0;
+  std::deque<std::function<void()>> upload_jobs_;
+  std::condition_variable upload_cv_;
+  bool upload_stop_ = false;
+  std::thread upload_thread_;
 };
+
+/// The extension an upload is read as, from its first bytes (at least 352 of them, or all there are): ".nii.gz"
+/// (gzip), ".nrrd" ("NRRD"), ".zip" ("PK\3\4": a zipped DICOM series), ".nii" (a NIfTI-1 header); "" for
+/// anything else.
+std::string upload_format(std::string_view head);
 
 /// Compares two strings in time that depends only on their lengths (tokens).
 bool constant_time_equal(std::string_view a, std::string_view b);
