@@ -93,12 +93,12 @@ FORMS = {
     "int16": (16, 16, 1, 1.0, -1024.0),      # the usual CT form: stored = HU + 1024
     "int16_scaled": (16, 16, 1, 0.5, 24.0),  # signed, negative stored values, a fractional slope
     "uint8": (8, 8, 0, 8.0, -1000.0),
-    "uint12": (16, 12, 0, 1.0, -1000.0),     # BitsStored 12, HighBit 11: stored 0..2000
+    "uint12": (16, 12, 0, 1.0, -2000.0),     # BitsStored 12: stored 1000..3000 (bit 11 set), junk in bits 13, 15
 }
 
 
 def stored_pixels(hu_slice, form):
-    bits, _, signed, slope, intercept = FORMS[form]
+    bits, stored, signed, slope, intercept = FORMS[form]
     s = np.round((hu_slice.astype(np.float64) - intercept) / slope)
     dtype = {(8, 0): np.uint8, (16, 0): np.uint16, (16, 1): np.int16}[(bits, signed)]
     info = np.iinfo(dtype)
@@ -106,7 +106,17 @@ def stored_pixels(hu_slice, form):
     out = s.astype(dtype)
     # Every form holds the same values exactly.
     assert np.array_equal(out.astype(np.float64) * slope + intercept, hu_slice.astype(np.float64)), form
+    if stored < bits:
+        # Bits above HighBit are not part of the value (old scanners kept overlays there): set some, so that a
+        # reader that does not mask them reads wrong values.
+        out = out | np.where(np.indices(out.shape).sum(axis=0) % 3 == 0, 0xA000, 0).astype(out.dtype)
     return out
+
+
+def entry(series, images, usable, left_out, **kv):
+    """What `isowave info` should list for a series: its UID, number, description and counts."""
+    return dict(uid=series.uid, number=series.number, description=series.description, images=images, usable=usable,
+                left_out=left_out, **kv)
 
 
 class Series:
@@ -342,8 +352,7 @@ def main(out):
 
     # good: shuffled file names, InstanceNumbers shuffled independently, a non-DICOM file beside the slices.
     good = Series("good", 3, "Sphere axial")
-    d = case("good", kind="sphere", series=[{"uid": good.uid, "number": 3, "description": good.description,
-                                             "images": NZ, "left_out": 0}], **sphere_series)
+    d = case("good", kind="sphere", series=[entry(good, NZ, NZ, 0)], **sphere_series)
     files = write_series(d, good, vol, rng=rng)
     with open(os.path.join(d, "notes.txt"), "w") as f:
         f.write("not a DICOM file: a reader must skip it\n")
@@ -354,10 +363,8 @@ def main(out):
     a = Series("two-a", 5, "Sphere axial A")
     b = Series("two-b", 2, "Second sphere B")
     d = case("two_series", kind="two_series",
-             series=[{"uid": b.uid, "number": 2, "description": b.description, "images": NZ2, "left_out": 0,
-                      "dims": [NX, NY, NZ2], "raw": raw2},
-                     {"uid": a.uid, "number": 5, "description": a.description, "images": NZ, "left_out": 0,
-                      "dims": [NX, NY, NZ], "raw": raw}])
+             series=[entry(b, NZ2, NZ2, 0, dims=[NX, NY, NZ2], raw=raw2),
+                     entry(a, NZ, NZ, 0, dims=[NX, NY, NZ], raw=raw)])
     write_series(d, a, vol, rng=rng, prefix="A")
     write_series(d, b, vol2, rng=rng, prefix="B", syntax=ImplicitVRLittleEndian,
                  positions=slice_positions(NZ2, *AXIAL, origin=(-120.5, -98.25, -30.0)))
@@ -368,7 +375,7 @@ def main(out):
     # (LOCALIZER) tells it apart.
     s = Series("localizer", 3, "Sphere with scout")
     d = case("localizer", kind="sphere", left_out=1, warning="localizer",
-             series=[{"uid": s.uid, "number": 3, "images": NZ + 1, "left_out": 1}], **sphere_series)
+             series=[entry(s, NZ + 1, NZ, 1)], **sphere_series)
     write_series(d, s, vol, rng=rng)
     pos = slice_positions(NZ, *AXIAL)
     write_slice(os.path.join(d, "SCOUT"), s, vol[10], (pos[10] + pos[11]) / 2, *AXIAL, NZ + 1,
@@ -377,14 +384,14 @@ def main(out):
     # an image of another size in the series (24 × 20), half-way between two slices.
     s = Series("other-size", 3, "Sphere with a small image")
     d = case("other_size", kind="sphere", left_out=1,
-             series=[{"uid": s.uid, "number": 3, "images": NZ + 1, "left_out": 1}], **sphere_series)
+             series=[entry(s, NZ + 1, NZ, 1)], **sphere_series)
     write_series(d, s, vol, rng=rng)
     write_slice(os.path.join(d, "SMALL"), s, vol[7, :20, :24], (pos[7] + pos[8]) / 2, *AXIAL, NZ + 1)
 
     # an image of another orientation (coronal, same size) in the series.
     s = Series("other-orientation", 3, "Sphere with a coronal image")
     d = case("other_orientation", kind="sphere", left_out=1,
-             series=[{"uid": s.uid, "number": 3, "images": NZ + 1, "left_out": 1}], **sphere_series)
+             series=[entry(s, NZ + 1, NZ, 1)], **sphere_series)
     write_series(d, s, vol, rng=rng)
     write_slice(os.path.join(d, "CORONAL"), s, vol[5], pos[5], np.array([1.0, 0, 0]), np.array([0, 0, -1.0]),
                 NZ + 1)
@@ -392,14 +399,14 @@ def main(out):
     # a missing slice: k = 12 is not there (a gap of two spacings between slices 11 and 13).
     s = Series("missing", 3, "Sphere missing a slice")
     d = case("missing_slice", kind="error", problem="missing",
-             series=[{"uid": s.uid, "number": 3, "images": NZ - 1, "left_out": 0}])
+             series=[entry(s, NZ - 1, 0, 0)])
     files = write_series(d, s, vol, rng=rng, skip={12})
     cases["missing_slice"]["gap_between"] = [files[11], files[13]]
 
     # varying spacing: 1.25 mm up to slice 15, 1.5 mm after.
     s = Series("varying", 3, "Sphere with varying spacing")
     d = case("varying_spacing", kind="error", problem="spacing",
-             series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}])
+             series=[entry(s, NZ, 0, 0)])
     write_series(d, s, vol, rng=rng,
                  positions=slice_positions(NZ, *AXIAL, gaps=[(k, 0.25) for k in range(16, NZ)]))
 
@@ -407,7 +414,7 @@ def main(out):
     for form, syntax in (("int16_scaled", ImplicitVRLittleEndian), ("uint8", ExplicitVRLittleEndian),
                          ("uint12", ExplicitVRLittleEndian)):
         s = Series(form, 3, f"Sphere {form}")
-        d = case(form, kind="sphere", series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}],
+        d = case(form, kind="sphere", series=[entry(s, NZ, NZ, 0)],
                  **sphere_series)
         write_series(d, s, vol, rng=rng, form=form, syntax=syntax)
 
@@ -416,7 +423,7 @@ def main(out):
     oblique = (rot[:, 0], rot[:, 1])
     s = Series("oblique", 3, "Sphere oblique")
     d = case("oblique", kind="sphere", axes=[list(rot[:, 0]), list(rot[:, 1]), list(np.cross(*oblique))],
-             series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}], **sphere_series)
+             series=[entry(s, NZ, NZ, 0)], **sphere_series)
     write_series(d, s, vol, rng=rng, orientation=oblique, positions=slice_positions(NZ, *oblique))
 
     # gantry tilt: positions sheared along the column direction (15°), with GantryDetectorTilt saying so; and the
@@ -425,21 +432,26 @@ def main(out):
     for name, tilt in (("gantry_tilt", 15.0), ("gantry_shear", None)):
         s = Series(name, 3, "Sphere tilted")
         d = case(name, kind="error", problem="tilt",
-                 series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}])
+                 series=[entry(s, NZ, 0, 0)])
         write_series(d, s, vol, rng=rng, positions=slice_positions(NZ, *AXIAL, shear=shear), tilt=tilt)
+
+    # GantryDetectorTilt 15° on slices whose positions do follow the normal: refused too (the attribute alone).
+    s = Series("tilt-tag", 3, "Sphere tilt attribute")
+    d = case("gantry_tilt_tag", kind="error", problem="tilt", series=[entry(s, NZ, None, 0)])
+    write_series(d, s, vol, rng=rng, tilt=15.0)
 
     # non-orthogonal orientation: the column direction 80° from the row direction (both unit vectors).
     col = np.array([math.cos(math.radians(80.0)), math.sin(math.radians(80.0)), 0.0])
     skew = (np.array([1.0, 0.0, 0.0]), col)
     s = Series("skew", 3, "Sphere skewed")
     d = case("non_orthogonal", kind="error", problem="orthogonal",
-             series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}])
+             series=[entry(s, NZ, 0, 0)])
     write_series(d, s, vol, rng=rng, orientation=skew, positions=slice_positions(NZ, *skew))
 
     # a truncated file: one slice cut in the middle of its pixel data.
     s = Series("truncated", 3, "Sphere with a truncated file")
     d = case("truncated", kind="error", problem="truncated",
-             series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}])
+             series=[entry(s, NZ, None, 0)])
     files = write_series(d, s, vol, rng=rng)
     victim = os.path.join(d, files[17])
     size = os.path.getsize(victim)
@@ -450,7 +462,7 @@ def main(out):
     # an RGB series: colour images are refused.
     s = Series("rgb", 3, "Sphere in colour", modality="OT")
     d = case("rgb", kind="error", problem="colour",
-             series=[{"uid": s.uid, "number": 3, "images": NZ, "left_out": 0}])
+             series=[entry(s, NZ, 0, 0)])
     write_series(d, s, vol, rng=rng, rgb=True)
 
     # the good series re-encoded by GDCM: JPEG lossless, JPEG 2000 (lossless), RLE. Same SOP and series UIDs.
@@ -485,7 +497,7 @@ def main(out):
     info = run(["gdcminfo", mpath])
     geometry_ok = "Origin" in info and "Spacing" in info
     cases["multiframe.dcm"] = dict(kind="sphere" if geometry_ok else "unknown", gdcminfo=info.splitlines(),
-                                   series=[{"uid": mf.uid, "number": 7, "images": NZ, "left_out": 0}],
+                                   series=[entry(mf, NZ, NZ, 0)],
                                    **sphere_series)
 
     manifest = {"dims": [NX, NY, NZ], "spacing": [SX, SY, SZ], "centre": list(CENTRE), "radius": RADIUS,
