@@ -1,5 +1,5 @@
-# Fuzz targets (libFuzzer) for the parsers that read untrusted bytes: the wire protocol, the NRRD, NIfTI and raw
-# loaders, gzip input and the static file server's path rules. See README.md in this folder.
+# Fuzz targets (libFuzzer) for the parsers that read untrusted bytes: the wire protocol, the NRRD, NIfTI, raw and
+# DICOM loaders, gzip input and the static file server's path rules. See README.md in this folder.
 #
 #   ISO_FUZZ=OFF (default, any compiler): each target is built with replay_main.cpp as `iso_fuzz_replay_<name>`
 #     and ctest replays its seed corpus and its regression inputs (label unit).
@@ -8,7 +8,7 @@
 #     builds the targets in build-asan/ (deploy/sanitize.sh configures it) and runs them.
 option(ISO_FUZZ "Build the libFuzzer targets in tests/fuzz (clang only)" OFF)
 
-set(ISO_FUZZ_TARGETS proto_message nrrd nifti raw_name gunzip)
+set(ISO_FUZZ_TARGETS proto_message nrrd nifti raw_name gunzip dicom)
 if(TARGET iso_server_core)
   list(APPEND ISO_FUZZ_TARGETS static_path)
 endif()
@@ -37,7 +37,8 @@ if(ISO_FUZZ)
   # same build runs the test suites (deploy/sanitize.sh), and coverage hooks in the ray caster's inner loops
   # would slow its live tests several times over for no fuzzing gain.
   set(iso_fuzzed_sources
-    renderer src/volume.cpp src/volume_nrrd.cpp src/volume_nifti.cpp src/volume_raw.cpp
+    renderer src/volume.cpp src/volume_nrrd.cpp src/volume_nifti.cpp src/volume_raw.cpp src/volume_dicom.cpp
+    src/dicom_series.cpp
     proto src/parse.cpp src/common.cpp src/serialize.cpp
     server_core src/static_files.cpp src/service.cpp)
   foreach(item IN LISTS iso_fuzzed_sources)

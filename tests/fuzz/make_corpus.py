@@ -2,12 +2,18 @@
 """Writes the seed corpora under tests/fuzz/corpus/<target>/ (small, hand-made, deterministic).
 
 Run from anywhere: python3 tests/fuzz/make_corpus.py. The files are committed; rerunning rewrites them byte for
-byte. Nothing here reads ../shared (the seeds are synthetic)."""
+byte. Nothing here reads ../shared (the seeds are synthetic). The DICOM seeds come from tests/dicom/make_series.py
+(python3-pydicom) and gdcmconv (libgdcm-tools); without them the other corpora are still written."""
 import gzip
 import io
 import json
 import os
+import random
 import struct
+import subprocess
+import sys
+import tempfile
+import zipfile
 import zlib
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -123,6 +129,72 @@ def static_path() -> None:
         put("static_path", name, target)
 
 
+DICOM_SEPARATOR = b"\n--isowave-next-file--\n"  # fuzz_dicom.cpp splits its input into the files of a folder here
+
+
+def dicom() -> None:
+    """Small series (8 x 8 pixels, 2 or 3 slices; gdcmconv --j2k crashes on 6 x 5) in the forms the reader takes:
+    folders (files joined by DICOM_SEPARATOR), a .zip, a multi-frame file, the stored forms, the compressed
+    syntaxes, two series, a localizer, a tilt."""
+    sys.path.insert(0, os.path.join(HERE, "..", "dicom"))
+    try:
+        import numpy as np
+        import make_series as ms
+        from pydicom.uid import ImplicitVRLittleEndian
+    except ImportError as e:
+        print(f"make_corpus: no DICOM seeds ({e})", file=sys.stderr)
+        return
+    n = 3
+    vol = np.round(np.linspace(-1000, 1000, n * 8 * 8).reshape(n, 8, 8) / 8) * 8
+    vol = vol.astype(np.float32)
+    with tempfile.TemporaryDirectory() as tmp:
+        def series(name, number=3, slices=n, **kv):
+            s = ms.Series("fuzz-" + name, number, "fuzz seed")
+            d = os.path.join(tmp, name)
+            ms.write_series(d, s, vol[:slices], rng=random.Random(1), names="ordered", sop_tag=name, **kv)
+            return d
+
+        def joined(*folders):
+            files = [os.path.join(f, x) for f in folders for x in sorted(os.listdir(f))]
+            out = []
+            for path in files:
+                with open(path, "rb") as f:
+                    out.append(f.read())
+            return DICOM_SEPARATOR.join(out)
+
+        put("dicom", "series_int16", joined(series("int16")))
+        put("dicom", "series_u8_implicit", joined(series("u8", form="uint8", syntax=ImplicitVRLittleEndian)))
+        put("dicom", "series_u12", joined(series("u12", slices=2, form="uint12")))
+        put("dicom", "two_series", joined(series("two-a", number=5, slices=2), series("two-b", number=2, slices=2)))
+        d = series("localizer")
+        ms.write_slice(os.path.join(d, "ZZ"), ms.Series("fuzz-localizer", 3, "fuzz seed"), vol[0],
+                       (-120.5, -98.25, 40.625), *ms.AXIAL, 9, image_type=("ORIGINAL", "PRIMARY", "LOCALIZER"),
+                       sop_key="localizer-scout")
+        put("dicom", "series_localizer", joined(d))
+        put("dicom", "series_tilt", joined(series("tilt", tilt=15.0, positions=ms.slice_positions(
+            n, *ms.AXIAL, shear=0.27))))
+        for name, flag in (("jpeg", "--jpeg"), ("j2k", "--j2k"), ("rle", "--rle")):
+            src = series(name, slices=2)
+            dst = os.path.join(tmp, name + "-enc")
+            os.makedirs(dst)
+            for f in sorted(os.listdir(src)):
+                subprocess.run(["gdcmconv", flag, os.path.join(src, f), os.path.join(dst, f)], check=True)
+            put("dicom", "series_" + name, joined(dst))
+        mf = os.path.join(tmp, "multiframe.dcm")
+        ms.write_multiframe(mf, ms.Series("fuzz-multiframe", 7, "fuzz seed"), vol)
+        with open(mf, "rb") as f:
+            put("dicom", "multiframe.dcm", f.read())
+        buf = io.BytesIO()
+        d = series("zip", slices=2)
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(os.listdir(d)):
+                info = zipfile.ZipInfo("series/" + f, date_time=(2024, 1, 2, 10, 15, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with open(os.path.join(d, f), "rb") as g:
+                    z.writestr(info, g.read())
+        put("dicom", "series.zip", buf.getvalue())
+
+
 if __name__ == "__main__":
     proto()
     nrrd()
@@ -130,3 +202,4 @@ if __name__ == "__main__":
     raw_name()
     gunzip()
     static_path()
+    dicom()

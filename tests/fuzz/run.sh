@@ -16,7 +16,7 @@ repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 here="$repo/tests/fuzz"
 build=${ISO_FUZZ_BUILD_DIR:-$repo/build-asan}
 jobs=${ISO_FUZZ_JOBS:-2}
-all_targets=(proto_message nrrd nifti raw_name gunzip static_path)
+all_targets=(proto_message nrrd nifti raw_name gunzip dicom static_path)
 targets=("$@")
 [[ ${#targets[@]} -gt 0 ]] || targets=("${all_targets[@]}")
 

@@ -1,0 +1,111 @@
+/// \file fuzz_dicom.cpp
+/// The DICOM entry point: GDCM's reader under iso::list_dicom_series and iso::load_dicom, with the series logic
+/// (grouping, slice order, spacing, orientation and tilt checks, rescale, decoders of the compressed syntaxes).
+/// The loaders take a path, so each input becomes files in a tmpfs scratch folder:
+///   - an input that starts like a zip ("PK\3\4") is written as input.zip (the archive path);
+///   - otherwise it is split at every kSeparator into at most kMaxFiles parts: one part is written as input.dcm
+///     and loaded as a file (single or multi-frame images), several are written as the files f0, f1, ... of a
+///     folder and loaded as a series (no extensions: the reader must find the DICOM files by their contents).
+/// VolumeError is the documented error; anything else is a finding, and so is a returned volume that is not
+/// whole: samples for every voxel, all finite; spacing finite and > 0; an orientation of finite unit axes.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "fuzz_common.h"
+#include "iso/dicom.h"
+#include "iso/volume.h"
+
+namespace {
+
+/// Between the files of a folder input (also in dict/dicom.dict, so mutations can add and drop files).
+constexpr std::string_view kSeparator = "\n--isowave-next-file--\n";
+constexpr std::size_t kMaxFiles = 8;
+
+void check(const iso::Volume& v) {
+  if (v.dims[0] < 1 || v.dims[1] < 1 || v.dims[2] < 1 || v.samples.size() != v.voxel_count()) __builtin_trap();
+  for (double s : v.spacing)
+    if (!std::isfinite(s) || s <= 0.0) __builtin_trap();
+  for (float x : v.samples)
+    if (!std::isfinite(x)) __builtin_trap();
+  if (v.orientation) {
+    for (const auto& a : v.orientation->axes) {
+      const double n = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+      if (!std::isfinite(n) || std::fabs(n - 1.0) > 1e-3) __builtin_trap();
+    }
+    for (double o : v.orientation->origin)
+      if (!std::isfinite(o)) __builtin_trap();
+  }
+}
+
+void check(const std::vector<iso::DicomSeriesInfo>& list) {
+  for (const auto& s : list)
+    if (s.images < 1 || s.usable < 0 || s.left_out < 0 || s.usable > s.images || s.left_out > s.images)
+      __builtin_trap();
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  namespace fs = std::filesystem;
+  static const std::string scratch = iso::fuzz::scratch_dir();
+  const std::string_view bytes(reinterpret_cast<const char*>(data), size);
+
+  std::vector<std::string_view> parts;
+  std::string path;
+  if (bytes.substr(0, 4) == std::string_view("PK\x03\x04", 4)) {
+    path = scratch + "/input.zip";
+    parts.push_back(bytes);
+  } else {
+    std::size_t start = 0;
+    while (parts.size() + 1 < kMaxFiles) {
+      const std::size_t at = bytes.find(kSeparator, start);
+      if (at == std::string_view::npos) break;
+      parts.push_back(bytes.substr(start, at - start));
+      start = at + kSeparator.size();
+    }
+    parts.push_back(bytes.substr(start));
+    path = parts.size() == 1 ? scratch + "/input.dcm" : scratch + "/series";
+  }
+
+  std::error_code ec;
+  fs::remove_all(scratch + "/series", ec);
+  if (parts.size() == 1) {
+    if (!iso::fuzz::write_file(path, reinterpret_cast<const std::uint8_t*>(parts[0].data()), parts[0].size()))
+      __builtin_trap();
+  } else {
+    fs::create_directories(path, ec);
+    if (ec) __builtin_trap();
+    for (std::size_t i = 0; i < parts.size(); ++i)
+      if (!iso::fuzz::write_file(path + "/f" + std::to_string(i),
+                                 reinterpret_cast<const std::uint8_t*>(parts[i].data()), parts[i].size()))
+        __builtin_trap();
+  }
+
+  if (!iso::is_dicom_source(path)) __builtin_trap();  // a folder, .zip and .dcm always are
+  std::size_t series = 0;
+  try {
+    const auto list = iso::list_dicom_series(path);
+    check(list);
+    series = list.size();
+  } catch (const iso::VolumeError&) {
+  }
+  // Without a choice (right for one series, a VolumeError listing them for several), then each of the first
+  // three series the listing found by its position.
+  for (std::size_t n = 0; n <= std::min<std::size_t>(series, 3); ++n) {
+    if (n == 1 && series == 1) break;  // the same load as n = 0
+    iso::LoadOptions opts;
+    if (n > 0) opts.series = std::to_string(n);
+    try {
+      check(iso::load_dicom(path, opts));
+    } catch (const iso::VolumeError&) {
+    }
+  }
+  return 0;
+}
