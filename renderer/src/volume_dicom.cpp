@@ -6,6 +6,10 @@
 /// Built without GDCM (ISO_HAVE_GDCM undefined), every entry point says so.
 
 #include <algorithm>
+#include <atomic>
+#include <exception>
+#include <mutex>
+#include <thread>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -103,43 +107,87 @@ bool is_zip(const std::string& path) {
   return in.read(magic, 4) && std::memcmp(magic, "PK\x03\x04", 4) == 0;
 }
 
-/// One pass over an archive's regular files: `fn(index, name, bytes)`; stops early when `fn` returns false.
-/// minizip (zlib's own unzip) reads it: stored and deflated entries, zip64; a CRC mismatch is an error.
-void for_each_archive_entry(const std::string& path,
-                            const std::function<bool(std::size_t, const std::string&, const std::string&)>& fn) {
+/// Opens an archive for minizip; throws when it is not one.
+std::unique_ptr<void, int (*)(unzFile)> open_zip(const std::string& path) {
   std::unique_ptr<void, int (*)(unzFile)> zip(unzOpen64(path.c_str()), &unzClose);
   if (!zip) throw VolumeError(path + ": cannot open the archive (not a zip file, or a damaged one)");
+  return zip;
+}
+
+/// The name of the archive's current entry; "" for a folder entry.
+std::string entry_name(unzFile zip, const std::string& path) {
+  unz_file_info64 info{};
+  char raw_name[1024];
+  if (unzGetCurrentFileInfo64(zip, &info, raw_name, sizeof raw_name, nullptr, 0, nullptr, 0) != UNZ_OK)
+    throw VolumeError(path + ": a damaged archive (an entry cannot be read)");
+  const std::string name = raw_name;
+  return !name.empty() && name.back() == '/' ? std::string() : name;
+}
+
+/// The regular files of an archive, from its central directory (nothing is inflated).
+std::vector<std::string> archive_names(const std::string& path) {
+  auto zip = open_zip(path);
+  std::vector<std::string> names;
+  for (int r = unzGoToFirstFile(zip.get()); r != UNZ_END_OF_LIST_OF_FILE; r = unzGoToNextFile(zip.get())) {
+    if (r != UNZ_OK) throw VolumeError(path + ": a damaged archive (its directory cannot be read)");
+    std::string name = entry_name(zip.get(), path);
+    if (name.empty()) continue;
+    if (names.size() >= kMaxFiles) throw VolumeError(path + ": more than " + std::to_string(kMaxFiles) + " files in the archive");
+    names.push_back(std::move(name));
+  }
+  return names;
+}
+
+/// Inflates the current entry into `bytes`: at most `limit` bytes (0: all of it). Returns whether that is all of
+/// it. `total` counts what this pass inflated, against the archive's cap.
+bool inflate_entry(unzFile zip, const std::string& what, std::size_t limit, std::uint64_t& total, std::string& bytes) {
+  if (unzOpenCurrentFile(zip) != UNZ_OK)
+    throw VolumeError(what + ": cannot be read (encrypted, or an unsupported compression method)");
+  bytes.clear();
+  char chunk[1 << 16];
+  int n = 0;
+  bool complete = true;
+  while ((n = unzReadCurrentFile(zip, chunk, sizeof chunk)) > 0) {
+    total += static_cast<std::uint64_t>(n);
+    if (bytes.size() + static_cast<std::size_t>(n) > kMaxFileBytes || total > kMaxArchiveBytes) {
+      unzCloseCurrentFile(zip);
+      throw VolumeError(what + ": the archive inflates past " + std::to_string(kMaxArchiveBytes >> 30) +
+                        " GiB (or one file past " + std::to_string(kMaxFileBytes >> 30) + " GiB)");
+    }
+    bytes.append(chunk, static_cast<std::size_t>(n));
+    if (limit > 0 && bytes.size() >= limit) {
+      complete = false;
+      break;
+    }
+  }
+  const int closed = unzCloseCurrentFile(zip);  // CRC is checked only when the whole entry was read
+  if (n < 0 || (complete && closed != UNZ_OK))
+    throw VolumeError(what + (closed == UNZ_CRCERROR ? ": fails its CRC check (a damaged archive)"
+                                                     : ": cannot be inflated (a damaged archive)"));
+  return complete;
+}
+
+/// One pass over the archive's regular files that `want` accepts: `fn(index, bytes, complete)` with the first
+/// `limit` inflated bytes (0: all). When fn returns false for a partial entry, it is inflated whole and fn called
+/// again. minizip (zlib's own unzip) reads stored and deflated entries and zip64; a CRC mismatch is an error.
+void for_each_archive_entry(const std::string& path, const std::function<bool(std::size_t)>& want, std::size_t limit,
+                            const std::function<bool(std::size_t, const std::string&, bool)>& fn) {
+  auto zip = open_zip(path);
   std::uint64_t total = 0;
   std::size_t index = 0;
   std::string bytes;
   for (int r = unzGoToFirstFile(zip.get()); r != UNZ_END_OF_LIST_OF_FILE; r = unzGoToNextFile(zip.get())) {
     if (r != UNZ_OK) throw VolumeError(path + ": a damaged archive (its directory cannot be read)");
-    unz_file_info64 info{};
-    char raw_name[1024];
-    if (unzGetCurrentFileInfo64(zip.get(), &info, raw_name, sizeof raw_name, nullptr, 0, nullptr, 0) != UNZ_OK)
-      throw VolumeError(path + ": a damaged archive (an entry cannot be read)");
-    const std::string name = raw_name;
-    if (name.empty() || name.back() == '/') continue;  // a folder entry
-    if (index >= kMaxFiles) throw VolumeError(path + ": more than " + std::to_string(kMaxFiles) + " files in the archive");
-    if (unzOpenCurrentFile(zip.get()) != UNZ_OK)
-      throw VolumeError(path + ":" + name + ": cannot be read (encrypted, or an unsupported compression method)");
-    bytes.clear();
-    char chunk[1 << 16];
-    int n = 0;
-    while ((n = unzReadCurrentFile(zip.get(), chunk, sizeof chunk)) > 0) {
-      total += static_cast<std::uint64_t>(n);
-      if (bytes.size() + static_cast<std::size_t>(n) > kMaxFileBytes || total > kMaxArchiveBytes) {
-        unzCloseCurrentFile(zip.get());
-        throw VolumeError(path + ":" + name + ": the archive inflates past " + std::to_string(kMaxArchiveBytes >> 30) +
-                          " GiB (or one file past " + std::to_string(kMaxFileBytes >> 30) + " GiB)");
-      }
-      bytes.append(chunk, static_cast<std::size_t>(n));
+    const std::string name = entry_name(zip.get(), path);
+    if (name.empty()) continue;
+    const std::size_t i = index++;
+    if (!want(i)) continue;
+    const std::string what = path + ":" + name;
+    const bool complete = inflate_entry(zip.get(), what, limit, total, bytes);
+    if (!fn(i, bytes, complete) && !complete) {
+      inflate_entry(zip.get(), what, 0, total, bytes);
+      fn(i, bytes, true);
     }
-    const int closed = unzCloseCurrentFile(zip.get());
-    if (n < 0 || closed != UNZ_OK)
-      throw VolumeError(path + ":" + name + (closed == UNZ_CRCERROR ? ": fails its CRC check (a damaged archive)"
-                                                                    : ": cannot be inflated (a damaged archive)"));
-    if (!fn(index++, name, bytes)) break;
   }
 }
 
@@ -162,27 +210,23 @@ Source open_source(const std::string& path) {
   if (!fs::exists(path, ec)) throw VolumeError(path + ": no such file or folder");
   if (is_zip(path)) {
     s.kind = Source::Kind::archive;
-    for_each_archive_entry(path, [&](std::size_t, const std::string& name, const std::string&) {
-      s.names.push_back(name);
-      return true;
-    });
+    s.names = archive_names(path);
     return s;
   }
   s.names.push_back(path);
   return s;
 }
 
-/// Visits the files of `s` whose index is in `wanted` (all when empty) as streams.
-void for_each_file(const Source& s, const std::vector<bool>& wanted,
-                   const std::function<void(std::size_t, std::istream&)>& fn) {
+/// Visits the files of `s` whose index is in `wanted` (all when empty) as streams, in index order. `fn` returns
+/// false when its stream ended too early: archive entries are given as their first `prefix` bytes (0: whole) and
+/// then, on false, whole; files are always streamed whole.
+void for_each_file(const Source& s, const std::vector<bool>& wanted, std::size_t prefix,
+                   const std::function<bool(std::size_t, std::istream&, bool complete)>& fn) {
   auto want = [&](std::size_t i) { return wanted.empty() || (i < wanted.size() && wanted[i]); };
   if (s.kind == Source::Kind::archive) {
-    for_each_archive_entry(s.path, [&](std::size_t i, const std::string&, const std::string& bytes) {
-      if (want(i)) {
-        std::istringstream in(bytes);
-        fn(i, in);
-      }
-      return true;
+    for_each_archive_entry(s.path, want, prefix, [&](std::size_t i, const std::string& bytes, bool complete) {
+      std::istringstream in(bytes);
+      return fn(i, in, complete) || complete;
     });
     return;
   }
@@ -196,7 +240,7 @@ void for_each_file(const Source& s, const std::vector<bool>& wanted,
       if (s.kind == Source::Kind::file) throw VolumeError(s.names[i] + ": cannot open the file");
       continue;
     }
-    fn(i, in);
+    fn(i, in, true);
   }
 }
 
@@ -341,10 +385,15 @@ Scan scan(const std::string& path, const ProgressFn& progress) {
   Scan s{open_source(path), {}};
   std::vector<ImageHeader> headers;
   const double n = std::max<std::size_t>(s.source.names.size(), 1);
-  for_each_file(s.source, {}, [&](std::size_t i, std::istream& in) {
+  // Archive entries are inflated twice (headers, then the chosen slices' pixels), the first time only as far as
+  // a header goes: 1 MiB holds any but an enhanced multi-frame header, and those are read again whole.
+  for_each_file(s.source, {}, std::size_t{1} << 20, [&](std::size_t i, std::istream& in, bool complete) {
     ImageHeader h;
-    if (read_header(in, s.source.display(i), i, h)) headers.push_back(std::move(h));
+    const bool read = read_header(in, s.source.display(i), i, h);
+    if (!complete && (!read || in.eof())) return false;  // the prefix ended inside the header: read it whole
+    if (read) headers.push_back(std::move(h));
     if (progress) progress(0.3 * double(i + 1) / n);
+    return true;
   });
   if (headers.empty()) {
     if (s.source.kind == Source::Kind::file) throw VolumeError(path + ": not a DICOM image");
@@ -398,6 +447,47 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
   return out;
 }
 
+namespace {
+
+/// Decodes one file's pixels into the slices `ks` of the plan (several for a multi-frame file) in `out`.
+void decode_file(const dicom_detail::SlicePlan& plan, const std::vector<std::size_t>& ks, const std::string& file,
+                 std::istream& in, std::vector<char>& pixels, float* out) {
+  const ImageHeader& h = plan.slices[ks.front()];
+  gdcm::ImageReader reader;
+  reader.SetStream(in);
+  bool read = false;
+  try {
+    read = reader.Read();
+  } catch (...) {
+  }
+  if (!read) throw VolumeError(file + ": cannot read the image (truncated or damaged)");
+  const gdcm::Image& image = reader.GetImage();
+  const std::size_t plane = static_cast<std::size_t>(plan.dims[0]) * static_cast<std::size_t>(plan.dims[1]);
+  const std::size_t frame_bytes = plane * static_cast<std::size_t>(h.bits_allocated / 8);
+  const std::size_t length = image.GetBufferLength();
+  if (image.GetPixelFormat().GetBitsAllocated() != h.bits_allocated || length < frame_bytes)
+    throw VolumeError(file + ": the pixel data does not match the header (" + std::to_string(length) + " bytes)");
+  pixels.resize(length);
+  bool decoded = false;
+  try {
+    decoded = image.GetBuffer(pixels.data());
+  } catch (...) {
+  }
+  if (!decoded)
+    throw VolumeError(file + ": cannot decode the pixel data (transfer syntax " + h.transfer_syntax +
+                      "; see `isowave info --formats`)");
+  for (std::size_t k : ks) {
+    const ImageHeader& slice = plan.slices[k];
+    const std::size_t offset = static_cast<std::size_t>(slice.frame) * frame_bytes;
+    if (offset + frame_bytes > length)
+      throw VolumeError(file + ": frame " + std::to_string(slice.frame + 1) + " is missing from the pixel data");
+    dicom_detail::decode_frame(slice, reinterpret_cast<const unsigned char*>(pixels.data()) + offset, frame_bytes,
+                               out + k * plane);
+  }
+}
+
+}  // namespace
+
 Volume load_dicom(const std::string& path, const LoadOptions& opts, const ProgressFn& progress) {
   const Scan s = scan(path, progress);
   const SeriesGroup& series = dicom_detail::choose_series(s.groups, opts.series, path);
@@ -426,43 +516,52 @@ Volume load_dicom(const std::string& path, const LoadOptions& opts, const Progre
     wanted[plan.slices[k].entry] = true;
     slices_of[plan.slices[k].entry].push_back(k);
   }
-  std::vector<char> pixels;
-  std::size_t done = 0;
-  for_each_file(s.source, wanted, [&](std::size_t entry, std::istream& in) {
-    const ImageHeader& h = plan.slices[slices_of[entry].front()];
-    gdcm::ImageReader reader;
-    reader.SetStream(in);
-    bool read = false;
-    try {
-      read = reader.Read();
-    } catch (...) {
-    }
-    if (!read) throw VolumeError(h.file + ": cannot read the image (truncated or damaged)");
-    const gdcm::Image& image = reader.GetImage();
-    const std::size_t frame_bytes = plane * static_cast<std::size_t>(h.bits_allocated / 8);
-    const std::size_t length = image.GetBufferLength();
-    if (image.GetPixelFormat().GetBitsAllocated() != h.bits_allocated || length < frame_bytes)
-      throw VolumeError(h.file + ": the pixel data does not match the header (" + std::to_string(length) + " bytes)");
-    pixels.resize(length);
-    bool decoded = false;
-    try {
-      decoded = image.GetBuffer(pixels.data());
-    } catch (...) {
-    }
-    if (!decoded)
-      throw VolumeError(h.file + ": cannot decode the pixel data (transfer syntax " + h.transfer_syntax +
-                        "; see `isowave info --formats`)");
-    for (std::size_t k : slices_of[entry]) {
-      const ImageHeader& slice = plan.slices[k];
-      const std::size_t offset = static_cast<std::size_t>(slice.frame) * frame_bytes;
-      if (offset + frame_bytes > length)
-        throw VolumeError(h.file + ": frame " + std::to_string(slice.frame + 1) + " is missing from the pixel data");
-      dicom_detail::decode_frame(slice, reinterpret_cast<const unsigned char*>(pixels.data()) + offset, frame_bytes,
-                                 v.samples.data() + k * plane);
-      ++done;
-    }
-    if (progress) progress(0.3 + 0.7 * double(done) / double(plan.slices.size()));
-  });
+  std::atomic<std::size_t> done{0};
+  auto report = [&] {
+    if (progress) progress(0.3 + 0.7 * double(done.load()) / double(plan.slices.size()));
+  };
+  if (s.source.kind != Source::Kind::folder) {
+    std::vector<char> pixels;
+    for_each_file(s.source, wanted, 0, [&](std::size_t entry, std::istream& in, bool) {
+      decode_file(plan, slices_of[entry], s.source.display(entry), in, pixels, v.samples.data());
+      done += slices_of[entry].size();
+      report();
+      return true;
+    });
+  } else {
+    // Files of a folder decode in parallel (JPEG lossless and JPEG 2000 cost far more than reading): a few
+    // threads of the loader's own, not the render pool, so a load never holds up a frame.
+    std::vector<std::size_t> entries;
+    for (std::size_t i = 0; i < wanted.size(); ++i)
+      if (wanted[i]) entries.push_back(i);
+    const unsigned threads = std::max(1u, std::min({4u, std::thread::hardware_concurrency(),
+                                                    static_cast<unsigned>(entries.size())}));
+    std::atomic<std::size_t> next{0};
+    std::mutex error_mutex;
+    std::exception_ptr error;
+    auto work = [&](bool reporter) {
+      std::vector<char> pixels;
+      for (std::size_t n; (n = next++) < entries.size();) {
+        const std::size_t entry = entries[n];
+        try {
+          std::ifstream in(s.source.names[entry], std::ios::binary);
+          if (!in) throw VolumeError(s.source.names[entry] + ": cannot open the file");
+          decode_file(plan, slices_of[entry], s.source.display(entry), in, pixels, v.samples.data());
+        } catch (...) {
+          std::lock_guard<std::mutex> lock(error_mutex);
+          if (!error) error = std::current_exception();
+          next = entries.size();  // the others stop at their next file
+        }
+        done += slices_of[entry].size();
+        if (reporter) report();
+      }
+    };
+    std::vector<std::thread> pool;
+    for (unsigned t = 1; t < threads; ++t) pool.emplace_back(work, false);
+    work(true);
+    for (auto& t : pool) t.join();
+    if (error) std::rethrow_exception(error);
+  }
   if (done != plan.slices.size())
     throw VolumeError(path + ": " + std::to_string(plan.slices.size() - done) + " slice(s) could not be read back");
   return v;
