@@ -114,7 +114,7 @@ test('a dropped file and a chosen DICOM folder are uploaded with the upload toke
     await dropFiles(page, [{ name: 'ball.nrrd', bytes: nrrd }]);
     await opened(page, 'ball-2');
     assert.equal(await page.locator('#upload-error').isHidden(), true, 'a good upload clears the last error');
-    await page.locator('#upload-name').fill('');
+    assert.equal(await page.locator('#upload-name').inputValue(), '', 'and the name it used');
 
     // 4. Over the server's limit: refused in the page, nothing sent.
     const before = posts.length;

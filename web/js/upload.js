@@ -171,6 +171,7 @@ export class Uploader {
         try { answer = JSON.parse(xhr.responseText); } catch { /* reported with the status */ }
         if (xhr.status === 201 && answer && answer.name) {
           this.host.status.message('ok', `Uploaded ${what}: opened as dataset ${answer.name}.`, 6000);
+          $('upload-name').value = ''; // a typed name served once
           this.host.opened(answer);
         } else {
           this.refused(xhr.status, answer && answer.error, name);
