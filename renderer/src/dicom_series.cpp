@@ -162,7 +162,8 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
   for (const auto& s : slices) {
     if (!s.has_position || !s.has_orientation)
       throw VolumeError(s.file + ": no ImagePositionPatient/ImageOrientationPatient: the slices cannot be ordered");
-    if (s.bits_allocated != first.bits_allocated || s.pixel_representation != first.pixel_representation ||
+    if (s.bits_allocated != first.bits_allocated || s.bits_stored != first.bits_stored ||
+        s.high_bit != first.high_bit || s.pixel_representation != first.pixel_representation ||
         s.samples_per_pixel != 1)
       throw VolumeError(s.file + ": pixel format differs from " + first.file + "'s");
     for (int i = 0; i < 2; ++i)
@@ -191,6 +192,8 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return along[a] < along[b]; });
   for (std::size_t i : order) plan.slices.push_back(slices[i]);
+  for (const auto& sl : plan.slices)
+    if (!sl.damage.empty()) throw VolumeError(sl.damage);
   std::sort(along.begin(), along.end());
   if (plan.slices.size() < 2)
     throw VolumeError(what + ": " + std::to_string(plan.slices.size()) + " usable slice: a volume needs at least 2");
@@ -217,16 +220,25 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
                         ", " + mm(spacing) + " elsewhere (more than 1% apart)");
     }
   }
+  // A tilted gantry: refused whatever the positions say. With the tilt in the positions the volume would be
+  // sheared (checked below); without it, the geometry attributes contradict the acquisition, and nothing says
+  // which is right.
+  for (const auto& sl : plan.slices)
+    if (std::abs(sl.gantry_tilt) > 0.01) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf, ": GantryDetectorTilt is %.2f°: tilted acquisitions are refused (the volume "
+                    "would be sheared); resample the series to an orthogonal grid first", sl.gantry_tilt);
+      throw VolumeError(sl.file + buf);
+    }
   // Positions must move along the normal: a sideways drift is a gantry tilt, and the volume would be sheared.
   const Vec span = sub(plan.slices.back().position, plan.slices.front().position);
   const double along_span = dot(span, normal);
   const Vec drift = sub(span, Vec{along_span * normal[0], along_span * normal[1], along_span * normal[2]});
   if (norm(drift) > 0.01 * std::abs(along_span) + 1e-3) {
     char buf[200];
-    std::snprintf(buf, sizeof buf, ": the slices drift %.3g mm sideways over %.3g mm (a gantry tilt of %.2f°%s): "
+    std::snprintf(buf, sizeof buf, ": the slices drift %.3g mm sideways over %.3g mm (a gantry tilt of %.2f°): "
                   "the volume would be sheared; resample it to an orthogonal grid first",
-                  norm(drift), std::abs(along_span), std::atan2(norm(drift), std::abs(along_span)) * 180 / 3.14159265358979,
-                  first.gantry_tilt != 0 ? ", GantryDetectorTilt says so" : "");
+                  norm(drift), std::abs(along_span), std::atan2(norm(drift), std::abs(along_span)) * 180 / 3.14159265358979);
     throw VolumeError(what + buf);
   }
 
@@ -240,7 +252,7 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
   return plan;
 }
 
-DicomSeriesInfo describe_series(const SeriesGroup& series) {
+DicomSeriesInfo describe_series(const SeriesGroup& series, const std::string& what) {
   DicomSeriesInfo info;
   info.uid = series.uid;
   const ImageHeader& h = series.images.front();
@@ -249,7 +261,7 @@ DicomSeriesInfo describe_series(const SeriesGroup& series) {
   info.description = h.description;
   for (const auto& img : series.images) info.images += img.frames;
   try {
-    const SlicePlan plan = plan_series(series, "series");
+    const SlicePlan plan = plan_series(series, what);
     info.usable = static_cast<int>(plan.slices.size());
     info.left_out = plan.left_out;
     info.size = {plan.dims[0], plan.dims[1]};
@@ -293,7 +305,12 @@ void decode_frame(const ImageHeader& h, const unsigned char* bytes, std::size_t 
   if (size < count * width)
     throw VolumeError(h.file + ": pixel data holds " + std::to_string(size) + " bytes, the image needs " +
                       std::to_string(count * width));
-  const int shift = std::clamp(h.high_bit + 1 - h.bits_stored, 0, h.bits_allocated - h.bits_stored);
+  if (h.bits_stored < 1 || h.bits_stored > h.bits_allocated)
+    throw VolumeError(h.file + ": BitsStored " + std::to_string(h.bits_stored) + " does not fit BitsAllocated " +
+                      std::to_string(h.bits_allocated));
+  // HighBit places the stored bits; one outside the allocated bits is ignored (they start at bit 0).
+  const int top = h.high_bit + 1 - h.bits_stored;
+  const int shift = top >= 0 && top <= h.bits_allocated - h.bits_stored ? top : 0;
   const std::uint64_t mask = h.bits_stored >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << h.bits_stored) - 1;
   const bool is_signed = h.pixel_representation == 1;
   for (std::size_t i = 0; i < count; ++i) {
@@ -313,6 +330,177 @@ void decode_frame(const ImageHeader& h, const unsigned char* bytes, std::size_t 
     std::int64_t value = static_cast<std::int64_t>(raw);
     if (is_signed && (raw >> (h.bits_stored - 1)) & 1) value -= std::int64_t{1} << h.bits_stored;
     out[i] = static_cast<float>(double(value) * h.slope + h.intercept);
+  }
+}
+
+namespace {
+
+/// Reads tags and lengths in the data set's byte order.
+struct ElementCursor {
+  const unsigned char* data;
+  std::size_t size;
+  bool big = false;
+  std::uint16_t u16(std::size_t at) const {
+    return big ? static_cast<std::uint16_t>(data[at] << 8 | data[at + 1])
+               : static_cast<std::uint16_t>(data[at] | data[at + 1] << 8);
+  }
+  std::uint32_t u32(std::size_t at) const {
+    const std::uint32_t a = data[at], b = data[at + 1], c = data[at + 2], d = data[at + 3];
+    return big ? (a << 24 | b << 16 | c << 8 | d) : (a | b << 8 | c << 16 | d << 24);
+  }
+};
+
+bool long_length_vr(char a, char b) {
+  static const char* kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
+  for (const char* v : kLong)
+    if (v[0] == a && v[1] == b) return true;
+  return false;
+}
+
+/// The value representations of PS3.5 6.2: anything else is not an explicit-VR element (and GDCM might read it
+/// differently from this walk).
+bool is_vr(const unsigned char* p) {
+  static const char* kVrs[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FD", "FL", "IS", "LO", "LT", "OB", "OD", "OF",
+                               "OL", "OV", "OW", "PN", "SH", "SL", "SQ", "SS", "ST", "SV", "TM", "UC", "UI", "UL", "UN",
+                               "UR", "US", "UT", "UV"};
+  for (const char* v : kVrs)
+    if (p[0] == static_cast<unsigned char>(v[0]) && p[1] == static_cast<unsigned char>(v[1])) return true;
+  return false;
+}
+
+std::string hex4(unsigned v) {
+  char buf[8];
+  std::snprintf(buf, sizeof buf, "%04X", v & 0xFFFF);
+  return buf;
+}
+
+}  // namespace
+
+void check_element_lengths(const unsigned char* data, std::size_t size, std::uint64_t total, const std::string& what) {
+  constexpr std::uint32_t kUndefined = 0xFFFFFFFF;
+  constexpr std::uint64_t kOpen = ~std::uint64_t{0};
+  // Only DICOM files (PS3.10: a preamble, "DICM", the meta group naming the transfer syntax) are walked, and
+  // only those are given to GDCM: without them GDCM guesses an encoding, and a guess this walk did not make
+  // could read a hostile length.
+  if (size < 132 || std::memcmp(data + 128, "DICM", 4) != 0)
+    throw VolumeError(what + ": not a DICOM file (no \"DICM\" after the 128-byte preamble; raw ACR-NEMA files are "
+                      "not read)");
+  auto damaged = [&](std::size_t at, const std::string& why) {
+    return VolumeError(what + ": damaged: " + why + " at byte " + std::to_string(at));
+  };
+  std::size_t pos = 132;
+  ElementCursor c{data, size};
+  bool explicit_vr = true;  // group 0002 is always explicit VR little endian
+  std::string syntax;
+  bool in_meta = true;
+  bool in_fragments = false;  // inside encapsulated pixel data: items hold compressed bytes, not elements
+  // The data sets being walked: the file's, then one per item of a sequence. Elements of one data set must come
+  // in ascending tag order (PS3.5 7.1): GDCM falls back to guessing on a file that breaks it (and asserts).
+  struct Level {
+    std::uint64_t end;       // where a defined-length item or sequence ends; kOpen until its delimiter
+    std::uint32_t last_tag;  // the last element's tag in this data set
+    bool sequence;           // a sequence (holds items) rather than a data set (holds elements)
+  };
+  std::vector<Level> levels{{kOpen, 0, false}};
+  while (pos + 8 <= size) {
+    while (levels.size() > 1 && levels.back().end != kOpen && pos >= levels.back().end) levels.pop_back();
+    if (levels.size() > 64) throw damaged(pos, "sequences nested more than 64 deep");
+    std::uint16_t group = c.u16(pos), element = c.u16(pos + 2);
+    if (in_meta && group != 0x0002) {
+      // The data set begins: its encoding from the transfer syntax.
+      in_meta = false;
+      // Deflated data sets would be inflated by GDCM past this check: not read at all.
+      if (syntax == "1.2.840.10008.1.2.1.99")
+        throw VolumeError(what + ": the deflated transfer syntax is not read (inflate it first, e.g. gdcmconv --raw)");
+      if (syntax == "1.2.840.10008.1.2") explicit_vr = false;
+      else if (syntax == "1.2.840.10008.1.2.2") c.big = true;
+      group = c.u16(pos);
+      element = c.u16(pos + 2);
+    }
+    const std::uint32_t tag = std::uint32_t{group} << 16 | element;
+    std::size_t header = 8;
+    std::uint64_t length = 0;
+    if (group == 0xFFFE) {  // item or delimiter: no VR in any encoding
+      length = c.u32(pos + 4);
+      if (in_fragments) {
+        if (element == 0xE0DD) in_fragments = false;
+        else if (element != 0xE000 || length == kUndefined) throw damaged(pos, "a pixel data fragment without a length");
+        else if (pos + header + length > total)
+          throw TruncatedPixelData(what + ": truncated: a pixel data fragment needs " + std::to_string(length) +
+                                   " bytes, the file holds " + std::to_string(total - pos - header));
+        pos += header + (element == 0xE000 ? static_cast<std::size_t>(length) : 0);
+        continue;
+      }
+      if (element == 0xE000) {
+        if (!levels.back().sequence) throw damaged(pos, "an item outside a sequence");
+        if (length != kUndefined && pos + header + length > total)
+          throw VolumeError(what + ": truncated or damaged: an item at byte " + std::to_string(pos) + " claims " +
+                            std::to_string(length) + " bytes, the file holds " + std::to_string(total));
+        levels.push_back({length == kUndefined ? kOpen : pos + header + length, 0, false});
+      } else if (element == 0xE00D) {  // item delimiter: the item's data set ends
+        if (levels.back().sequence || levels.size() < 2) throw damaged(pos, "an item delimiter outside an item");
+        levels.pop_back();
+      } else if (element == 0xE0DD) {  // sequence delimiter
+        if (!levels.back().sequence) throw damaged(pos, "a sequence delimiter outside a sequence");
+        levels.pop_back();
+      } else {
+        throw damaged(pos, "an unknown item tag (FFFE," + hex4(element) + ")");
+      }
+      pos += header;
+      continue;
+    }
+    if (levels.back().sequence) throw damaged(pos, "an element where a sequence's item belongs");
+    if (tag <= levels.back().last_tag)
+      throw damaged(pos, "element (" + hex4(group) + "," + hex4(element) + ") out of ascending tag order");
+    levels.back().last_tag = tag;
+    if (explicit_vr || in_meta) {
+      if (!is_vr(data + pos + 4))
+        throw damaged(pos, "no value representation for (" + hex4(group) + "," + hex4(element) + ")");
+      if (long_length_vr(static_cast<char>(data[pos + 4]), static_cast<char>(data[pos + 5]))) {
+        if (pos + 12 > size) break;
+        header = 12;
+        length = c.u32(pos + 8);
+      } else {
+        length = c.u16(pos + 6);
+      }
+    } else {
+      length = c.u32(pos + 4);
+    }
+    if (length == kUndefined) {  // a sequence (or encapsulated pixel data): its items follow
+      // An undefined-length UN holds implicit-VR elements inside an explicit data set: not walked further.
+      if (explicit_vr && data[pos + 4] == 'U' && data[pos + 5] == 'N') return;
+      if (group == 0x7FE0 && element == 0x0010) in_fragments = true;
+      else levels.push_back({kOpen, 0, true});
+      pos += header;
+      continue;
+    }
+    if (pos + header + length > total) {
+      if (group == 0x7FE0 && element == 0x0010)
+        throw TruncatedPixelData(what + ": truncated: its pixel data needs " + std::to_string(length) +
+                                 " bytes, the file holds " + std::to_string(total - pos - header));
+      throw VolumeError(what + ": truncated or damaged: element (" + hex4(group) + "," + hex4(element) + ") at byte " +
+                        std::to_string(pos) + " claims " + std::to_string(length) + " bytes, the file holds " +
+                        std::to_string(total));
+    }
+    if (in_meta && group == 0x0002 && element == 0x0010 && pos + header + length <= size) {
+      syntax.assign(reinterpret_cast<const char*>(data + pos + header), static_cast<std::size_t>(length));
+      while (!syntax.empty() && (syntax.back() == '\0' || syntax.back() == ' ')) syntax.pop_back();
+    }
+    // A UN that holds items is a sequence in implicit VR inside this explicit data set: GDCM would parse it with
+    // a dictionary this walk does not have, so it is refused rather than left unchecked.
+    if (explicit_vr && data[pos + 4] == 'U' && data[pos + 5] == 'N' && length >= 8 && pos + header + 4 <= size &&
+        c.u16(pos + header) == 0xFFFE && c.u16(pos + header + 2) == 0xE000)
+      throw damaged(pos, "a sequence stored as UN (" + hex4(group) + "," + hex4(element) + ") is not read");
+    // A sequence of defined length (or, in implicit VR, an element that holds items): walk into its items.
+    const bool is_sequence = (explicit_vr && data[pos + 4] == 'S' && data[pos + 5] == 'Q') ||
+                             (!explicit_vr && length >= 8 && pos + header + 4 <= size &&
+                              c.u16(pos + header) == 0xFFFE && c.u16(pos + header + 2) == 0xE000);
+    if (is_sequence && length > 0) {
+      levels.push_back({pos + header + length, 0, true});
+      pos += header;
+    } else {
+      pos += header + static_cast<std::size_t>(length);
+    }
   }
 }
 

@@ -231,7 +231,7 @@ void check_spacing(const std::array<double, 3>& spacing, const std::string& what
 }
 
 std::vector<std::uint8_t> gunzip_bytes(const std::uint8_t* data, std::size_t size, const std::string& what,
-                                       const ProgressFn& progress) {
+                                       const ProgressFn& progress, std::uint64_t max_out) {
   z_stream zs{};
   // 15 + 32: the largest window, with automatic gzip/zlib header detection.
   if (inflateInit2(&zs, 15 + 32) != Z_OK) throw VolumeError(what + ": cannot initialise zlib");
@@ -249,6 +249,7 @@ std::vector<std::uint8_t> gunzip_bytes(const std::uint8_t* data, std::size_t siz
     const std::size_t isize = t[0] | (t[1] << 8) | (t[2] << 16) | (static_cast<std::size_t>(t[3]) << 24);
     if (isize <= size * 1040 + 4096) hint = isize;
   }
+  hint = static_cast<std::size_t>(std::min<std::uint64_t>(hint, max_out));
   std::vector<std::uint8_t> out;
   reserve_untouched(out, hint + 64);
   out.resize(hint + 64);
@@ -258,7 +259,14 @@ std::vector<std::uint8_t> gunzip_bytes(const std::uint8_t* data, std::size_t siz
   constexpr std::size_t kMaxOut = std::numeric_limits<uInt>::max();
   std::size_t in_pos = 0, out_pos = 0;
   for (;;) {
-    if (out_pos == out.size()) out.resize(out.size() + std::max<std::size_t>(out.size() / 2, 1 << 16));
+    if (out_pos == out.size()) {
+      // A gzip bomb (deflate reaches 1032:1) stops at the limit instead of taking the machine's memory.
+      if (out_pos >= max_out)
+        throw VolumeError(what + ": inflates past " + std::to_string(max_out >> 20) + " MiB, the most one volume may "
+                          "take here");
+      out.resize(static_cast<std::size_t>(std::min<std::uint64_t>(out.size() + std::max<std::size_t>(out.size() / 2, 1 << 16),
+                                                                  max_out + 1)));
+    }
     const std::size_t in_chunk = std::min(size - in_pos, kInChunk);
     const std::size_t out_room = std::min(out.size() - out_pos, kMaxOut);
     zs.next_in = const_cast<Bytef*>(data + in_pos);  // zlib's API is not const-correct; it never writes here
@@ -295,10 +303,11 @@ std::vector<std::uint8_t> gunzip_bytes(const std::uint8_t* data, std::size_t siz
   return out;
 }
 
-std::vector<std::uint8_t> read_file_bytes(const std::string& path, const ProgressFn& progress) {
+std::vector<std::uint8_t> read_file_bytes(const std::string& path, const ProgressFn& progress,
+                                          std::uint64_t max_inflated) {
   std::vector<std::uint8_t> stored = read_stored_bytes(path);
   if (stored.size() >= 2 && stored[0] == 0x1f && stored[1] == 0x8b)
-    return gunzip_bytes(stored.data(), stored.size(), path, progress);
+    return gunzip_bytes(stored.data(), stored.size(), path, progress, max_inflated);
   if (progress) progress(1.0);
   return stored;
 }
@@ -340,7 +349,7 @@ Volume load_volume(const std::string& path, const LoadOptions& opts, const Progr
   if (!std::filesystem::exists(path, ec)) throw VolumeError(path + ": cannot open file (No such file or directory)");
   const std::string name = lower(std::filesystem::path(path).filename().string());
   // A folder, a .zip, a .dcm or a file with the DICM preamble: a DICOM series (dicom.h).
-  if (is_dicom_source(path)) return load_dicom(path, opts, progress);
+  if (is_dicom_source(path)) return opts.isolate ? load_dicom_isolated(path, opts) : load_dicom(path, opts, progress);
   if (opts.series) throw VolumeError(path + ": --series applies to DICOM sources only");
   if (ends_with(name, ".nrrd") || ends_with(name, ".nhdr")) return load_nrrd(path, opts, progress);
   if (ends_with(name, ".nii") || ends_with(name, ".nii.gz")) return load_nifti(path, opts, progress);

@@ -114,12 +114,13 @@ std::unique_ptr<void, int (*)(unzFile)> open_zip(const std::string& path) {
   return zip;
 }
 
-/// The name of the archive's current entry; "" for a folder entry.
-std::string entry_name(unzFile zip, const std::string& path) {
+/// The name of the archive's current entry ("" for a folder entry) and the size its directory says it has.
+std::string entry_name(unzFile zip, const std::string& path, std::uint64_t* size = nullptr) {
   unz_file_info64 info{};
   char raw_name[1024];
   if (unzGetCurrentFileInfo64(zip, &info, raw_name, sizeof raw_name, nullptr, 0, nullptr, 0) != UNZ_OK)
     throw VolumeError(path + ": a damaged archive (an entry cannot be read)");
+  if (size) *size = info.uncompressed_size;
   const std::string name = raw_name;
   return !name.empty() && name.back() == '/' ? std::string() : name;
 }
@@ -167,26 +168,30 @@ bool inflate_entry(unzFile zip, const std::string& what, std::size_t limit, std:
   return complete;
 }
 
-/// One pass over the archive's regular files that `want` accepts: `fn(index, bytes, complete)` with the first
-/// `limit` inflated bytes (0: all). When fn returns false for a partial entry, it is inflated whole and fn called
-/// again. minizip (zlib's own unzip) reads stored and deflated entries and zip64; a CRC mismatch is an error.
+/// One pass over the archive's regular files that `want` accepts: `fn(index, bytes, total, complete)` with the
+/// first `limit` inflated bytes (0: all) of an entry of `total` bytes. When fn returns false for a partial entry,
+/// it is inflated whole and fn called again. minizip (zlib's own unzip) reads stored and deflated entries and
+/// zip64; a CRC mismatch is an error.
 void for_each_archive_entry(const std::string& path, const std::function<bool(std::size_t)>& want, std::size_t limit,
-                            const std::function<bool(std::size_t, const std::string&, bool)>& fn) {
+                            const std::function<bool(std::size_t, const std::string&, std::uint64_t, bool)>& fn) {
   auto zip = open_zip(path);
   std::uint64_t total = 0;
   std::size_t index = 0;
   std::string bytes;
   for (int r = unzGoToFirstFile(zip.get()); r != UNZ_END_OF_LIST_OF_FILE; r = unzGoToNextFile(zip.get())) {
     if (r != UNZ_OK) throw VolumeError(path + ": a damaged archive (its directory cannot be read)");
-    const std::string name = entry_name(zip.get(), path);
+    std::uint64_t declared = 0;
+    const std::string name = entry_name(zip.get(), path, &declared);
     if (name.empty()) continue;
     const std::size_t i = index++;
     if (!want(i)) continue;
     const std::string what = path + ":" + name;
     const bool complete = inflate_entry(zip.get(), what, limit, total, bytes);
-    if (!fn(i, bytes, complete) && !complete) {
+    // A partial entry's size is what the directory says (inflating it whole checks that, and its CRC).
+    if (!fn(i, bytes, complete ? bytes.size() : std::min<std::uint64_t>(declared, kMaxFileBytes), complete) &&
+        !complete) {
       inflate_entry(zip.get(), what, 0, total, bytes);
-      fn(i, bytes, true);
+      fn(i, bytes, bytes.size(), true);
     }
   }
 }
@@ -217,32 +222,44 @@ Source open_source(const std::string& path) {
   return s;
 }
 
-/// Visits the files of `s` whose index is in `wanted` (all when empty) as streams, in index order. `fn` returns
-/// false when its stream ended too early: archive entries are given as their first `prefix` bytes (0: whole) and
-/// then, on false, whole; files are always streamed whole.
+/// Reads the first `limit` bytes (0: all) of a file of the folder into `bytes`; returns its size.
+std::uint64_t read_prefix(const std::string& path, std::size_t limit, std::string& bytes) {
+  std::error_code ec;
+  const std::uint64_t size = fs::file_size(path, ec);
+  if (ec) throw VolumeError(path + ": cannot read the file (" + ec.message() + ")");
+  if (size > kMaxFileBytes) throw VolumeError(path + ": larger than " + std::to_string(kMaxFileBytes >> 30) + " GiB");
+  const std::size_t want = limit > 0 ? static_cast<std::size_t>(std::min<std::uint64_t>(size, limit)) : size;
+  std::ifstream in(path, std::ios::binary);
+  bytes.resize(want);
+  if (!in || !in.read(bytes.data(), static_cast<std::streamsize>(want)))
+    throw VolumeError(path + ": cannot read the file");
+  return size;
+}
+
+/// Visits the files of `s` whose index is in `wanted` (all when empty), in index order, as `fn(index, bytes,
+/// total, complete)`: the first `prefix` bytes (0: whole) of a file of `total` bytes. When fn returns false for
+/// a partial file (its header went past the prefix), fn is called again with the whole file.
 void for_each_file(const Source& s, const std::vector<bool>& wanted, std::size_t prefix,
-                   const std::function<bool(std::size_t, std::istream&, bool complete)>& fn) {
+                   const std::function<bool(std::size_t, const std::string&, std::uint64_t, bool)>& fn) {
   auto want = [&](std::size_t i) { return wanted.empty() || (i < wanted.size() && wanted[i]); };
   if (s.kind == Source::Kind::archive) {
-    for_each_archive_entry(s.path, want, prefix, [&](std::size_t i, const std::string& bytes, bool complete) {
-      std::istringstream in(bytes);
-      return fn(i, in, complete) || complete;
-    });
+    for_each_archive_entry(s.path, want, prefix, fn);
     return;
   }
+  std::string bytes;
   for (std::size_t i = 0; i < s.names.size(); ++i) {
     if (!want(i)) continue;
-    std::error_code ec;
-    const auto size = fs::file_size(s.names[i], ec);
-    if (ec || size > kMaxFileBytes) continue;
-    std::ifstream in(s.names[i], std::ios::binary);
-    if (!in) {
-      if (s.kind == Source::Kind::file) throw VolumeError(s.names[i] + ": cannot open the file");
-      continue;
+    const std::uint64_t total = read_prefix(s.names[i], prefix, bytes);
+    const bool complete = bytes.size() == total;
+    if (!fn(i, bytes, total, complete) && !complete) {
+      read_prefix(s.names[i], 0, bytes);
+      fn(i, bytes, total, true);
     }
-    fn(i, in, true);
   }
 }
+
+/// True when the bytes carry the DICOM preamble ("DICM" at 128).
+bool has_preamble(const std::string& bytes) { return bytes.size() >= 132 && bytes.compare(128, 4, "DICM") == 0; }
 
 // --- reading attributes ---------------------------------------------------------------------------------------
 
@@ -341,6 +358,7 @@ bool read_header(std::istream& in, const std::string& display, std::size_t entry
   } catch (...) {
     return false;
   }
+  if (in.eof()) return false;  // the stream ended before the pixel data: a partial header
   const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
   h.file = display;
   h.entry = entry;
@@ -387,10 +405,25 @@ Scan scan(const std::string& path, const ProgressFn& progress) {
   const double n = std::max<std::size_t>(s.source.names.size(), 1);
   // Archive entries are inflated twice (headers, then the chosen slices' pixels), the first time only as far as
   // a header goes: 1 MiB holds any but an enhanced multi-frame header, and those are read again whole.
-  for_each_file(s.source, {}, std::size_t{1} << 20, [&](std::size_t i, std::istream& in, bool complete) {
+  for_each_file(s.source, {}, std::size_t{1} << 20,
+                [&](std::size_t i, const std::string& bytes, std::uint64_t total, bool complete) {
+    // Lengths first: GDCM would allocate whatever a hostile element claims. A file with the DICOM preamble that
+    // fails is a damaged DICOM file (an error); any other is not DICOM at all (skipped, like a README).
+    std::string damage;
+    try {
+      dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), total,
+                                          s.source.display(i));
+    } catch (const dicom_detail::TruncatedPixelData& e) {
+      damage = e.what();  // the header is whole: the image joins its series, which then cannot be loaded
+    } catch (const VolumeError&) {
+      if (has_preamble(bytes) || s.source.kind == Source::Kind::file) throw;
+      return true;
+    }
+    std::istringstream in(bytes);
     ImageHeader h;
     const bool read = read_header(in, s.source.display(i), i, h);
-    if (!complete && (!read || in.eof())) return false;  // the prefix ended inside the header: read it whole
+    h.damage = damage;
+    if (!read && !complete) return false;  // the prefix ended inside the header: read it whole
     if (read) headers.push_back(std::move(h));
     if (progress) progress(0.3 * double(i + 1) / n);
     return true;
@@ -413,7 +446,6 @@ std::vector<std::string> dicom_transfer_syntaxes() {
   const std::pair<gdcm::TransferSyntax::TSType, const char*> kSyntaxes[] = {
       {gdcm::TransferSyntax::ImplicitVRLittleEndian, "implicit VR little endian"},
       {gdcm::TransferSyntax::ExplicitVRLittleEndian, "explicit VR little endian"},
-      {gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian, "deflated explicit VR little endian"},
       {gdcm::TransferSyntax::ExplicitVRBigEndian, "explicit VR big endian"},
       {gdcm::TransferSyntax::JPEGBaselineProcess1, "JPEG baseline (lossy, 8 bit)"},
       {gdcm::TransferSyntax::JPEGExtendedProcess2_4, "JPEG extended (lossy, 12 bit)"},
@@ -434,7 +466,7 @@ std::vector<std::string> dicom_transfer_syntaxes() {
   for (const auto& [type, name] : kSyntaxes) {
     const gdcm::TransferSyntax ts(type);
     const bool decodes = raw.CanDecode(ts) || jpeg.CanDecode(ts) || jpegls.CanDecode(ts) || j2k.CanDecode(ts) ||
-                         rle.CanDecode(ts) || type == gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian;
+                         rle.CanDecode(ts);
     if (decodes) out.push_back(std::string(name) + " (" + gdcm::TransferSyntax::GetTSString(type) + ")");
   }
   return out;
@@ -443,7 +475,7 @@ std::vector<std::string> dicom_transfer_syntaxes() {
 std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
   const Scan s = scan(path, {});
   std::vector<DicomSeriesInfo> out;
-  for (const auto& g : s.groups) out.push_back(dicom_detail::describe_series(g));
+  for (const auto& g : s.groups) out.push_back(dicom_detail::describe_series(g, path));
   return out;
 }
 
@@ -451,8 +483,12 @@ namespace {
 
 /// Decodes one file's pixels into the slices `ks` of the plan (several for a multi-frame file) in `out`.
 void decode_file(const dicom_detail::SlicePlan& plan, const std::vector<std::size_t>& ks, const std::string& file,
-                 std::istream& in, std::vector<char>& pixels, float* out) {
+                 const std::string& bytes, std::vector<char>& pixels, float* out) {
   const ImageHeader& h = plan.slices[ks.front()];
+  // Checked whole, pixel data included: GDCM pads a cut one with zeros, and allocates what lengths claim.
+  dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), bytes.size(),
+                                      file);
+  std::istringstream in(bytes);
   gdcm::ImageReader reader;
   reader.SetStream(in);
   bool read = false;
@@ -507,6 +543,10 @@ Volume load_dicom(const std::string& path, const LoadOptions& opts, const Progre
   if (first.photometric == "MONOCHROME1")
     v.warnings.push_back("MONOCHROME1: low values display bright; the values are used as stored");
   const std::size_t plane = static_cast<std::size_t>(v.dims[0]) * static_cast<std::size_t>(v.dims[1]);
+  const std::uint64_t sample_bytes = std::uint64_t{plane} * static_cast<std::uint64_t>(v.dims[2]) * sizeof(float);
+  if (sample_bytes > opts.max_bytes.value_or(kMaxLoadBytes))
+    throw VolumeError(path + ": the series takes " + std::to_string(sample_bytes >> 20) + " MiB as float32, more than " +
+                      std::to_string(opts.max_bytes.value_or(kMaxLoadBytes) >> 20) + " MiB allowed here");
   v.samples.resize(plane * static_cast<std::size_t>(v.dims[2]));
 
   // Which slices (and frames) each file supplies.
@@ -522,8 +562,8 @@ Volume load_dicom(const std::string& path, const LoadOptions& opts, const Progre
   };
   if (s.source.kind != Source::Kind::folder) {
     std::vector<char> pixels;
-    for_each_file(s.source, wanted, 0, [&](std::size_t entry, std::istream& in, bool) {
-      decode_file(plan, slices_of[entry], s.source.display(entry), in, pixels, v.samples.data());
+    for_each_file(s.source, wanted, 0, [&](std::size_t entry, const std::string& bytes, std::uint64_t, bool) {
+      decode_file(plan, slices_of[entry], s.source.display(entry), bytes, pixels, v.samples.data());
       done += slices_of[entry].size();
       report();
       return true;
@@ -541,12 +581,12 @@ Volume load_dicom(const std::string& path, const LoadOptions& opts, const Progre
     std::exception_ptr error;
     auto work = [&](bool reporter) {
       std::vector<char> pixels;
+      std::string bytes;
       for (std::size_t n; (n = next++) < entries.size();) {
         const std::size_t entry = entries[n];
         try {
-          std::ifstream in(s.source.names[entry], std::ios::binary);
-          if (!in) throw VolumeError(s.source.names[entry] + ": cannot open the file");
-          decode_file(plan, slices_of[entry], s.source.display(entry), in, pixels, v.samples.data());
+          read_prefix(s.source.names[entry], 0, bytes);
+          decode_file(plan, slices_of[entry], s.source.display(entry), bytes, pixels, v.samples.data());
         } catch (...) {
           std::lock_guard<std::mutex> lock(error_mutex);
           if (!error) error = std::current_exception();

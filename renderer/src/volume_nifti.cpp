@@ -143,7 +143,7 @@ std::optional<PatientOrientation> qform_orientation(const HeaderReader& hdr) {
 }  // namespace
 
 Volume load_nifti(const std::string& path, const LoadOptions& opts, const ProgressFn& progress) {
-  const std::vector<std::uint8_t> bytes = read_file_bytes(path, progress);
+  const std::vector<std::uint8_t> bytes = read_file_bytes(path, progress, opts.max_bytes.value_or(kMaxLoadBytes));
   if (bytes.size() < kHeaderSize)
     throw VolumeError(path + ": not a NIfTI-1 file (" + std::to_string(bytes.size()) +
                       " bytes, shorter than the 348-byte header)");

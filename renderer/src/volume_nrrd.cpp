@@ -242,7 +242,7 @@ struct NrrdPayload {
 };
 
 NrrdPayload read_payload(const NrrdHeader& h, const NrrdEncoding& enc, const std::vector<std::uint8_t>& file,
-                         const std::string& path, const ProgressFn& progress) {
+                         const std::string& path, const ProgressFn& progress, std::uint64_t max_bytes) {
   NrrdPayload p;
   p.what = path;
   std::optional<std::string> df = optional_field(h, "data file");
@@ -254,11 +254,11 @@ NrrdPayload read_payload(const NrrdHeader& h, const NrrdEncoding& enc, const std
     std::filesystem::path data_path(*df);
     if (data_path.is_relative()) data_path = std::filesystem::path(path).parent_path() / data_path;
     p.what = data_path.string();
-    p.storage = read_file_bytes(p.what, progress);  // gunzips a gzip file by its magic
+    p.storage = read_file_bytes(p.what, progress, max_bytes);  // gunzips a gzip file by its magic
   } else if (h.data_offset >= file.size()) {
     throw VolumeError(path + ": NRRD header has no \"data file\" and no data follow it");
   } else if (enc.gzip) {
-    p.storage = gunzip_bytes(file.data() + h.data_offset, file.size() - h.data_offset, path, progress);
+    p.storage = gunzip_bytes(file.data() + h.data_offset, file.size() - h.data_offset, path, progress, max_bytes);
   } else {
     p.bytes = file.data() + h.data_offset;
     p.size = file.size() - h.data_offset;
@@ -282,7 +282,7 @@ Volume load_nrrd(const std::string& path, const LoadOptions& opts, const Progres
   v.dims = layout.dims;
   v.source = path;
   read_spacing(h, layout, path, v.spacing);
-  const NrrdPayload payload = read_payload(h, enc, file, path, progress);
+  const NrrdPayload payload = read_payload(h, enc, file, path, progress, opts.max_bytes.value_or(kMaxLoadBytes));
 
   const std::size_t needed = v.voxel_count() * sample_size(layout.type);
   std::size_t offset = 0;

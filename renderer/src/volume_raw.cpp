@@ -129,7 +129,7 @@ Volume load_raw(const std::string& path, const LoadOptions& opts, const Progress
   Volume v;
   v.dims = *dims;
   v.source = path;
-  const std::vector<std::uint8_t> bytes = read_file_bytes(path, progress);
+  const std::vector<std::uint8_t> bytes = read_file_bytes(path, progress, opts.max_bytes.value_or(kMaxLoadBytes));
   const std::size_t bps = sample_size(type);
   const std::size_t expected = v.voxel_count() * bps;
   if (bytes.size() != expected)

@@ -8,10 +8,16 @@
 ///     folder and loaded as a series (no extensions: the reader must find the DICOM files by their contents).
 /// VolumeError is the documented error; anything else is a finding, and so is a returned volume that is not
 /// whole: samples for every voxel, all finite; spacing finite and > 0; an orientation of finite unit axes.
+/// The loads run as the server runs them, in a child process (load_dicom_isolated): GDCM as Debian builds it
+/// asserts on some damaged files, which the child process contains (not a finding here); a sanitizer report in the
+/// child (our code: GDCM itself is not instrumented) is one. The length check that guards GDCM runs here in
+/// process, with coverage. ISO_FUZZ_DICOM_IN_PROCESS=1 calls GDCM in process instead, to hunt its own failures
+/// by hand (every such abort is a case the isolation must contain).
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -20,6 +26,7 @@
 
 #include "fuzz_common.h"
 #include "iso/dicom.h"
+#include "iso/dicom_series.h"
 #include "iso/volume.h"
 
 namespace {
@@ -89,12 +96,26 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
 
   if (!iso::is_dicom_source(path)) __builtin_trap();  // a folder, .zip and .dcm always are
+  if (path.size() < 4 || path.compare(path.size() - 4, 4, ".zip") != 0)
+    for (const auto& part : parts) {
+      try {
+        iso::dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(part.data()), part.size(),
+                                                 part.size(), "f");
+      } catch (const iso::VolumeError&) {
+      }
+    }
+  static const bool in_process = std::getenv("ISO_FUZZ_DICOM_IN_PROCESS") != nullptr;
+  // A sanitizer report in the child process is a finding of ours.
+  auto child_failed = [](const iso::VolumeError& e) {
+    return std::string_view(e.what()).find("the DICOM reader exited with status") != std::string_view::npos;
+  };
   std::size_t series = 0;
   try {
-    const auto list = iso::list_dicom_series(path);
+    const auto list = in_process ? iso::list_dicom_series(path) : iso::list_dicom_series_isolated(path, 20);
     check(list);
     series = list.size();
-  } catch (const iso::VolumeError&) {
+  } catch (const iso::VolumeError& e) {
+    if (child_failed(e)) __builtin_trap();
   }
   // Without a choice (right for one series, a VolumeError listing them for several), then each of the first
   // three series the listing found by its position.
@@ -103,8 +124,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     iso::LoadOptions opts;
     if (n > 0) opts.series = std::to_string(n);
     try {
-      check(iso::load_dicom(path, opts));
-    } catch (const iso::VolumeError&) {
+      check(in_process ? iso::load_dicom(path, opts) : iso::load_dicom_isolated(path, opts, 20));
+    } catch (const iso::VolumeError& e) {
+      if (child_failed(e)) __builtin_trap();
     }
   }
   return 0;

@@ -117,8 +117,11 @@ TEST(DicomSeries, LocalizersAndOtherGeometriesAreLeftOutAndCounted) {
 TEST(DicomSeries, TiltSkewDuplicatesAndColourAreRefused) {
   SeriesGroup tilted = series_at({0, 1, 2, 3});
   for (std::size_t k = 0; k < 4; ++k) tilted.images[k].position[1] += 0.2 * double(k);  // 11.3° of shear
-  tilted.images[0].gantry_tilt = 11.3;
-  EXPECT_THAT(plan_error(tilted), HasSubstr("gantry tilt of 11.31°, GantryDetectorTilt says so"));
+  EXPECT_THAT(plan_error(tilted), HasSubstr("drift 0.6 mm sideways over 3 mm (a gantry tilt of 11.31°)"));
+  // The attribute alone is refused too: the geometry then contradicts the acquisition.
+  SeriesGroup tagged = series_at({0, 1, 2, 3});
+  tagged.images[2].gantry_tilt = -12;
+  EXPECT_THAT(plan_error(tagged), HasSubstr("z2.000000.dcm: GantryDetectorTilt is -12.00°: tilted acquisitions are refused"));
 
   SeriesGroup skewed = series_at({0, 1, 2});
   for (auto& h : skewed.images) h.orientation = {1, 0, 0, 0.1, 0.995, 0};
@@ -213,6 +216,108 @@ TEST(DicomSeries, ParsesDecimalStringsAsDicomPadsThem) {
   EXPECT_EQ(iso::dicom_detail::parse_decimals(std::string("4\\x\\5", 5), v, 3), 1);
   EXPECT_EQ(iso::dicom_detail::parse_decimals(std::string("7\0", 2), v, 3), 1);
   EXPECT_EQ(iso::dicom_detail::parse_decimals("nan\\1", v, 2), 0);
+}
+
+// ---- element lengths, checked before GDCM sees a file ----
+
+/// Explicit VR little endian elements, written by hand so that lengths can lie.
+struct DicomBytes {
+  std::vector<unsigned char> b = std::vector<unsigned char>(128, 0);
+  DicomBytes() { text("DICM"); }
+  void text(const std::string& t) { b.insert(b.end(), t.begin(), t.end()); }
+  void u16(unsigned v) { b.push_back(static_cast<unsigned char>(v)), b.push_back(static_cast<unsigned char>(v >> 8)); }
+  void u32(std::uint32_t v) { u16(v & 0xFFFF), u16(v >> 16); }
+  void tag(unsigned g, unsigned e) { u16(g), u16(e); }
+  void element(unsigned g, unsigned e, const char* vr, const std::string& value, std::uint32_t claimed = 0) {
+    tag(g, e);
+    text(vr);
+    const bool long_vr = std::string("OBOWSQUNUT").find(vr) != std::string::npos;
+    const std::uint32_t length = claimed ? claimed : static_cast<std::uint32_t>(value.size());
+    if (long_vr) u16(0), u32(length);
+    else u16(length);
+    text(value);
+  }
+  std::string check() const {
+    try {
+      iso::dicom_detail::check_element_lengths(b.data(), b.size(), b.size(), "f.dcm");
+    } catch (const iso::dicom_detail::TruncatedPixelData& e) {
+      return std::string("pixel data: ") + e.what();
+    } catch (const iso::VolumeError& e) {
+      return e.what();
+    }
+    return "(no error)";
+  }
+};
+
+DicomBytes with_meta() {
+  DicomBytes d;
+  d.element(0x0002, 0x0010, "UI", std::string("1.2.840.10008.1.2.1\0", 20));
+  d.element(0x0008, 0x0060, "CS", "CT");
+  return d;
+}
+
+TEST(DicomLengths, AWholeFileWithSequencesAndFragmentsPasses) {
+  DicomBytes d = with_meta();
+  // A defined-length sequence with one defined-length item holding one element.
+  DicomBytes inner;
+  inner.b.clear();
+  inner.element(0x0018, 0x0088, "DS", "1.5 ");
+  d.element(0x5200, 0x9229, "SQ", "", static_cast<std::uint32_t>(8 + inner.b.size()));
+  d.tag(0xFFFE, 0xE000), d.u32(static_cast<std::uint32_t>(inner.b.size()));
+  d.b.insert(d.b.end(), inner.b.begin(), inner.b.end());
+  // Encapsulated pixel data: undefined length, an offset table and one fragment of bytes that look like a tag
+  // with a huge length (they must be skipped, not walked), then the delimiter.
+  d.tag(0x7FE0, 0x0010), d.text("OB"), d.u16(0), d.u32(0xFFFFFFFF);
+  d.tag(0xFFFE, 0xE000), d.u32(0);
+  d.tag(0xFFFE, 0xE000), d.u32(12);
+  d.tag(0x0008, 0x0010), d.text("OB"), d.u16(0), d.u32(0x7FFFFFFF);
+  d.tag(0xFFFE, 0xE0DD), d.u32(0);
+  EXPECT_EQ(d.check(), "(no error)");
+}
+
+TEST(DicomLengths, ALyingLengthIsRefusedWhereverItIs) {
+  DicomBytes top = with_meta();
+  top.element(0x0008, 0x103E, "LO", "desc", 0xFFF0);
+  EXPECT_THAT(top.check(), HasSubstr("f.dcm: truncated or damaged: element (0008,103E) at byte"));
+
+  // Inside a sequence item (what made GDCM allocate 1.7 GB for a 2 KB file).
+  DicomBytes nested = with_meta();
+  nested.element(0x5200, 0x9230, "SQ", "", 0xFFFFFFFF);
+  nested.tag(0xFFFE, 0xE000), nested.u32(0xFFFFFFFF);
+  nested.element(0x0020, 0x0032, "OB", "", 0x6A000000);
+  EXPECT_THAT(nested.check(), HasSubstr("element (0020,0032)"));
+
+  DicomBytes item = with_meta();
+  item.element(0x5200, 0x9230, "SQ", "", 0xFFFFFFFF);
+  item.tag(0xFFFE, 0xE000), item.u32(0x40000000);
+  EXPECT_THAT(item.check(), HasSubstr("an item at byte"));
+
+  DicomBytes unordered = with_meta();
+  unordered.element(0x002A, 0x0002, "US", "ab");
+  unordered.element(0x0028, 0x0004, "CS", "MONOCHROME2 ");
+  EXPECT_THAT(unordered.check(), HasSubstr("element (0028,0004) out of ascending tag order"));
+
+  DicomBytes junk = with_meta();
+  junk.tag(0x0010, 0x0010), junk.text("\x01\x02"), junk.u16(4), junk.text("abcd");
+  EXPECT_THAT(junk.check(), HasSubstr("no value representation"));
+}
+
+TEST(DicomLengths, CutPixelDataIsItsOwnError) {
+  DicomBytes d = with_meta();
+  d.element(0x7FE0, 0x0010, "OW", std::string(100, 'x'), 200);
+  EXPECT_THAT(d.check(), HasSubstr("pixel data: f.dcm: truncated: its pixel data needs 200 bytes, the file holds 100"));
+  // Of a file read only in part (a header prefix), lengths are checked against the whole file's size.
+  EXPECT_NO_THROW(iso::dicom_detail::check_element_lengths(d.b.data(), d.b.size(), d.b.size() + 100, "f.dcm"));
+}
+
+TEST(DicomLengths, ImplicitVrIsWalkedByItsTransferSyntax) {
+  DicomBytes d;
+  d.element(0x0002, 0x0010, "UI", std::string("1.2.840.10008.1.2\0", 18));
+  d.tag(0x0008, 0x0060), d.u32(2), d.text("CT");
+  d.tag(0x0028, 0x0010), d.u32(2), d.u16(3);
+  EXPECT_EQ(d.check(), "(no error)");
+  d.tag(0x7FE0, 0x0010), d.u32(1000), d.text("short");
+  EXPECT_THAT(d.check(), HasSubstr("truncated: its pixel data needs 1000 bytes"));
 }
 
 }  // namespace

@@ -274,6 +274,19 @@ TEST(VolumeIo, RawGzipWithProgress) {
   EXPECT_DOUBLE_EQ(reports.back(), 1.0);
 }
 
+// A gzip bomb stops at LoadOptions::max_bytes (the server's memory budget) instead of taking the machine's memory.
+TEST(VolumeIo, InflatingStopsAtTheLoadLimit) {
+  TempDir dir;
+  const std::string path = dir.file("bomb_256x256x64_uint8.raw.gz");
+  write_gzip(path, Bytes(std::size_t{256} * 256 * 64, 0));  // 4 MiB of zeros: about 4 KiB compressed
+  iso::LoadOptions small;
+  small.max_bytes = std::uint64_t{1} << 20;
+  EXPECT_THAT(error_of([&] { iso::load_volume(path, small); }), HasSubstr("inflates past 1 MiB"));
+  iso::LoadOptions enough;
+  enough.max_bytes = std::uint64_t{4} << 20;
+  EXPECT_EQ(iso::load_volume(path, enough).voxel_count(), std::size_t{256} * 256 * 64);
+}
+
 TEST(VolumeIo, ConcatenatedGzipMembers) {
   TempDir dir;
   const std::string path = dir.file("two_4x3x2_uint8.raw.gz");

@@ -49,4 +49,10 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path);
 /// a non-orthogonal orientation, an undecodable transfer syntax, colour images, a truncated file.
 Volume load_dicom(const std::string& path, const LoadOptions& opts = {}, const ProgressFn& progress = {});
 
+/// The same two, run in a forked child process: GDCM (as Debian builds it) asserts on some damaged files, and an
+/// abort there must end the child, not the caller. A child that dies, or runs past `timeout_s`, is a VolumeError;
+/// no progress is reported. The server reads every DICOM source this way (LoadOptions::isolate).
+Volume load_dicom_isolated(const std::string& path, const LoadOptions& opts, double timeout_s = 120);
+std::vector<DicomSeriesInfo> list_dicom_series_isolated(const std::string& path, double timeout_s = 120);
+
 }  // namespace iso

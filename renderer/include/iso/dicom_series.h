@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -35,6 +36,9 @@ struct ImageHeader {
   /// Multi-frame files: each frame's ImagePositionPatient (enhanced files' per-frame groups), when given.
   std::vector<std::array<double, 3>> frame_positions;
   int frame = 0;              ///< which frame of the file a planned slice is
+  /// Why its pixels cannot be read (a truncated pixel data element), found before any pixel was decoded: a
+  /// series planned with this image fails with it, while listings still show the series.
+  std::string damage;
 };
 
 /// Images of one SeriesInstanceUID, in no particular order.
@@ -64,7 +68,7 @@ struct SlicePlan {
 SlicePlan plan_series(const SeriesGroup& series, const std::string& what);
 
 /// The series' summary for list_dicom_series (never throws: problems show up as usable = 0).
-DicomSeriesInfo describe_series(const SeriesGroup& series);
+DicomSeriesInfo describe_series(const SeriesGroup& series, const std::string& what);
 
 /// Picks the series LoadOptions::series names (a UID or a 1-based position), or the only one. Throws VolumeError
 /// listing the choices when there are several and none is named, or when the name matches none.
@@ -79,5 +83,20 @@ int parse_decimals(const std::string& text, double* out, int n);
 /// floats with the image's rescale applied, keeping only bits_stored bits (sign-extended when signed).
 /// Throws VolumeError on a short buffer.
 void decode_frame(const ImageHeader& h, const unsigned char* bytes, std::size_t size, float* out);
+
+/// Walks the element structure of a DICOM file's first `size` bytes (of `total` in the whole file) and throws
+/// VolumeError naming `what` when an element claims more bytes than the file holds: a file cut short, or a
+/// hostile length. GDCM allocates whatever an element claims before it reads (a 2 KB file can make it take
+/// 1.7 GB), and pads a cut pixel data element with zeros; this check runs before GDCM sees the bytes. It reads
+/// only tags and lengths (the group 0002 transfer syntax included): no value leaves it. A file without the PS3.10
+/// preamble and meta group, or with a deflated data set, is refused: GDCM would read those in ways not walked.
+void check_element_lengths(const unsigned char* data, std::size_t size, std::uint64_t total, const std::string& what);
+
+/// What check_element_lengths throws when only the pixel data (7FE0,0010) is cut short: the header before it
+/// is whole, and safe to read.
+class TruncatedPixelData : public VolumeError {
+ public:
+  using VolumeError::VolumeError;
+};
 
 }  // namespace iso::dicom_detail

@@ -77,7 +77,16 @@ struct LoadOptions {
   /// --series (DICOM folders with several series): a SeriesInstanceUID, or N for the N-th series (1-based) in
   /// the order list_dicom_series gives.
   std::optional<std::string> series;
+  /// The most bytes a load may inflate (gzip data) or allocate for samples: a small hostile file must not claim
+  /// gigabytes. The server sets its memory budget; unset, kMaxLoadBytes.
+  std::optional<std::uint64_t> max_bytes;
+  /// DICOM: parse in a child process (dicom.h, load_dicom_isolated), so that a crash in GDCM on a hostile file
+  /// cannot take the caller down. The server sets it; the command line does not (it is its own process).
+  bool isolate = false;
 };
+
+/// The default of LoadOptions::max_bytes: the largest volume (2^31 voxels of float64) and a header.
+constexpr std::uint64_t kMaxLoadBytes = (std::uint64_t{16} << 30) + (std::uint64_t{1} << 20);
 
 /// Called with a fraction in [0,1] during long loads (decompression); may be empty.
 using ProgressFn = std::function<void(double)>;
@@ -93,12 +102,14 @@ Volume load_volume(const std::string& path, const LoadOptions& opts = {}, const 
 
 /// Reads a whole file, transparently gunzipping when it starts with the gzip magic. Throws VolumeError
 /// (naming the file) on a missing file or a truncated/corrupt gzip stream.
-std::vector<std::uint8_t> read_file_bytes(const std::string& path, const ProgressFn& progress = {});
+std::vector<std::uint8_t> read_file_bytes(const std::string& path, const ProgressFn& progress = {},
+                                          std::uint64_t max_inflated = kMaxLoadBytes);
 
 /// Inflates a gzip (or zlib) stream held in memory, concatenated gzip members included. `what` names the source
-/// in errors; a truncated or corrupt stream throws VolumeError. Progress reports compressed bytes consumed.
+/// in errors; a truncated or corrupt stream, or one inflating past `max_out` bytes, throws VolumeError. Progress
+/// reports compressed bytes consumed.
 std::vector<std::uint8_t> gunzip_bytes(const std::uint8_t* data, std::size_t size, const std::string& what,
-                                       const ProgressFn& progress = {});
+                                       const ProgressFn& progress = {}, std::uint64_t max_out = kMaxLoadBytes);
 
 /// The format readers behind load_volume, for callers that know the format. Each applies `opts` (a given spacing
 /// overrides the file's) and checks the result the same way load_volume does.
