@@ -119,7 +119,7 @@ const char* const kVolumeSuffixes[] = {".raw.gz", ".raw", ".nrrd", ".nhdr", ".ni
 
 /// The datasets of one DICOM source: one per series (see scan_data_dir).
 std::vector<DatasetSpec> dicom_specs(const std::string& path, const std::string& base) {
-  const auto series = list_dicom_series(path);
+  const auto series = list_dicom_series_isolated(path);
   std::vector<DatasetSpec> out;
   if (series.empty()) return out;
   if (series.size() == 1) {
@@ -375,7 +375,7 @@ std::optional<std::string> check_dataset(const DatasetSpec& spec) {
   if (!dicom_supported()) return "'" + path + "' is DICOM, and this build reads no DICOM (built without GDCM)";
   std::vector<DicomSeriesInfo> series;
   try {
-    series = list_dicom_series(path);
+    series = list_dicom_series_isolated(path);
   } catch (const std::exception& e) {
     return std::string(e.what());
   }

@@ -283,7 +283,9 @@ std::shared_ptr<const Volume> DatasetRegistry::ensure_volume(const std::string& 
   int last_decile = -1;
   std::shared_ptr<const Volume> vol;
   try {
-    Volume v = load_volume(spec.path, spec.load, [&](double f) {
+    LoadOptions load = spec.load;
+    load.isolate = true;  // DICOM is parsed in a child process: GDCM's asserts must not end the server
+    Volume v = load_volume(spec.path, load, [&](double f) {
       const int decile = static_cast<int>(f * 10);
       if (decile != last_decile) {
         last_decile = decile;

@@ -262,7 +262,11 @@ HttpResponse Service::load_upload(Upload& u) {
   std::shared_ptr<const Volume> volume;
   const auto t0 = std::chrono::steady_clock::now();
   try {
-    volume = std::make_shared<const Volume>(load_volume(loading));
+    // Inflating (a .nii.gz, a zipped series) stops at the memory budget: a small upload must not claim more.
+    LoadOptions options;
+    options.max_bytes = registry_->memory_budget();
+    options.isolate = true;  // a hostile zipped series must not take GDCM, and the server with it, down
+    volume = std::make_shared<const Volume>(load_volume(loading, options));
   } catch (const std::bad_alloc&) {
     return refuse(413, proto::ErrorCode::too_large, "the uploaded volume does not fit in the server's memory");
   } catch (const std::exception& e) {

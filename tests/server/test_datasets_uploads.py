@@ -377,6 +377,25 @@ class UploadTest(unittest.TestCase):
             for value in CANARIES.values():
                 self.assertNotIn(value, everything)
 
+    def test_a_file_that_makes_gdcm_abort_is_refused_and_the_server_goes_on(self):
+        # 563 bytes found by tests/fuzz (fuzz_dicom): GDCM, as Debian builds it, fails an assert() on it and aborts
+        # the process that parses it. The server parses DICOM in a child process: the upload is refused, the file
+        # is not kept, and the same server renders for the next request.
+        if not dicom_supported():
+            self.skipTest("this build reads no DICOM")
+        with open(os.path.join(ROOT, "tests", "server", "data", "gdcm_asserts_on_this.dcm"), "rb") as f:
+            poison = f.read()
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("series/poison.dcm", poison)
+        with UploadServer(log_level="info") as server:
+            status, info = server.upload("poison", buf.getvalue())
+            self.assertEqual(status, 400, info)
+            self.assertIn("signal", info["error"]["message"])
+            self.assertEqual(server.files(), [])
+            status, _, _ = server.render("sphere", 0.5, [47, 47, 47])
+            self.assertEqual(status, 200)
+
     def test_bad_uploads_are_refused_and_leave_no_file(self):
         cfg = {"max_upload_bytes": 200000}
         with UploadServer(config=cfg, log_level="info") as server:
