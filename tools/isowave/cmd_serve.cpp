@@ -20,6 +20,8 @@ struct ServeArgs {
   std::string gpu_memory_budget = "auto";
   std::string port_file, web_root;
   std::string admin_token_file, instance;
+  std::string upload_token_file, max_upload_bytes = "1GiB";
+  bool hide_descriptions = false, allow_upload = false;
   double drain_timeout = 30;
   std::vector<std::string> allow_origin;
   std::vector<std::string> allow_host;
@@ -73,6 +75,12 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--admin-token-file"))
     c.admin_token = as_flag("--admin-token-file", [&] { return server::read_token_file(a.admin_token_file); });
   if (given("--instance")) c.instance = a.instance;
+  if (given("--hide-descriptions")) c.hide_descriptions = a.hide_descriptions;
+  if (given("--allow-upload")) c.allow_upload = a.allow_upload;
+  if (given("--upload-token-file"))
+    c.upload_token = as_flag("--upload-token-file", [&] { return server::read_token_file(a.upload_token_file); });
+  if (given("--max-upload-bytes"))
+    c.max_upload_bytes = as_flag("--max-upload-bytes", [&] { return server::parse_byte_size(a.max_upload_bytes); });
   if (given("--drain-timeout")) c.drain_timeout_s = a.drain_timeout;
   if (given("--backend")) c.backend = a.backend;
   if (given("--threads")) c.threads = a.threads;
@@ -116,8 +124,19 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--config", a->config_file, "JSON config file (keys as the flags, '_' for '-'); flags override it");
   cmd->add_option("--dataset", a->datasets,
                   "NAME=PATH[,spacing=sx,sy,sz][,dims=X,Y,Z][,dtype=T][,endian=E][,downsample=F][,mode=M]"
-                  "[,levels=L][,cell_ranges=on|off][,preload=1,2,3] (repeatable)");
-  cmd->add_option("--data-dir", a->data_dir, "Also serve every readable volume in this folder");
+                  "[,levels=L][,cell_ranges=on|off][,preload=1,2,3][,series=N|UID] (repeatable; PATH may be a "
+                  "DICOM folder, .zip or .dcm)");
+  cmd->add_option("--data-dir", a->data_dir,
+                  "Also serve every readable volume in this folder (each DICOM series of its sub-folders, .zip and "
+                  ".dcm files too); uploads land here");
+  cmd->add_flag("--hide-descriptions", a->hide_descriptions,
+                "Leave DICOM series descriptions out of the datasets listing (they may name a person)");
+  cmd->add_flag("--allow-upload", a->allow_upload,
+                "Take uploads (POST /api/datasets: NRRD, NIfTI or a zipped DICOM series) into --data-dir; needs "
+                "--upload-token-file");
+  cmd->add_option("--upload-token-file", a->upload_token_file,
+                  "The upload token (first line of the file; sent as Authorization: Bearer; not --token's)");
+  cmd->add_option("--max-upload-bytes", a->max_upload_bytes, "Largest upload accepted")->capture_default_str();
   auto* tok = cmd->add_option("--token", a->token, "Require this token on /ws, /api/* and /metrics");
   cmd->add_option("--token-file", a->token_file, "Read the token from this file (first line)")->excludes(tok);
   cmd->add_option("--admin-token-file", a->admin_token_file,
