@@ -108,6 +108,28 @@ export async function launchBrowser({ ignoreHTTPSErrors = false } = {}) {
 }
 
 /** A new page that records console errors and page errors (the "no console errors" check). */
+/**
+ * Starts a server with `args` and a browser, runs body({ server, browser }), and tears both down in finally (also
+ * when the test fails: the server's log is added to the error, every page is screenshotted as NAME-final).
+ */
+export async function withServerAndBrowser(name, args, body) {
+  const server = await startServer(args);
+  let browser;
+  try {
+    browser = await launchBrowser();
+    await body({ server, browser });
+  } catch (err) {
+    if (server.log) err.message += `\n--- server log ---\n${server.log.slice(-2000)}`;
+    throw err;
+  } finally {
+    if (browser) {
+      for (const p of browser.context.pages()) await screenshot(p, `${name}-final`).catch(() => {});
+      await browser.close();
+    }
+    await server.stop();
+  }
+}
+
 export async function openPage(browser, url, { width = 1280, height = 800 } = {}) {
   const page = await browser.context.newPage();
   await page.setViewportSize({ width, height });

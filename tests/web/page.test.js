@@ -9,23 +9,11 @@ const TORUS = ['--dataset', 'torus=synth:torus:48,preload=3'];
 
 /** One server and one browser per test, both torn down in finally (also when the test fails). */
 async function withPage(name, body, { args = h.SPHERE } = {}) {
-  const server = await h.startServer(args);
-  let browser;
-  try {
-    browser = await h.launchBrowser();
+  await h.withServerAndBrowser(name, args, async ({ server, browser }) => {
     const page = await h.openPage(browser, server.url, VIEWPORT);
     await h.waitSettled(page);
     await body({ page, server, browser });
-  } catch (err) {
-    if (server.log) err.message += `\n--- server log ---\n${server.log.slice(-2000)}`;
-    throw err;
-  } finally {
-    if (browser) {
-      for (const p of browser.context.pages()) await h.screenshot(p, `${name}-final`).catch(() => {});
-      await browser.close();
-    }
-    await server.stop();
-  }
+  });
 }
 
 const hash = (page) => page.evaluate(() => location.hash);

@@ -40,23 +40,7 @@ const VIEWS = {
 };
 const OPPOSITE = { L: 'R', R: 'L', A: 'P', P: 'A', S: 'I', I: 'S' };
 
-async function withServer(name, args, body) {
-  const server = await h.startServer(args);
-  let browser;
-  try {
-    browser = await h.launchBrowser();
-    await body({ server, browser });
-  } catch (err) {
-    if (server.log) err.message += `\n--- server log ---\n${server.log.slice(-2000)}`;
-    throw err;
-  } finally {
-    if (browser) {
-      for (const p of browser.context.pages()) await h.screenshot(p, `${name}-final`).catch(() => {});
-      await browser.close();
-    }
-    await server.stop();
-  }
-}
+const withServer = h.withServerAndBrowser;
 
 async function patientVolume() {
   const dir = await mkdtemp(path.join(tmpdir(), 'isowave-patient-'));
