@@ -6,7 +6,9 @@
 #include <cmath>
 #include <cstring>
 
+#include "iso/dicom.h"
 #include "iso/dicom_series.h"
+#include "support/test_support.h"
 
 namespace {
 
@@ -216,6 +218,31 @@ TEST(DicomSeries, ParsesDecimalStringsAsDicomPadsThem) {
   EXPECT_EQ(iso::dicom_detail::parse_decimals(std::string("4\\x\\5", 5), v, 3), 1);
   EXPECT_EQ(iso::dicom_detail::parse_decimals(std::string("7\0", 2), v, 3), 1);
   EXPECT_EQ(iso::dicom_detail::parse_decimals("nan\\1", v, 2), 0);
+}
+
+// ---- a real series: the CPTAC-SAR MR scout of ../shared/data (3 axial slices, zipped; SOURCES.md) ----
+
+TEST(DataDicom, RealMrScoutZipLoadsAsThreeAxialSlices) {
+  ISO_REQUIRE_SHARED();
+  const std::string path = iso::test::shared_path("data/dicom/cptac-sar_mr_scout_3slices.zip");
+  if (!iso::dicom_supported()) GTEST_SKIP() << "this build reads no DICOM";
+  const auto series = iso::list_dicom_series(path);
+  ASSERT_EQ(series.size(), 1u);
+  EXPECT_EQ(series[0].modality, "MR");
+  EXPECT_EQ(series[0].usable, 3);
+  EXPECT_EQ(series[0].problem, "");
+  for (const iso::Volume& v : {iso::load_dicom(path), iso::load_dicom_isolated(path, {})}) {
+    EXPECT_EQ(v.dims, (std::array<int, 3>{512, 512, 3}));
+    EXPECT_NEAR(v.spacing[0], 0.976562, 1e-6);
+    EXPECT_NEAR(v.spacing[2], 12.0, 1e-6);
+    ASSERT_TRUE(v.orientation.has_value());
+    EXPECT_EQ(v.orientation->axes[2], (std::array<double, 3>{0, 0, 1}));
+    EXPECT_EQ(v.modality, "MR");
+    EXPECT_EQ(v.unit, "");
+    const auto range = v.value_range();
+    EXPECT_EQ(range[0], 0.0f);
+    EXPECT_EQ(range[1], 346.0f);
+  }
 }
 
 // ---- element lengths, checked before GDCM sees a file ----
