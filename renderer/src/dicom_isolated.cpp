@@ -7,6 +7,7 @@
 /// The child sends its answer through a pipe in a small private format; a child that dies, or outlives its
 /// deadline, is an error.
 
+#include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -14,6 +15,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <chrono>
 #include <cstring>
 #include <string>
@@ -67,11 +69,55 @@ void write_all(int fd, const std::string& bytes) {
   }
 }
 
-/// Runs `work` (which fills a Writer, or throws VolumeError) in a child; returns what it wrote. `what` names the
-/// source in errors.
-std::string run_in_child(const std::string& what, double timeout_s, const std::function<void(Writer&)>& work) {
+/// The child's process and the read end of its pipe: on every way out of run_in_child (an exception included)
+/// the child is killed if it still runs, reaped, and the descriptor closed.
+struct ChildGuard {
+  pid_t pid = -1;
+  int fd = -1;
+  bool reaped = false;
+  int status = 0;
+  int wait() {
+    while (!reaped && ::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    reaped = true;
+    return status;
+  }
+  ~ChildGuard() {
+    if (fd >= 0) ::close(fd);
+    if (pid > 0 && !reaped) {
+      ::kill(pid, SIGKILL);
+      wait();
+    }
+  }
+};
+
+/// The child's side: no descriptor of the parent's but the pipe (a listening port must close with the
+/// parent), dies with the parent, is the first the OOM killer takes, and crashes by its signal.
+void enter_child(int keep_fd, pid_t parent) {
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != parent) ::_exit(1);  // the parent died before the line above
+  if (FILE* f = std::fopen("/proc/self/oom_score_adj", "w")) {
+    std::fputs("1000", f);
+    std::fclose(f);
+  }
+  // Crashes end the child by their signal, whatever handlers the parent installed (a fuzzer's, a debugger's):
+  // the parent reads the signal and answers with an error.
+  for (int sig : {SIGABRT, SIGSEGV, SIGBUS, SIGFPE, SIGILL}) ::signal(sig, SIG_DFL);
+  const bool closed = (keep_fd <= 3 || ::close_range(3, static_cast<unsigned>(keep_fd) - 1, 0) == 0) &&
+                      ::close_range(static_cast<unsigned>(keep_fd) + 1, ~0U, 0) == 0;
+  if (!closed)  // close_range unavailable (kernels before 5.9): one by one
+    for (int fd = 3; fd < 65536; ++fd)
+      if (fd != keep_fd) ::close(fd);
+}
+
+/// Runs `work` (which fills a Writer, or throws VolumeError) in a child; returns what it wrote, its first byte
+/// the kind ('V'). `what` names the source in errors; an answer longer than `max_answer` is refused.
+std::string run_in_child(const std::string& what, double timeout_s, std::uint64_t max_answer,
+                         const std::function<void(Writer&)>& work) {
   int fds[2];
-  if (::pipe(fds) != 0) throw VolumeError(what + ": cannot start the DICOM reader (pipe: " + std::strerror(errno) + ")");
+  if (::pipe2(fds, O_CLOEXEC) != 0)
+    throw VolumeError(what + ": cannot start the DICOM reader (pipe: " + std::strerror(errno) + ")");
+  const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
     ::close(fds[0]);
@@ -79,33 +125,25 @@ std::string run_in_child(const std::string& what, double timeout_s, const std::f
     throw VolumeError(what + ": cannot start the DICOM reader (fork: " + std::strerror(errno) + ")");
   }
   if (pid == 0) {
-    // The child: one thread (the caller's), a copy of the parent's memory. It must not return into the caller,
-    // keeps none of the parent's sockets (a listening port must close with the parent), and dies with it.
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-    // Crashes end the child by their signal, whatever handlers the parent installed (a fuzzer's, a debugger's):
-    // the parent reads the signal and answers with an error.
-    for (int sig : {SIGABRT, SIGSEGV, SIGBUS, SIGFPE, SIGILL}) ::signal(sig, SIG_DFL);
+    // The child: one thread (the caller's), a copy of the parent's memory. It must not return into the caller.
     ::close(fds[0]);
-    if (fds[1] > 3) ::close_range(3, static_cast<unsigned>(fds[1]) - 1, 0);
-    ::close_range(static_cast<unsigned>(fds[1]) + 1, ~0U, 0);
+    enter_child(fds[1], parent);
     Writer w;
-    char kind = 'V';
+    w.out.push_back('V');
     try {
       work(w);
     } catch (const std::exception& e) {
-      w.out.clear();
+      w.out.assign(1, 'E');
       w.put_string(e.what());
-      kind = 'E';
     }
-    std::string message(1, kind);
-    message += w.out;
-    write_all(fds[1], message);
+    write_all(fds[1], w.out);
     ::_exit(0);
   }
   ::close(fds[1]);
+  ChildGuard child{pid, fds[0]};
   std::string answer;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  bool timed_out = false;
+  bool timed_out = false, too_long = false;
   char buf[1 << 16];
   for (;;) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
@@ -113,22 +151,23 @@ std::string run_in_child(const std::string& what, double timeout_s, const std::f
       timed_out = true;
       break;
     }
-    pollfd p{fds[0], POLLIN, 0};
+    pollfd p{child.fd, POLLIN, 0};
     const int ready = ::poll(&p, 1, static_cast<int>(std::min<long long>(left.count(), 1000)));
-    if (ready < 0 && errno == EINTR) continue;
-    if (ready <= 0) continue;
-    const ssize_t n = ::read(fds[0], buf, sizeof buf);
+    if (ready <= 0) continue;  // EINTR or nothing yet
+    const ssize_t n = ::read(child.fd, buf, sizeof buf);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;
+    if (answer.size() + static_cast<std::size_t>(n) > max_answer) {
+      too_long = true;
+      break;
+    }
     answer.append(buf, static_cast<std::size_t>(n));
   }
-  ::close(fds[0]);
-  if (timed_out) ::kill(pid, SIGKILL);
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
+  if (timed_out || too_long) ::kill(pid, SIGKILL);
+  const int status = child.wait();
   if (timed_out)
     throw VolumeError(what + ": reading the DICOM source took longer than " + std::to_string(int(timeout_s)) + " s");
+  if (too_long) throw VolumeError(what + ": the DICOM reader's answer is larger than the volume may be");
   if (WIFSIGNALED(status))
     throw VolumeError(what + ": the DICOM reader failed on this input (GDCM stopped with signal " +
                       std::to_string(WTERMSIG(status)) + "): a damaged or hostile file");
@@ -138,17 +177,17 @@ std::string run_in_child(const std::string& what, double timeout_s, const std::f
     throw VolumeError(what + ": the DICOM reader exited with status " + std::to_string(WEXITSTATUS(status)));
   if (answer.empty()) throw VolumeError(what + ": the DICOM reader ended without an answer");
   if (answer[0] == 'E') {
-    const std::string rest = answer.substr(1);
-    Reader r{rest};
+    Reader r{answer, 1};
     throw VolumeError(r.get_string());
   }
-  return answer.substr(1);
+  return answer;
 }
 
 }  // namespace
 
 Volume load_dicom_isolated(const std::string& path, const LoadOptions& opts, double timeout_s) {
-  const std::string bytes = run_in_child(path, timeout_s, [&](Writer& w) {
+  const std::uint64_t max_answer = opts.max_bytes.value_or(kMaxLoadBytes) + (std::uint64_t{1} << 20);
+  const std::string bytes = run_in_child(path, timeout_s, max_answer, [&](Writer& w) {
     const Volume v = load_dicom(path, opts);
     for (int d : v.dims) w.put<std::int32_t>(d);
     for (double s : v.spacing) w.put(s);
@@ -163,7 +202,7 @@ Volume load_dicom_isolated(const std::string& path, const LoadOptions& opts, dou
     w.put<std::uint64_t>(v.samples.size());
     w.out.append(reinterpret_cast<const char*>(v.samples.data()), v.samples.size() * sizeof(float));
   });
-  Reader r{bytes};
+  Reader r{bytes, 1};
   Volume v;
   for (int& d : v.dims) d = r.get<std::int32_t>();
   for (double& s : v.spacing) s = r.get<double>();
@@ -186,7 +225,7 @@ Volume load_dicom_isolated(const std::string& path, const LoadOptions& opts, dou
 }
 
 std::vector<DicomSeriesInfo> list_dicom_series_isolated(const std::string& path, double timeout_s) {
-  const std::string bytes = run_in_child(path, timeout_s, [&](Writer& w) {
+  const std::string bytes = run_in_child(path, timeout_s, std::uint64_t{64} << 20, [&](Writer& w) {
     const auto list = list_dicom_series(path);
     w.put<std::uint64_t>(list.size());
     for (const auto& s : list) {
@@ -194,7 +233,7 @@ std::vector<DicomSeriesInfo> list_dicom_series_isolated(const std::string& path,
       for (int n : {s.number, s.images, s.usable, s.left_out, s.size[0], s.size[1]}) w.put<std::int32_t>(n);
     }
   });
-  Reader r{bytes};
+  Reader r{bytes, 1};
   std::vector<DicomSeriesInfo> out(static_cast<std::size_t>(std::min<std::uint64_t>(r.get<std::uint64_t>(), 100000)));
   for (auto& s : out) {
     for (std::string* t : {&s.uid, &s.modality, &s.description, &s.problem}) *t = r.get_string();

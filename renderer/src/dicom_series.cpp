@@ -18,6 +18,9 @@ namespace {
 
 using Vec = std::array<double, 3>;
 
+/// Slices of one series, frames of multi-frame files included: far past any scanner's, short of a header flood.
+constexpr int kMaxSlices = 1 << 16;
+
 double dot(const Vec& a, const Vec& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 Vec cross(const Vec& a, const Vec& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
@@ -52,6 +55,14 @@ void expand_frames(const ImageHeader& h, std::vector<ImageHeader>& out, const st
     out.push_back(h);
     return;
   }
+  // Checked before one header per frame is made: a small file may claim a billion frames.
+  if (h.frames > kMaxSlices)
+    throw VolumeError(h.file + ": " + std::to_string(h.frames) + " frames: more than " + std::to_string(kMaxSlices) +
+                      " slices in one series");
+  if (std::uint64_t(h.frames) * std::uint64_t(std::max(h.rows, 1)) * std::uint64_t(std::max(h.columns, 1)) >
+      (std::uint64_t{1} << 31))
+    throw VolumeError(h.file + ": " + std::to_string(h.frames) + " frames of " + std::to_string(h.columns) + "x" +
+                      std::to_string(h.rows) + " exceed the limit of 2^31 voxels");
   const bool per_frame = h.frame_positions.size() == static_cast<std::size_t>(h.frames);
   if (!per_frame && !(h.slice_spacing > 0))
     throw VolumeError(h.file + ": a multi-frame image (" + std::to_string(h.frames) +
@@ -119,7 +130,7 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
   SlicePlan plan;
   // Leave out localizers, then every image not of the most common geometry (rows, columns, orientation).
   int localizers = 0;
-  std::map<GeometryKey, int> geometry_count;
+  std::map<GeometryKey, std::int64_t> geometry_count;
   for (const auto& h : series.images) {
     if (is_localizer(h)) {
       ++localizers;
@@ -132,7 +143,7 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
   const auto main_geometry =
       std::max_element(geometry_count.begin(), geometry_count.end(),
                        [](const auto& a, const auto& b) { return a.second < b.second; })->first;
-  int other_geometry = 0;
+  std::int64_t other_geometry = 0;
   std::vector<ImageHeader> slices;
   for (const auto& h : series.images) {
     if (is_localizer(h)) continue;
@@ -142,10 +153,12 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
     }
     expand_frames(h, slices, what);
   }
-  plan.left_out = localizers + other_geometry;
+  plan.left_out = static_cast<int>(std::min<std::int64_t>(localizers + other_geometry, 1 << 30));
   if (localizers > 0) plan.warnings.push_back(std::to_string(localizers) + " localizer image(s) left out");
   if (other_geometry > 0)
     plan.warnings.push_back(std::to_string(other_geometry) + " image(s) of another size or orientation left out");
+  if (slices.size() > static_cast<std::size_t>(kMaxSlices))
+    throw VolumeError(what + ": more than " + std::to_string(kMaxSlices) + " slices in one series");
 
   const ImageHeader& first = slices.front();
   if (first.samples_per_pixel != 1)
@@ -231,10 +244,17 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
       throw VolumeError(sl.file + buf);
     }
   // Positions must move along the normal: a sideways drift is a gantry tilt, and the volume would be sheared.
-  const Vec span = sub(plan.slices.back().position, plan.slices.front().position);
-  const double along_span = dot(span, normal);
-  const Vec drift = sub(span, Vec{along_span * normal[0], along_span * normal[1], along_span * normal[2]});
-  if (norm(drift) > 0.01 * std::abs(along_span) + 1e-3) {
+  // Every slice is checked against the first (two interleaved stacks would pass a first-to-last check).
+  Vec drift{0, 0, 0}, span{0, 0, 0};
+  double along_span = 0;
+  for (const auto& sl : plan.slices) {
+    const Vec d = sub(sl.position, plan.slices.front().position);
+    const double a = dot(d, normal);
+    const Vec side = sub(d, Vec{a * normal[0], a * normal[1], a * normal[2]});
+    if (norm(side) > 0.01 * std::abs(a) + 1e-3 && norm(side) > norm(drift)) drift = side, span = d, along_span = a;
+  }
+  (void)span;
+  if (norm(drift) > 0) {
     char buf[200];
     std::snprintf(buf, sizeof buf, ": the slices drift %.3g mm sideways over %.3g mm (a gantry tilt of %.2f°): "
                   "the volume would be sheared; resample it to an orthogonal grid first",
@@ -242,6 +262,8 @@ SlicePlan plan_series(const SeriesGroup& series, const std::string& what) {
     throw VolumeError(what + buf);
   }
 
+  if (!first.has_pixel_spacing)
+    plan.warnings.push_back("no PixelSpacing: 1 mm between rows and between columns assumed");
   plan.dims = {first.columns, first.rows, static_cast<int>(plan.slices.size())};
   plan.spacing = {first.pixel_spacing[1], first.pixel_spacing[0], spacing};
   plan.orientation.axes = {row, col, normal};
@@ -259,7 +281,9 @@ DicomSeriesInfo describe_series(const SeriesGroup& series, const std::string& wh
   info.number = h.series_number;
   info.modality = h.modality;
   info.description = h.description;
-  for (const auto& img : series.images) info.images += img.frames;
+  std::int64_t images = 0;
+  for (const auto& img : series.images) images += img.frames;
+  info.images = static_cast<int>(std::min<std::int64_t>(images, 1 << 30));
   try {
     const SlicePlan plan = plan_series(series, what);
     info.usable = static_cast<int>(plan.slices.size());
@@ -436,7 +460,10 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
         if (length != kUndefined && pos + header + length > total)
           throw VolumeError(what + ": truncated or damaged: an item at byte " + std::to_string(pos) + " claims " +
                             std::to_string(length) + " bytes, the file holds " + std::to_string(total));
-        levels.push_back({length == kUndefined ? kOpen : pos + header + length, 0, false});
+        const std::uint64_t end = length == kUndefined ? kOpen : pos + header + length;
+        if (end != kOpen && levels.back().end != kOpen && end > levels.back().end)
+          throw damaged(pos, "an item running past the end of its sequence");
+        levels.push_back({end, 0, false});
       } else if (element == 0xE00D) {  // item delimiter: the item's data set ends
         if (levels.back().sequence || levels.size() < 2) throw damaged(pos, "an item delimiter outside an item");
         levels.pop_back();
@@ -467,8 +494,10 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
       length = c.u32(pos + 4);
     }
     if (length == kUndefined) {  // a sequence (or encapsulated pixel data): its items follow
-      // An undefined-length UN holds implicit-VR elements inside an explicit data set: not walked further.
-      if (explicit_vr && data[pos + 4] == 'U' && data[pos + 5] == 'N') return;
+      // An undefined-length UN holds implicit-VR elements inside an explicit data set, which GDCM reads on:
+      // refused rather than left unwalked.
+      if (explicit_vr && data[pos + 4] == 'U' && data[pos + 5] == 'N')
+        throw damaged(pos, "a sequence stored as UN (" + hex4(group) + "," + hex4(element) + ") is not read");
       if (group == 0x7FE0 && element == 0x0010) in_fragments = true;
       else levels.push_back({kOpen, 0, true});
       pos += header;
@@ -495,6 +524,8 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
     const bool is_sequence = (explicit_vr && data[pos + 4] == 'S' && data[pos + 5] == 'Q') ||
                              (!explicit_vr && length >= 8 && pos + header + 4 <= size &&
                               c.u16(pos + header) == 0xFFFE && c.u16(pos + header + 2) == 0xE000);
+    if (levels.back().end != kOpen && pos + header + length > levels.back().end)
+      throw damaged(pos, "element (" + hex4(group) + "," + hex4(element) + ") running past the end of its item");
     if (is_sequence && length > 0) {
       levels.push_back({pos + header + length, 0, true});
       pos += header;

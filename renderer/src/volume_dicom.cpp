@@ -121,7 +121,11 @@ std::string entry_name(unzFile zip, const std::string& path, std::uint64_t* size
   if (unzGetCurrentFileInfo64(zip, &info, raw_name, sizeof raw_name, nullptr, 0, nullptr, 0) != UNZ_OK)
     throw VolumeError(path + ": a damaged archive (an entry cannot be read)");
   if (size) *size = info.uncompressed_size;
-  const std::string name = raw_name;
+  // minizip leaves the name unterminated when it fills the buffer; control characters would reach messages.
+  std::string name(raw_name, strnlen(raw_name, sizeof raw_name));
+  if (info.size_filename >= sizeof raw_name) throw VolumeError(path + ": an entry name longer than 1023 bytes");
+  for (char& ch : name)
+    if (static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f) ch = '?';
   return !name.empty() && name.back() == '/' ? std::string() : name;
 }
 
@@ -387,6 +391,7 @@ bool read_header(std::istream& in, const std::string& display, std::size_t entry
   decimals(ds, 0x0018, 0x0088, &h.slice_spacing, 1);
   read_functional_groups(ds, h);
   if (!(h.slope != 0)) h.slope = 1;  // a zero slope would flatten the volume: it means "absent"
+  if (h.frames > (1 << 24)) h.frames = 1 << 24;  // far past any volume; expand_frames refuses it by voxels
   if (!h.has_pixel_spacing) h.pixel_spacing = {1, 1};
   const char* ts = reader.GetFile().GetHeader().GetDataSetTransferSyntax().GetString();
   h.transfer_syntax = ts ? ts : "";
@@ -409,13 +414,17 @@ Scan scan(const std::string& path, const ProgressFn& progress) {
                 [&](std::size_t i, const std::string& bytes, std::uint64_t total, bool complete) {
     // Lengths first: GDCM would allocate whatever a hostile element claims. A file with the DICOM preamble that
     // fails is a damaged DICOM file (an error); any other is not DICOM at all (skipped, like a README).
+    // A prefix is checked against its own size, not the size the zip's directory claims (a hostile archive
+    // chooses that): an element running past the prefix means "read the file whole", then checked in full.
     std::string damage;
     try {
-      dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), total,
-                                          s.source.display(i));
+      dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(),
+                                          complete ? total : bytes.size(), s.source.display(i));
     } catch (const dicom_detail::TruncatedPixelData& e) {
-      damage = e.what();  // the header is whole: the image joins its series, which then cannot be loaded
+      // The header is whole. Cut short for real: the image joins its series, which then cannot be loaded.
+      if (complete) damage = e.what();
     } catch (const VolumeError&) {
+      if (!complete && has_preamble(bytes)) return false;
       if (has_preamble(bytes) || s.source.kind == Source::Kind::file) throw;
       return true;
     }

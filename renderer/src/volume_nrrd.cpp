@@ -242,11 +242,14 @@ struct NrrdPayload {
 };
 
 NrrdPayload read_payload(const NrrdHeader& h, const NrrdEncoding& enc, const std::vector<std::uint8_t>& file,
-                         const std::string& path, const ProgressFn& progress, std::uint64_t max_bytes) {
+                         const std::string& path, const ProgressFn& progress, std::uint64_t max_bytes,
+                         bool allow_data_file) {
   NrrdPayload p;
   p.what = path;
   std::optional<std::string> df = optional_field(h, "data file");
   if (!df) df = optional_field(h, "datafile");  // the older spelling
+  if (df && !allow_data_file)
+    throw VolumeError(path + ": NRRD names a detached data file; only NRRD files with their data attached are taken here");
   if (df) {
     // "LIST" and "fmt%03d.raw min max step" spread the data over several files.
     if (df->rfind("LIST", 0) == 0 || df->find('%') != std::string::npos)
@@ -282,7 +285,8 @@ Volume load_nrrd(const std::string& path, const LoadOptions& opts, const Progres
   v.dims = layout.dims;
   v.source = path;
   read_spacing(h, layout, path, v.spacing);
-  const NrrdPayload payload = read_payload(h, enc, file, path, progress, opts.max_bytes.value_or(kMaxLoadBytes));
+  const NrrdPayload payload =
+      read_payload(h, enc, file, path, progress, opts.max_bytes.value_or(kMaxLoadBytes), opts.allow_data_file);
 
   const std::size_t needed = v.voxel_count() * sample_size(layout.type);
   std::size_t offset = 0;

@@ -266,6 +266,7 @@ HttpResponse Service::load_upload(Upload& u) {
     LoadOptions options;
     options.max_bytes = registry_->memory_budget();
     options.isolate = true;  // a hostile zipped series must not take GDCM, and the server with it, down
+    options.allow_data_file = false;  // enforced by the loader: names_a_data_file above only reads 4096 lines
     volume = std::make_shared<const Volume>(load_volume(loading, options));
   } catch (const std::bad_alloc&) {
     return refuse(413, proto::ErrorCode::too_large, "the uploaded volume does not fit in the server's memory");

@@ -125,6 +125,11 @@ TEST(DicomSeries, TiltSkewDuplicatesAndColourAreRefused) {
   tagged.images[2].gantry_tilt = -12;
   EXPECT_THAT(plan_error(tagged), HasSubstr("z2.000000.dcm: GantryDetectorTilt is -12.00°: tilted acquisitions are refused"));
 
+  // Two stacks interleaved side by side: first and last slice line up, the ones between do not.
+  SeriesGroup zigzag = series_at({0, 1, 2, 3, 4});
+  for (std::size_t k : {1u, 3u}) zigzag.images[k].position[0] += 2.0;
+  EXPECT_THAT(plan_error(zigzag), HasSubstr("sideways"));
+
   SeriesGroup skewed = series_at({0, 1, 2});
   for (auto& h : skewed.images) h.orientation = {1, 0, 0, 0.1, 0.995, 0};
   EXPECT_THAT(plan_error(skewed), HasSubstr("not orthogonal"));
@@ -154,6 +159,14 @@ TEST(DicomSeries, MultiFrameImagesBecomeSlices) {
   g.images[0].frame_positions = {{0, 0, 0}, {0, 0, 1}, {0, 0, 2}, {0, 0, 3.5}, {0, 0, 4.5}};
   EXPECT_THAT(plan_error(g), HasSubstr("slice spacing varies: 1.5 mm between multi.dcm frame 3 and multi.dcm frame 4"));
   g.images[0].frame_positions.clear();
+  g.images[0].frames = 1 << 24;  // a small file may claim this many: refused before a header per frame is made
+  EXPECT_THAT(plan_error(g), HasSubstr("16777216 frames: more than 65536 slices"));
+  g.images[0].frames = 60000;
+  g.images[0].rows = g.images[0].columns = 200;
+  EXPECT_THAT(plan_error(g), HasSubstr("60000 frames of 200x200 exceed the limit of 2^31 voxels"));
+  g.images[0].rows = 3;
+  g.images[0].columns = 4;
+  g.images[0].frames = 5;
   g.images[0].slice_spacing = 0;
   EXPECT_THAT(plan_error(g), HasSubstr("its slice spacing is unknown"));
 }
@@ -323,6 +336,20 @@ TEST(DicomLengths, ALyingLengthIsRefusedWhereverItIs) {
   unordered.element(0x002A, 0x0002, "US", "ab");
   unordered.element(0x0028, 0x0004, "CS", "MONOCHROME2 ");
   EXPECT_THAT(unordered.check(), HasSubstr("element (0028,0004) out of ascending tag order"));
+
+  // An undefined-length UN: implicit-VR elements inside, which GDCM reads on. Refused, not left unwalked.
+  DicomBytes un = with_meta();
+  un.element(0x0009, 0x1001, "UN", "", 0xFFFFFFFF);
+  un.tag(0xFFFE, 0xE000), un.u32(0xFFFFFFFF);
+  un.tag(0x0009, 0x1002), un.u32(0xFFFFFFF0);
+  EXPECT_THAT(un.check(), HasSubstr("a sequence stored as UN (0009,1001) is not read"));
+
+  // An item longer than the defined-length sequence holding it.
+  DicomBytes spill = with_meta();
+  spill.element(0x5200, 0x9229, "SQ", "", 16);
+  spill.tag(0xFFFE, 0xE000), spill.u32(40);
+  spill.element(0x0018, 0x0088, "DS", std::string(32, '1'));
+  EXPECT_THAT(spill.check(), HasSubstr("an item running past the end of its sequence"));
 
   DicomBytes junk = with_meta();
   junk.tag(0x0010, 0x0010), junk.text("\x01\x02"), junk.u16(4), junk.text("abcd");

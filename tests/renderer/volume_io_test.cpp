@@ -287,6 +287,18 @@ TEST(VolumeIo, InflatingStopsAtTheLoadLimit) {
   EXPECT_EQ(iso::load_volume(path, enough).voxel_count(), std::size_t{256} * 256 * 64);
 }
 
+// A volume a client sent may not name another file for its data (the server would read it for them).
+TEST(VolumeIo, DetachedNrrdDataFileCanBeRefused) {
+  TempDir dir;
+  write_file(dir.file("secret.raw"), Bytes(8, 7));
+  write_file(dir.file("up.nhdr"), text_bytes("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n"
+                                            "data file: secret.raw\n\n"));
+  EXPECT_EQ(iso::load_volume(dir.file("up.nhdr")).voxel_count(), 8u);
+  iso::LoadOptions upload;
+  upload.allow_data_file = false;
+  EXPECT_THAT(error_of([&] { iso::load_volume(dir.file("up.nhdr"), upload); }), HasSubstr("names a detached data file"));
+}
+
 TEST(VolumeIo, ConcatenatedGzipMembers) {
   TempDir dir;
   const std::string path = dir.file("two_4x3x2_uint8.raw.gz");

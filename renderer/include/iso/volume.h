@@ -83,6 +83,9 @@ struct LoadOptions {
   /// DICOM: parse in a child process (dicom.h, load_dicom_isolated), so that a crash in GDCM on a hostile file
   /// cannot take the caller down. The server sets it; the command line does not (it is its own process).
   bool isolate = false;
+  /// NRRD: follow a "data file" field to another file. Off for volumes a client sent (an upload naming
+  /// /etc/passwd, or the server's token file, would make the server read it).
+  bool allow_data_file = true;
 };
 
 /// The default of LoadOptions::max_bytes: the largest volume (2^31 voxels of float64) and a header.
