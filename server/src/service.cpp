@@ -6,7 +6,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <set>
 #include <stdexcept>
 
@@ -198,6 +200,17 @@ Service::Service(ServerConfig config)
   }
   log::http()->info("backend: {}; instance: {}", backend_->device(), instance_);
   if (config_.allow_upload) {
+    // Uploads a crashed server left half-written (".upload-…" files are never datasets): removed once they are an
+    // hour old, so an upload of another server sharing the folder is left alone.
+    std::error_code ec;
+    int swept = 0;
+    for (const auto& entry : std::filesystem::directory_iterator(config_.data_dir, ec)) {
+      const std::string name = entry.path().filename().string();
+      if (name.rfind(".upload-", 0) != 0 || !entry.is_regular_file(ec)) continue;
+      const auto age = std::filesystem::file_time_type::clock::now() - entry.last_write_time(ec);
+      if (!ec && age > std::chrono::hours(1) && std::filesystem::remove(entry.path(), ec)) ++swept;
+    }
+    if (swept > 0) log::http()->warn("uploads: removed {} unfinished upload file(s) left by an earlier run", swept);
     upload_thread_ = std::thread([this] { upload_worker_loop(); });
     log::http()->info("uploads: on, into {} (at most {} bytes, {} at once)", config_.data_dir, config_.max_upload_bytes,
                       config_.max_uploads);

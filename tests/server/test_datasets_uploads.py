@@ -396,6 +396,20 @@ class UploadTest(unittest.TestCase):
             status, _, _ = server.render("sphere", 0.5, [47, 47, 47])
             self.assertEqual(status, 200)
 
+    def test_unfinished_uploads_of_an_earlier_run_are_swept_once_an_hour_old(self):
+        with tempfile.TemporaryDirectory() as d:
+            data = os.path.join(d, "data")
+            os.makedirs(data)
+            old, fresh = os.path.join(data, ".upload-1-ab.part"), os.path.join(data, ".upload-2-cd.nii.gz")
+            for path in (old, fresh):
+                with open(path, "wb") as f:
+                    f.write(b"half an upload")
+            two_hours_ago = time.time() - 7200
+            os.utime(old, (two_hours_ago, two_hours_ago))
+            with UploadServer(data_dir=data, log_level="info") as server:
+                self.assertEqual(server.files(), [".upload-2-cd.nii.gz"])
+                server.wait_for_log("removed 1 unfinished upload file(s)")
+
     def test_bad_uploads_are_refused_and_leave_no_file(self):
         cfg = {"max_upload_bytes": 200000}
         with UploadServer(config=cfg, log_level="info") as server:
