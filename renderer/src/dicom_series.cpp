@@ -400,7 +400,18 @@ std::string hex4(unsigned v) {
 
 }  // namespace
 
-void check_element_lengths(const unsigned char* data, std::size_t size, std::uint64_t total, const std::string& what) {
+std::string header_without_pixels(const std::string& bytes, const ElementWalk& walk) {
+  if (walk.pixel_data == static_cast<std::size_t>(-1) || walk.pixel_data > bytes.size()) return bytes;
+  std::string head = bytes.substr(0, walk.pixel_data);
+  if (walk.big_endian) head.append("\x7F\xE0\x00\x10OW\0\0\0\0\0\0", 12);
+  else if (walk.explicit_vr) head.append("\xE0\x7F\x10\x00OW\0\0\0\0\0\0", 12);
+  else head.append("\xE0\x7F\x10\x00\0\0\0\0", 8);
+  return head;
+}
+
+ElementWalk check_element_lengths(const unsigned char* data, std::size_t size, std::uint64_t total,
+                                  const std::string& what) {
+  ElementWalk walk;
   constexpr std::uint32_t kUndefined = 0xFFFFFFFF;
   constexpr std::uint64_t kOpen = ~std::uint64_t{0};
   // Only DICOM files (PS3.10: a preamble, "DICM", the meta group naming the transfer syntax) are walked, and
@@ -438,6 +449,8 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
         throw VolumeError(what + ": the deflated transfer syntax is not read (inflate it first, e.g. gdcmconv --raw)");
       if (syntax == "1.2.840.10008.1.2") explicit_vr = false;
       else if (syntax == "1.2.840.10008.1.2.2") c.big = true;
+      walk.explicit_vr = explicit_vr;
+      walk.big_endian = c.big;
       group = c.u16(pos);
       element = c.u16(pos + 2);
     }
@@ -451,7 +464,7 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
         else if (element != 0xE000 || length == kUndefined) throw damaged(pos, "a pixel data fragment without a length");
         else if (pos + header + length > total)
           throw TruncatedPixelData(what + ": truncated: a pixel data fragment needs " + std::to_string(length) +
-                                   " bytes, the file holds " + std::to_string(total - pos - header));
+                                   " bytes, the file holds " + std::to_string(total - pos - header), walk);
         pos += header + (element == 0xE000 ? static_cast<std::size_t>(length) : 0);
         continue;
       }
@@ -477,6 +490,7 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
       continue;
     }
     if (levels.back().sequence) throw damaged(pos, "an element where a sequence's item belongs");
+    if (levels.size() == 1 && group == 0x7FE0 && element == 0x0010) walk.pixel_data = pos;
     if (tag <= levels.back().last_tag)
       throw damaged(pos, "element (" + hex4(group) + "," + hex4(element) + ") out of ascending tag order");
     levels.back().last_tag = tag;
@@ -506,7 +520,7 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
     if (pos + header + length > total) {
       if (group == 0x7FE0 && element == 0x0010)
         throw TruncatedPixelData(what + ": truncated: its pixel data needs " + std::to_string(length) +
-                                 " bytes, the file holds " + std::to_string(total - pos - header));
+                                 " bytes, the file holds " + std::to_string(total - pos - header), walk);
       throw VolumeError(what + ": truncated or damaged: element (" + hex4(group) + "," + hex4(element) + ") at byte " +
                         std::to_string(pos) + " claims " + std::to_string(length) + " bytes, the file holds " +
                         std::to_string(total));
@@ -533,6 +547,7 @@ void check_element_lengths(const unsigned char* data, std::size_t size, std::uin
       pos += header + static_cast<std::size_t>(length);
     }
   }
+  return walk;
 }
 
 }  // namespace iso::dicom_detail

@@ -417,18 +417,21 @@ Scan scan(const std::string& path, const ProgressFn& progress) {
     // A prefix is checked against its own size, not the size the zip's directory claims (a hostile archive
     // chooses that): an element running past the prefix means "read the file whole", then checked in full.
     std::string damage;
+    dicom_detail::ElementWalk walk;
     try {
-      dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(),
-                                          complete ? total : bytes.size(), s.source.display(i));
+      walk = dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(),
+                                                 complete ? total : bytes.size(), s.source.display(i));
     } catch (const dicom_detail::TruncatedPixelData& e) {
       // The header is whole. Cut short for real: the image joins its series, which then cannot be loaded.
+      walk = e.walk;
       if (complete) damage = e.what();
     } catch (const VolumeError&) {
       if (!complete && has_preamble(bytes)) return false;
       if (has_preamble(bytes) || s.source.kind == Source::Kind::file) throw;
       return true;
     }
-    std::istringstream in(bytes);
+    // GDCM sees the header only: it sizes the pixel data element it stops at, whatever length that claims.
+    std::istringstream in(dicom_detail::header_without_pixels(bytes, walk));
     ImageHeader h;
     const bool read = read_header(in, s.source.display(i), i, h);
     h.damage = damage;

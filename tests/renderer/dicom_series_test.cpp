@@ -364,6 +364,27 @@ TEST(DicomLengths, CutPixelDataIsItsOwnError) {
   EXPECT_NO_THROW(iso::dicom_detail::check_element_lengths(d.b.data(), d.b.size(), d.b.size() + 100, "f.dcm"));
 }
 
+// GDCM sizes the pixel data element it stops at in a header read (a 1 KB file claiming 1.5 GB took 1.5 GB): the
+// header pass hands it the bytes before that element and a zero-length one instead.
+TEST(DicomLengths, HeadersReachGdcmWithoutTheirPixelData) {
+  DicomBytes d = with_meta();
+  const std::size_t at = d.b.size();
+  d.element(0x7FE0, 0x0010, "OW", "PRIMARY", 0x5C4C414E);
+  try {
+    iso::dicom_detail::check_element_lengths(d.b.data(), d.b.size(), d.b.size(), "f.dcm");
+    ADD_FAILURE() << "no error";
+  } catch (const iso::dicom_detail::TruncatedPixelData& e) {
+    EXPECT_EQ(e.walk.pixel_data, at);
+    EXPECT_TRUE(e.walk.explicit_vr);
+    const std::string bytes(d.b.begin(), d.b.end());
+    const std::string head = iso::dicom_detail::header_without_pixels(bytes, e.walk);
+    EXPECT_EQ(head.substr(0, at), bytes.substr(0, at));
+    EXPECT_EQ(head.substr(at), std::string("\xE0\x7F\x10\x00OW\0\0\0\0\0\0", 12));
+    EXPECT_NO_THROW(iso::dicom_detail::check_element_lengths(reinterpret_cast<const unsigned char*>(head.data()),
+                                                             head.size(), head.size(), "head"));
+  }
+}
+
 TEST(DicomLengths, ImplicitVrIsWalkedByItsTransferSyntax) {
   DicomBytes d;
   d.element(0x0002, 0x0010, "UI", std::string("1.2.840.10008.1.2\0", 18));

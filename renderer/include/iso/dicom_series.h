@@ -90,13 +90,25 @@ void decode_frame(const ImageHeader& h, const unsigned char* bytes, std::size_t 
 /// 1.7 GB), and pads a cut pixel data element with zeros; this check runs before GDCM sees the bytes. It reads
 /// only tags and lengths (the group 0002 transfer syntax included): no value leaves it. A file without the PS3.10
 /// preamble and meta group, or with a deflated data set, is refused: GDCM would read those in ways not walked.
-void check_element_lengths(const unsigned char* data, std::size_t size, std::uint64_t total, const std::string& what);
+/// What the walk found: where the file's pixel data element starts (npos when not reached) and the data set's
+/// encoding, so that a header can be handed to GDCM without its pixel data.
+struct ElementWalk {
+  std::size_t pixel_data = static_cast<std::size_t>(-1);
+  bool explicit_vr = true, big_endian = false;
+};
+ElementWalk check_element_lengths(const unsigned char* data, std::size_t size, std::uint64_t total,
+                                  const std::string& what);
 
 /// What check_element_lengths throws when only the pixel data (7FE0,0010) is cut short: the header before it
-/// is whole, and safe to read.
+/// is whole, and safe to read (up to `walk.pixel_data`).
 class TruncatedPixelData : public VolumeError {
  public:
-  using VolumeError::VolumeError;
+  TruncatedPixelData(const std::string& message, ElementWalk w) : VolumeError(message), walk(w) {}
+  ElementWalk walk;
 };
+
+/// The bytes before the pixel data element, then a pixel data element of length 0 in the same encoding: all of
+/// a header GDCM needs, none of the lengths it would allocate (it sizes the element it stops at, too).
+std::string header_without_pixels(const std::string& bytes, const ElementWalk& walk);
 
 }  // namespace iso::dicom_detail
