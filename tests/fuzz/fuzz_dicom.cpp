@@ -122,6 +122,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (std::size_t n = 0; n <= std::min<std::size_t>(series, 3); ++n) {
     if (n == 1 && series == 1) break;  // the same load as n = 0
     iso::LoadOptions opts;
+    // The budget the server would give a load: a header claiming 46340² pixels must be refused before the
+    // decoders allocate for it (under -malloc_limit_mb, an allocation past it is a finding in the child).
+    opts.max_bytes = std::uint64_t{256} << 20;
     if (n > 0) opts.series = std::to_string(n);
     try {
       check(in_process ? iso::load_dicom(path, opts) : iso::load_dicom_isolated(path, opts, 20));
