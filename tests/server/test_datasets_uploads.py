@@ -378,13 +378,15 @@ class UploadTest(unittest.TestCase):
                 self.assertNotIn(value, everything)
 
     def test_a_file_that_makes_gdcm_abort_is_refused_and_the_server_goes_on(self):
-        # 563 bytes found by tests/fuzz (fuzz_dicom): GDCM, as Debian builds it, fails an assert() on it and aborts
-        # the process that parses it. The server parses DICOM in a child process: the upload is refused, the file
-        # is not kept, and the same server renders for the next request.
+        # The fuzzer's regression input holds two files; on its second (563 bytes) GDCM, as Debian builds it, fails
+        # an assert() and aborts the process that parses it. The server parses DICOM in a child process: the
+        # upload is refused, the file is not kept, and the same server renders for the next request.
         if not dicom_supported():
             self.skipTest("this build reads no DICOM")
-        with open(os.path.join(ROOT, "tests", "server", "data", "gdcm_asserts_on_this.dcm"), "rb") as f:
-            poison = f.read()
+        regression = os.path.join(ROOT, "tests", "fuzz", "regressions", "dicom", "gdcm_assert_contained_by_the_child")
+        with open(regression, "rb") as f:
+            poison = f.read().split(b"\n--isowave-next-file--\n")[1]  # fuzz_dicom.cpp's kSeparator
+        self.assertEqual(len(poison), 563)
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("series/poison.dcm", poison)
