@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "iso/camera.h"
+#include "iso/look_inside.h"
 #include "iso/roots.h"
 
 namespace iso {
@@ -61,6 +62,12 @@ struct FrameRequest {
   bool packets = true;
   bool want_depth = true;
   bool want_normals = false;
+  /// Looking inside (look_inside.h): at most kMaxClipPlanes planes and a crop box cut each ray's interval before
+  /// traversal; caps and colouring. All off by default, and then a frame is bit-identical to one without them.
+  std::vector<ClipPlane> clip;
+  CropBox crop;
+  Inside inside = Inside::above;
+  Coloring color;
 };
 
 /// A frame buffer's allocator: a std::pmr allocator (the memory comes from the frame's resource) whose resize
