@@ -84,6 +84,7 @@ void validate_request(const FrameRequest& r, const RenderTree& tree) {
   if (!c.orthographic && !(c.fovy_deg > 0 && c.fovy_deg < 180)) fail("fovy must be in (0, 180) degrees");
   if (c.orthographic && !(c.ortho_height > 0 && std::isfinite(c.ortho_height)))
     fail("orthographic height must be positive and finite");
+  validate_look_inside(r, tree);
 }
 
 void Frame::use_memory(std::pmr::memory_resource* memory) {
