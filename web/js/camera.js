@@ -120,3 +120,11 @@ export function zoom(camera, factor, extent) {
   const newDistance = Math.max(size * 0.02, Math.min(size * 20, distance * factor));
   return { ...camera, eye: add(camera.target, scale(offset, newDistance / distance)) };
 }
+
+/** World point → [x, y] in a w × h view (CONVENTIONS §4's rays inverted); null behind the eye. */
+export function project(camera, p, w, h) {
+  const { forward, right, up } = cameraBasis(camera);
+  const v = sub(p, camera.eye), z = dot(v, forward), t = Math.tan((camera.fovy * Math.PI) / 360) * z;
+  if (z < 1e-9) return null;
+  return [(1 + dot(v, right) / (t * (w / h))) * w / 2, (1 - dot(v, up) / t) * h / 2];
+}

@@ -9,6 +9,7 @@ export const SHORTCUTS = [
   { keys: ['3', '4'], text: 'view from +Y / −Y', anatomical: "view from the patient's left / right" },
   { keys: ['5', '6'], text: 'view from +Z (top) / −Z (bottom)', anatomical: 'superior / inferior view (anterior up)' },
   { keys: ['A'], text: 'switch turntable / free (arcball) rotation' },
+  { keys: ['M'], text: 'measure: click two points' },
   { keys: ['C'], text: 'copy a link to this view' },
   { keys: ['S'], text: 'save the frame' },
   { keys: ['?'], text: 'this help' },
@@ -18,6 +19,7 @@ const MOUSE = [
   ['Right drag, Shift + drag / two fingers', 'pan'],
   ['Wheel / pinch', 'zoom'],
   ['Click / tap', 'pick the surface point: position and value'],
+  ['Drag a plane handle / Alt + drag', 'move a clip plane / the last one'],
 ];
 
 export class HelpDialog {
@@ -62,6 +64,7 @@ export function installShortcuts(actions) {
       4: () => actions.axis(3), 5: () => actions.axis(4), 6: () => actions.axis(5),
       a: actions.toggleOrbit, A: actions.toggleOrbit, c: actions.copyLink, C: actions.copyLink,
       s: actions.saveFrame, S: actions.saveFrame, '?': actions.help,
+      m: actions.measure, M: actions.measure,
     };
     const run = map[e.key];
     if (!run) return;

@@ -14,6 +14,10 @@ import { Overlay } from './overlay.js';
 import { StatusBar } from './status-bar.js';
 import { HelpDialog, installShortcuts } from './help.js';
 import { saveFrame, saveDepth } from './save.js';
+import { ClipPlanes } from './clip.js';
+import { LookControls, lookBody } from './look.js';
+import { Legend } from './legend.js';
+import { Ruler, lengthUnit } from './ruler.js';
 
 const $ = (id) => document.getElementById(id);
 const GESTURE_IDLE_MS = 150; // keyboard and resize "gestures" end after this long without a new event
@@ -29,9 +33,10 @@ const pickPanel = new PickPanel($('pick-panel'));
 const help = new HelpDialog($('help'));
 const hashWriter = new HashWriter();
 const triad = new OrientationTriad(document.querySelector('main.view'));
+const legend = new Legend($('legend'));
 
 let datasets = [];
-let state = null; // {dataset, camera, iso, degree, level, roots, precision, orbit}; null until datasets arrive
+let state = null; // {dataset, camera, iso, degree, level, roots, precision, orbit, clip, crop, ...}; null until datasets arrive
 let gestureTimer = null;
 let lastPick = null;
 let copiedLink = '';
@@ -66,6 +71,9 @@ function stateFrom(wanted) {
     roots: wanted.roots ?? 'bernstein',
     precision: wanted.precision ?? 'float',
     orbit: wanted.orbit ?? 'turntable',
+    // In this dataset's world units: another dataset starts without them.
+    clip: (sameDataset && wanted.clip) || [], crop: (sameDataset && wanted.crop) || null, ruler: (sameDataset && wanted.ruler) || null,
+    inside: wanted.inside ?? 'above', colorBy: wanted.colorBy ?? 'fixed', colormap: wanted.colormap ?? '', colorRange: wanted.colorRange ?? null,
   };
 }
 
@@ -77,22 +85,34 @@ function renderBody() {
     camera: { eye: camera.eye, target: camera.target, up: camera.up, fovy: camera.fovy },
     iso: state.iso.map(({ value, color, opacity }) => ({ value, color, opacity })),
     width, height, degree: state.degree, level: state.level, roots: state.roots, precision: state.precision,
+    ...lookBody(state),
   };
 }
 
 function requestFrame({ interactive = false, eventAt = performance.now(), force = false } = {}) {
   if (!state) return;
+  // The server refuses curvature at degree 1: linear drops back to fixed colours.
+  if (state.degree === 1 && state.colorBy.includes('curv')) state.colorBy = 'fixed';
   // A session on another dataset reconnects first, naming this one (a proxy routes by it); the view is asked
   // for again once the new session lists its datasets.
   connection.setDataset(state.dataset);
   pacer.request(renderBody(), { quality: interactive ? 'interactive' : 'still', eventAt, force });
   hashWriter.update(state);
   triad.update(state.camera, orientationOf(currentDataset()));
+  drawMarks();
+}
+
+/** Plane handles and ruler, projected with the camera asked for last. */
+function drawMarks() {
+  clipPlanes.draw(state.camera);
+  ruler.draw(state.camera);
 }
 
 /** Controls, view buttons and help for the state's dataset. */
 function renderControls() {
   controls.render();
+  clipPlanes.render();
+  look.render();
   const anatomical = !!orientationOf(currentDataset());
   const slots = anatomical ? ANATOMICAL_VIEWS.map((v, i) => ({ ...v, title: `${v.title} (${i + 1})` })) : AXIS_SLOTS;
   document.querySelectorAll('[data-slot]').forEach((b) => {
@@ -140,6 +160,9 @@ const host = {
 };
 
 const controls = new Controls(host);
+const clipPlanes = new ClipPlanes(host, $('marks'));
+const look = new LookControls(host);
+const ruler = new Ruler(host, $('marks'), $('measure'));
 new CameraInput($('view'), host);
 
 /** Keyboard moves behave like a short drag: interactive frames, a still once the keys rest. */
@@ -169,6 +192,7 @@ const actions = {
   },
   toggleOrbit: () => state && host.update((s) => { s.orbit = s.orbit === 'arcball' ? 'turntable' : 'arcball'; $('orbit').value = s.orbit; }),
   help: () => help.toggle(),
+  measure: () => ruler.toggle(),
   async copyLink() {
     if (!state) return;
     hashWriter.update(state);
@@ -252,7 +276,8 @@ connection.addEventListener('message', (e) => {
     requestFrame({ interactive: true, force: true });
   } else if (m.type === 'pick') {
     lastPick = m;
-    pickPanel.show(m, state ? state.iso.length : 1);
+    ruler.add(m);
+    pickPanel.show(m, state ? state.iso.length : 1, ruler.lines(), lengthUnit(currentDataset()));
   } else if (m.type === 'error') {
     statusBar.serverError(m, m.code === 'busy' ? 'Server busy, retrying' : 'Request refused');
     if (pacer.inFlight && m.id === pacer.inFlight.id) {
@@ -271,6 +296,7 @@ frameView.addEventListener('frame', (e) => {
   const { header, bytes, shownAt } = e.detail;
   const sent = pacer.sentLog.get(header.id);
   overlay.frameShown(header, bytes, shownAt, sent);
+  legend.show(header.legend, { value: currentDataset()?.unit || '', length: lengthUnit(currentDataset()) });
   frameLog.push({ id: header.id, quality: header.quality, ratio: header.ratio, renderMs: header.render_ms, shownAt,
     sentAt: sent?.sentAt, eventAt: sent?.eventAt, firstEventAt: sent?.firstEventAt, requestQuality: sent?.quality });
   if (frameLog.length > 1000) frameLog.shift();
@@ -302,6 +328,7 @@ window.isowave = {
   get instance() { return connection.instance; },
   get triad() { return triad.labels; },
   get uploading() { return uploader.busy; },
+  get legend() { return legend.last; },
   stats: overlay.stats,
   frameLog,
   pacer,

@@ -18,20 +18,25 @@ export class PickPanel {
     this.element.textContent = 'picking…';
   }
 
-  show(answer, isoCount) {
+  /** extra: more lines (the ruler's); unit: of length, for curvature (1/unit). */
+  show(answer, isoCount, extra = [], unit = '') {
     this.last = answer;
     this.element.hidden = false;
     const f = (v, digits = 2) => v.map((x) => x.toFixed(digits)).join(', ');
-    const text = answer.hit
+    const per = unit && ` 1/${unit}`, k = (name, v, u) => (v == null ? [] : [`${name}${Number(v.toPrecision(4))}${u}`]);
+    const text = [...(answer.hit
       ? [
-          `surface   ${answer.surface + 1}${isoCount > 1 ? ` of ${isoCount}` : ''}`,
+          answer.cap ? 'cap       (the cut)' : `surface   ${answer.surface + 1}${isoCount > 1 ? ` of ${isoCount}` : ''}`,
           `value     ${Number(answer.value.toPrecision(6))}`,
           `world     ${f(answer.world)}`,
           `voxel     ${f(answer.voxel)}`,
+          ...(answer.normal ? [`normal    ${f(answer.normal)}`] : []),
+          ...k('mean κ    ', answer.mean_curvature, per),
+          ...k('Gauss K   ', answer.gaussian_curvature, per && per + '²'),
           `depth     ${answer.depth.toFixed(2)}`,
           `level     ${answer.level}`,
-        ].join('\n')
-      : 'no surface under the pointer';
+        ]
+      : ['no surface under the pointer']), ...extra].join('\n');
     const body = document.createElement('div');
     body.textContent = text;
     const close = document.createElement('button');
