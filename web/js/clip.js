@@ -111,12 +111,10 @@ export class ClipPlanes {
       this.host.update((s) => { if (s.clip[i]) s.clip[i].offset = offset; }, { interactive: true, eventAt: m.timeStamp });
       this.shows[i]?.(offset);
     };
-    const up = () => {
-      removeEventListener('pointermove', move);
-      removeEventListener('pointerup', up);
-      this.host.endInteraction();
-    };
-    addEventListener('pointermove', move);
-    addEventListener('pointerup', up);
+    const ac = new AbortController(), o = { signal: ac.signal };
+    const up = () => { ac.abort(); this.host.endInteraction(); };
+    addEventListener('pointermove', move, o);
+    addEventListener('pointerup', up, o);
+    addEventListener('pointercancel', up, o);
   }
 }

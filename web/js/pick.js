@@ -30,7 +30,7 @@ export class PickPanel {
           `value     ${Number(answer.value.toPrecision(6))}`,
           `world     ${f(answer.world)}`,
           `voxel     ${f(answer.voxel)}`,
-          ...(answer.normal ? [`normal    ${f(answer.normal)}`] : []),
+          `normal    ${f(answer.normal)}`,
           ...k('mean κ    ', answer.mean_curvature, per),
           ...k('Gauss K   ', answer.gaussian_curvature, per && per + '²'),
           `depth     ${answer.depth.toFixed(2)}`,

@@ -1,10 +1,10 @@
-// The ruler: in measure mode two picks make a ruler between the points the server reported, drawn projected with
-// the current camera, its length in the pick panel, kept in the URL (state.ruler = [a, b]).
+// The ruler: in measure mode two picks make one between the points the server reported, drawn projected with
+// the camera, its length in the pick panel, kept in the URL (state.ruler = [a, b]).
 import { project } from './camera.js';
 import { sub, length } from './vec3.js';
 import { svgEl, fmt } from './clip.js';
 
-/** World units are index × spacing, and patient scans (DICOM, NIfTI with orientation) have their spacing in mm. */
+/** Patient scans (DICOM, NIfTI with orientation) are spaced in mm; a listing's length_unit would say. */
 export const lengthUnit = (d) => d?.length_unit || (d?.orientation ? 'mm' : '');
 
 export class Ruler {
