@@ -16,8 +16,10 @@ import { writeCtSeries } from './volumes.js';
 import { mapColor } from '../../web/js/legend.js';
 
 const VIEWPORT = { width: 780, height: 540 };
-const CENTRE = [15.5, 15.5, 15.5]; // the head's centre (world = index, 1 mm spacing)
+// On the cut through the head's centre across the view (y = 15.5; world = index, 1 mm spacing): the bone ball's
+// centre, and soft tissue as far to the other side (12 mm from the bone: clear of its blurred edge), alike lit.
 const BONE = [21.5, 15.5, 15.5];
+const SOFT = [9.5, 15.5, 15.5];
 const SOFT_HU = 40, BONE_HU = 1000;
 let dir, args;
 
@@ -53,15 +55,18 @@ const patchAt = (page, p, r = 3) => page.evaluate(async ({ p, r }) => {
   return sum.map((s) => s / (d.length / 4));
 }, { p, r });
 
-/** The t in [0, 1] whose map colour points the most nearly the way `rgb` does (shading scales a colour, so the
- *  direction of [r, g, b] is what a lit cap keeps of its map colour). */
+/** A colour less its grey part: its hue and saturation. The headlight's diffuse term scales a colour and its
+ *  specular term adds white, so this is what a lit cap keeps of its map colour, up to a positive factor. */
+const chromaVector = (rgb) => { const m = (rgb[0] + rgb[1] + rgb[2]) / 3; return rgb.map((c) => c - m); };
+const chroma = (rgb) => Math.hypot(...chromaVector(rgb));
+
+/** The t in [0, 1] whose map colour has the hue of `rgb` (the largest cosine between their chroma vectors). */
 function nearestT(map, rgb) {
-  const unit = (v) => { const n = Math.hypot(...v) || 1; return v.map((x) => x / n); };
-  const u = unit(rgb);
+  const u = chromaVector(rgb);
   let best = 0, bestCos = -2;
   for (let i = 0; i <= 200; i++) {
-    const c = unit(mapColor(map, i / 200));
-    const cos = c[0] * u[0] + c[1] * u[1] + c[2] * u[2];
+    const c = chromaVector(mapColor(map, i / 200));
+    const cos = (c[0] * u[0] + c[1] * u[1] + c[2] * u[2]) / (Math.hypot(...c) * Math.hypot(...u) || 1);
     if (cos > bestCos) { bestCos = cos; best = i / 200; }
   }
   return best;
@@ -107,9 +112,10 @@ test('a clip plane dragged through the head by its handle changes the picture, a
 
 test('the cap of a cut shows the field value, not the surface colour', async () => {
   await withHead('look-cap', async ({ page }) => {
-    // The unclipped head: its centre is skin, the preset's warm colour (red well above blue).
-    const skin = await patchAt(page, [15.5, 5.5, 15.5]);
-    assert.ok(skin[0] - skin[2] > 25, `the uncut centre shows the skin colour (rgb ${skin.map(Math.round)})`);
+    // The uncut head is skin, the preset's warm colour (red well above blue); seen 30° off its front, out of the
+    // headlight's highlight (which adds white).
+    const skin = await patchAt(page, [20.5, 15.5 - 10 * Math.cos(Math.PI / 6), 15.5]);
+    assert.ok(skin[0] - skin[2] > 25 && chroma(skin) > 25, `the uncut head shows the skin colour (rgb ${skin.map(Math.round)})`);
     // A plane across the view through the centre: the near (anterior) half is cut away, the cut faces the eye.
     await page.getByRole('button', { name: '+ view', exact: true }).click();
     await h.waitSettled(page);
@@ -118,14 +124,15 @@ test('the cap of a cut shows the field value, not the surface colour', async () 
     const legend = await page.evaluate(() => window.isowave.legend);
     assert.equal(legend.caps, true, `the frame's legend says caps may be drawn (${JSON.stringify(legend)})`);
     assert.equal(legend.cap_colormap, 'grey', 'fixed colours: the caps use the grey ramp');
-    const soft = await patchAt(page, CENTRE), bone = await patchAt(page, BONE);
+    const soft = await patchAt(page, SOFT), bone = await patchAt(page, BONE);
     await h.screenshot(page, 'look-cap-grey');
-    const chroma = (c) => Math.max(...c) - Math.min(...c);
-    assert.ok(chroma(soft) < 12 && chroma(bone) < 12, `the cap is grey, not skin coloured (soft tissue ${soft.map(Math.round)}, bone ${bone.map(Math.round)})`);
-    assert.ok(bone[0] > soft[0] + 30, `the cap shows the value: bone brighter than soft tissue (${bone[0].toFixed(0)} vs ${soft[0].toFixed(0)})`);
+    assert.ok(chroma(soft) < 10 && chroma(bone) < 10, `the cap is grey, not skin coloured (soft tissue ${soft.map(Math.round)}, bone ${bone.map(Math.round)}; skin ${skin.map(Math.round)})`);
+    // The grey shows the value: bone brighter than soft tissue by the ramp's step between their values over the
+    // legend's range, times the diffuse light (≤ 1; the cap faces the eye, both points nearly alike lit).
     const [lo, hi] = legend.cap_range;
-    const expect = mapColor('grey', (SOFT_HU - lo) / (hi - lo))[0];
-    assert.ok(Math.abs(soft[0] - expect) < 60, `soft tissue's grey ${soft[0].toFixed(0)} is near the legend's ${expect.toFixed(0)} for ${SOFT_HU} HU over ${lo}…${hi}`);
+    const ramp = (hu) => mapColor('grey', (hu - lo) / (hi - lo))[0];
+    const gain = (bone[0] - soft[0]) / (ramp(BONE_HU) - ramp(SOFT_HU));
+    assert.ok(gain > 0.4 && gain < 1.1, `the cap's grey steps from soft tissue to bone as the legend's ramp does (${soft[0].toFixed(0)} → ${bone[0].toFixed(0)}, the ramp ${ramp(SOFT_HU).toFixed(0)} → ${ramp(BONE_HU).toFixed(0)} over ${lo}…${hi}: gain ${gain.toFixed(2)})`);
 
     // Coloured by value through viridis: the cap's colours are the map's at the tissue's values.
     await page.locator('#color-by').selectOption('value');
@@ -136,11 +143,11 @@ test('the cap of a cut shows the field value, not the surface colour', async () 
     assert.equal(byValue.by, 'value');
     await h.screenshot(page, 'look-cap-viridis');
     const [vlo, vhi] = byValue.cap_range;
-    for (const [what, p, hu] of [['soft tissue', CENTRE, SOFT_HU], ['bone', BONE, BONE_HU]]) {
+    for (const [what, p, hu] of [['soft tissue', SOFT, SOFT_HU], ['bone', BONE, BONE_HU]]) {
       const rgb = await patchAt(page, p);
       const want = Math.max(0, Math.min(1, (hu - vlo) / (vhi - vlo)));
       const got = nearestT('viridis', rgb);
-      assert.ok(Math.abs(got - want) < 0.15, `${what}'s cap colour ${rgb.map(Math.round)} reads as viridis(${got.toFixed(2)}), expected viridis(${want.toFixed(2)}) for ${hu} HU over ${vlo}…${vhi}`);
+      assert.ok(chroma(rgb) > 15 && Math.abs(got - want) < 0.15, `${what}'s cap colour ${rgb.map(Math.round)} reads as viridis(${got.toFixed(2)}), expected viridis(${want.toFixed(2)}) for ${hu} HU over ${vlo}…${vhi}`);
     }
     assert.equal(await page.locator('#legend').isVisible(), true, 'the legend is shown');
     assert.match(await page.locator('#legend').innerText(), /value \(HU\)/);

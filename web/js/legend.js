@@ -5,7 +5,7 @@ import { fmt } from './clip.js';
 const HEX = {
   viridis: '440154472d7b3b528b2c728e21918c28ae805ec962addc30fde725',
   coolwarm: '3b4cc08db0feddddddf49a7bb40426',
-  grey: '000000ffffff',
+  grey: '141414ffffff', // from 0.08: a shaded cap stays readable
 };
 export const MAPS = {};
 for (const k in HEX) MAPS[k] = HEX[k].match(/.{6}/g).map((c) => [0, 2, 4].map((i) => parseInt(c.slice(i, i + 2), 16)));
