@@ -8,6 +8,7 @@
 #include <string>
 
 #include "iso/cpu_renderer.h"
+#include "iso/pixel_kernel_setup.h"
 #include "iso/raycast.h"
 
 namespace iso {
@@ -29,8 +30,29 @@ TraceResult<double> trace_pixel(const RenderTree& tree, const FrameRequest& r, i
   const auto dims = tree.dims();
   params.spacing = Vec3<double>{sp[0], sp[1], sp[2]};
   params.domain_hi = Vec3<double>{double(dims[0] - 1), double(dims[1] - 1), double(dims[2] - 1)};
+  set_look_inside(params, tree, r);
   const LevelView view = tree.view(level);
   return trace_ray<double, D>(view, params, pixel_ray(frame, double(px), double(py)));
+}
+
+/// Mean and Gaussian curvature of the level set through `voxel` (level-0 index space) of level `level`, in
+/// world units, by the per-ray code's own Hessian and curvature formulas.
+template <int D>
+bool curvature_at(const RenderTree& tree, int level, const std::array<double, 3>& voxel, bool inside_below,
+                  double& mean, double& gaussian) {
+  const LevelView v = tree.view(level);
+  int cell[3];
+  double u[3];
+  for (int ax = 0; ax < 3; ++ax) {
+    const double q = (voxel[static_cast<std::size_t>(ax)] - v.cell_lo[ax]) / v.h;
+    cell[ax] = std::clamp(static_cast<int>(std::floor(q)), 0, v.ncells[ax] - 1);
+    u[ax] = q - cell[ax];
+  }
+  double c[(D + 1) * (D + 1) * (D + 1)];
+  gather_cell<double, D>(v, cell[0], cell[1], cell[2], c);
+  const auto sp = tree.spacing();
+  const double inv_scale[3] = {1.0 / (v.h * sp[0]), 1.0 / (v.h * sp[1]), 1.0 / (v.h * sp[2])};
+  return cell_curvature<double, D>(c, u, inv_scale, inside_below, mean, gaussian);
 }
 
 }  // namespace
@@ -72,11 +94,18 @@ PickHit pick_pixel(const RenderTree& tree, const FrameRequest& r, int px, int py
     out.voxel[static_cast<std::size_t>(a)] = out.world[static_cast<std::size_t>(a)] / sp[static_cast<std::size_t>(a)];
   }
   out.normal = {res.normal.x, res.normal.y, res.normal.z};
+  out.cap = res.first_cap;
   // The domain clip keeps the hit inside [0, n−1]; clamp rounding so evaluate stays in range.
   const auto dims = tree.dims();
   for (int a = 0; a < 3; ++a)
     out.voxel[static_cast<std::size_t>(a)] = std::clamp(out.voxel[static_cast<std::size_t>(a)], 0.0, double(dims[static_cast<std::size_t>(a)] - 1));
   out.value = tree.evaluate(level, out.voxel[0], out.voxel[1], out.voxel[2]);
+  if (out.cap) return out;  // a cut through the solid: its value is the field's, no isosurface's
+  const bool below = r.inside == Inside::below;
+  if (tree.degree() == 2)
+    out.has_curvature = curvature_at<2>(tree, level, out.voxel, below, out.mean_curvature, out.gaussian_curvature);
+  else if (tree.degree() == 3)
+    out.has_curvature = curvature_at<3>(tree, level, out.voxel, below, out.mean_curvature, out.gaussian_curvature);
   double best = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < r.isos.size(); ++i) {
     const double d = std::abs(r.isos[i].value - out.value);

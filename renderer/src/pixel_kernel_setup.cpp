@@ -24,6 +24,44 @@ LodParams make_lod_params(const RenderTree& tree, const FrameRequest& r) {
   return p;
 }
 
+static_assert(kClipPlaneSlots == kMaxClipPlanes, "clip_ray.h and look_inside.h disagree on the plane count");
+static_assert(kColorGaussianCurvature == static_cast<int>(ColorBy::gaussian_curvature) &&
+                  kMapCoolwarm == static_cast<int>(Colormap::coolwarm),
+              "surface_color.h's indices follow look_inside.h's enums");
+
+template <class T>
+void set_look_inside(TraceParams<T>& params, const RenderTree& tree, const FrameRequest& r) {
+  ClipParams<T>& c = params.clip;
+  c.planes = static_cast<int>(r.clip.size());
+  for (int i = 0; i < c.planes; ++i) {
+    const ClipPlane& plane = r.clip[static_cast<std::size_t>(i)];
+    // Unit normal in double, then rounded: offset is a distance along the unit normal (look_inside.h).
+    const double len = std::hypot(plane.normal[0], plane.normal[1], plane.normal[2]);
+    for (int ax = 0; ax < 3; ++ax) c.normal[i][ax] = static_cast<T>(plane.normal[static_cast<std::size_t>(ax)] / len);
+    c.offset[i] = static_cast<T>(plane.offset);
+    c.cap[i] = plane.cap;
+  }
+  c.crop = r.crop.enabled;
+  c.crop_cap = r.crop.enabled && r.crop.cap;
+  for (int ax = 0; ax < 3; ++ax) {
+    c.crop_lo[ax] = static_cast<T>(r.crop.lo[static_cast<std::size_t>(ax)]);
+    c.crop_hi[ax] = static_cast<T>(r.crop.hi[static_cast<std::size_t>(ax)]);
+  }
+  const ColorLegend legend = color_legend(tree, r);
+  ColorParams<T>& k = params.color;
+  k.by = static_cast<int>(legend.by);
+  k.map = static_cast<int>(legend.map);
+  k.lo = static_cast<T>(legend.lo);
+  k.inv_range = static_cast<T>(1.0 / (legend.hi - legend.lo));
+  k.cap_map = static_cast<int>(legend.cap_map);
+  k.cap_lo = static_cast<T>(legend.cap_lo);
+  k.cap_inv_range = static_cast<T>(1.0 / (legend.cap_hi - legend.cap_lo));
+  k.inside_below = r.inside == Inside::below;
+}
+
+template void set_look_inside<float>(TraceParams<float>&, const RenderTree&, const FrameRequest&);
+template void set_look_inside<double>(TraceParams<double>&, const RenderTree&, const FrameRequest&);
+
 template <class T>
 PixelKernel<T> make_pixel_kernel(const RenderTree& tree, const FrameRequest& r) {
   PixelKernel<T> k;
@@ -45,6 +83,7 @@ PixelKernel<T> make_pixel_kernel(const RenderTree& tree, const FrameRequest& r) 
   params.domain_hi = Vec3<T>{T(dims[0] - 1), T(dims[1] - 1), T(dims[2] - 1)};
   // The request counts the step in voxels of the finest spacing; the per-ray code works in world units.
   params.march_step = static_cast<T>(r.march_step_voxels * std::min({sp[0], sp[1], sp[2]}));
+  set_look_inside(params, tree, r);
   k.level = r.level;
   k.lod = make_lod_params(tree, r);
   for (int ax = 0; ax < 3; ++ax) k.box_hi[ax] = (dims[ax] - 1) * sp[ax];

@@ -209,6 +209,7 @@ inline void trace_packet(const LevelView& v, const TraceParams<T>& p, const Pack
   // again, so that the loop is SIMD; then the cell rays the traversal and the visitors read.
   T o[3][N], d[3][N], inv[3][N], t_origin[N], t_len[N];
   int sign[N], inside[N];
+  ClipEntry<T> entry[N];
   for (int l = 0; l < N; ++l) {
     LevelRay<T> lr;
     inside[l] = level_ray(v, p, rays.ray(l), lr) ? 1 : 0;
@@ -220,6 +221,7 @@ inline void trace_packet(const LevelView& v, const TraceParams<T>& p, const Pack
     sign[l] = lr.cell.sign_mask;
     t_origin[l] = lr.t_origin;
     t_len[l] = lr.t_len;
+    entry[l] = lr.entry;
   }
   CellRay<T> cell[N];
   for (int l = 0; l < N; ++l) {
@@ -242,6 +244,17 @@ inline void trace_packet(const LevelView& v, const TraceParams<T>& p, const Pack
     if (l >= count || !inside[l]) {
       visitor[l] = nullptr;
       continue;
+    }
+    if (entry[l].cap) {
+      // A cap at the lane's entry (trace_ray's rule): an opaque one ends the lane before any traversal.
+      LevelRay<T> lr;
+      lr.cell = cell[l];
+      lr.t_origin = t_origin[l];
+      lr.entry = entry[l];
+      if (trace_cap<T, D>(v, p, lr, rays.ray(l).dir, out[l])) {
+        visitor[l] = nullptr;
+        continue;
+      }
     }
     visitor[l] = new (storage[l]) Visitor{v, p, cell[l], rays.ray(l).dir, T(0), t_len[l], out[l],
                                           -infinity_value<T>(), t_origin[l]};

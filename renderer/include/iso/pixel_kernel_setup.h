@@ -14,6 +14,13 @@ static_assert(PixelKernel<float>::kAutoLevelValue == kAutoLevel, "pixel_kernel.h
 /// Auto-LOD's inputs for `request` on `tree`.
 LodParams make_lod_params(const RenderTree& tree, const FrameRequest& request);
 
+/// The clip planes, crop box, caps and colouring of `request` (validated) in `params`: shared by the frames'
+/// kernels and the pick's ray, so a pick sees what the frame shows.
+template <class T>
+void set_look_inside(TraceParams<T>& params, const RenderTree& tree, const FrameRequest& request);
+extern template void set_look_inside<float>(TraceParams<float>&, const RenderTree&, const FrameRequest&);
+extern template void set_look_inside<double>(TraceParams<double>&, const RenderTree&, const FrameRequest&);
+
 /// The per-frame constants of `request` (already validated) on `tree`, with null output pointers.
 template <class T>
 PixelKernel<T> make_pixel_kernel(const RenderTree& tree, const FrameRequest& request);

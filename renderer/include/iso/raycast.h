@@ -6,9 +6,11 @@
 
 #include "iso/camera.h"
 #include "iso/cell_poly.h"
+#include "iso/clip_ray.h"
 #include "iso/hd.h"
 #include "iso/level_view.h"
 #include "iso/roots.h"
+#include "iso/surface_color.h"
 #include "iso/traverse.h"
 #include "iso/vec.h"
 
@@ -39,6 +41,8 @@ struct TraceParams {
   bool cull = true;         ///< min/max culling of pyramid nodes and cells
   Vec3<T> spacing{T(1), T(1), T(1)};
   Vec3<T> domain_hi{T(1), T(1), T(1)};  ///< (nx−1, ny−1, nz−1) in index space
+  ClipParams<T> clip;   ///< planes and crop box (clip_ray.h); inactive by default
+  ColorParams<T> color; ///< colouring and caps (surface_color.h); fixed colours by default
 };
 
 /// What a ray returns: the first hit (depth = s, +inf when none) with its world normal −∇F/|∇F|, the composited
@@ -50,6 +54,7 @@ struct TraceResult {
   T rgb[3] = {T(0), T(0), T(0)};
   T alpha = T(0);
   bool hit = false;
+  bool first_cap = false;  ///< the first hit is a cap (a clip plane or crop face cutting the solid)
   TraversalCounters traversal;
   RootCounters roots;
 };
@@ -108,9 +113,26 @@ struct CellVisitor {
       out.depth = t_origin + t;
       out.normal = n;
     }
-    shade_and_composite(p.shading, p.style[iso], n, world_dir, out);
+    if (p.color.by == kColorFixed) {
+      shade_and_composite(p.shading, p.style[iso], n, world_dir, out);
+    } else {
+      SurfaceStyle<T> st = p.style[iso];
+      colormap_rgb<T>(p.color.map, (hit_color_value(c, u, iso) - p.color.lo) * p.color.inv_range, st.color);
+      shade_and_composite(p.shading, st, n, world_dir, out);
+    }
     t_last = t;
     armed[iso] = false;
+  }
+
+  /// What a surface hit's colour map shows: its isovalue (the field value there), or a curvature of the
+  /// isosurface from the cell's gradient and Hessian, in world units (0 where the gradient vanishes).
+  ISO_HD_INLINE T hit_color_value(const T* c, const T* u, int iso) const {
+    if (p.color.by == kColorValue) return p.isos.value[iso];
+    const T inv_h = T(1) / T(v.h);
+    const T inv_scale[3] = {inv_h / p.spacing.x, inv_h / p.spacing.y, inv_h / p.spacing.z};
+    T mean = T(0), gaussian = T(0);
+    if (!cell_curvature<T, D>(c, u, inv_scale, p.color.inside_below, mean, gaussian)) return T(0);
+    return p.color.by == kColorGaussianCurvature ? gaussian : mean;
   }
 
   static constexpr int kCoefs = (D + 1) * (D + 1) * (D + 1);
@@ -325,6 +347,7 @@ template <class T>
 struct LevelRay {
   CellRay<T> cell;
   T t_origin = T(0), t_len = T(0);
+  ClipEntry<T> entry;  ///< how the kept interval begins (a cap may be drawn at t = 0)
 };
 
 /// The world ray `ray` in level `v`'s cell coordinates, clipped to the domain box; false when it misses the box.
@@ -348,7 +371,9 @@ ISO_HD_FORCE_INLINE bool level_ray(const LevelView& v, const TraceParams<T>& p, 
   const Vec3<T> mid{T(0.5) * (lo.x + hi.x), T(0.5) * (lo.y + hi.y), T(0.5) * (lo.z + hi.z)};
   const CellRay<T> clip_ray = make_cell_ray(o, d, mid);
   T t_min, t_max;
-  const bool inside = slab(clip_ray, lo, hi, T(0), infinity_value<T>(), t_min, t_max);
+  bool inside = slab(clip_ray, lo, hi, T(0), infinity_value<T>(), t_min, t_max);
+  // Clip planes and the crop box cut the interval before traversal: the parts they remove are never visited.
+  if (p.clip.active() && inside) inside = clip_interval(p.clip, ray, t_min, t_max, out.entry);
   // Re-origin at the domain entry: every cell computation then works with parameters of the size of the
   // volume, not of the eye's distance (float keeps its digits for far cameras). Computed for a miss too, and
   // unused then, so that every lane of a CPU packet holds defined values.
@@ -357,6 +382,43 @@ ISO_HD_FORCE_INLINE bool level_ray(const LevelView& v, const TraceParams<T>& p, 
   out.t_origin = t_min;
   out.t_len = t_max - t_min;
   return inside;
+}
+
+/// The cap at a clipped ray's entry (t = 0 of `lr`), when it enters the kept part through a capped face inside
+/// the solid: the innermost surface whose solid holds the entry point gives the cap's opacity, the field value
+/// there its colour. True: the cap is opaque and the ray is done.
+template <class T, int D>
+ISO_HD_INLINE bool trace_cap(const LevelView& v, const TraceParams<T>& p, const LevelRay<T>& lr, const Vec3<T>& dir,
+                             TraceResult<T>& out) {
+  // The entry point's cell (clamped: rounding may put a point on the domain's far face just outside).
+  int cell[3];
+  T u[3];
+  for (int ax = 0; ax < 3; ++ax) {
+    const T q = lr.cell.o[ax];
+    int i = static_cast<int>(q);
+    i = q < T(i) ? i - 1 : i;
+    i = i < 0 ? 0 : (i > v.ncells[ax] - 1 ? v.ncells[ax] - 1 : i);
+    cell[ax] = i;
+    u[ax] = q - T(i);
+  }
+  T c[(D + 1) * (D + 1) * (D + 1)];
+  gather_cell<T, D>(v, cell[0], cell[1], cell[2], c);
+  const T f = cell_value<T, D>(c, u);
+  int inner = -1;
+  for (int i = 0; i < p.isos.count; ++i) {
+    const T l = p.isos.value[i];
+    const bool in = p.color.inside_below ? f < l : f > l;
+    if (in && (inner < 0 || (p.color.inside_below ? l < p.isos.value[inner] : l > p.isos.value[inner]))) inner = i;
+  }
+  if (inner < 0) return false;
+  SurfaceStyle<T> st = p.style[inner];
+  colormap_rgb<T>(p.color.cap_map, (f - p.color.cap_lo) * p.color.cap_inv_range, st.color);
+  out.hit = true;
+  out.first_cap = true;
+  out.depth = lr.t_origin;
+  out.normal = lr.entry.normal;
+  shade_and_composite(p.shading, st, lr.entry.normal, dir, out);
+  return out.alpha >= T(0.995);
 }
 
 /// Composites the background under what a ray found.
@@ -373,7 +435,7 @@ ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>&
   TraceResult<T> out;
   out.depth = infinity_value<T>();
   LevelRay<T> lr;
-  if (level_ray(v, p, ray, lr)) {
+  if (level_ray(v, p, ray, lr) && !(lr.entry.cap && trace_cap<T, D>(v, p, lr, ray.dir, out))) {
     detail::CellVisitor<T, D> visitor{v, p, lr.cell, ray.dir, T(0), lr.t_len, out, -infinity_value<T>(), lr.t_origin};
     traverse_level<Order>(v, lr.cell, p.isos, T(0), lr.t_len, p.cull, out.traversal, visitor);
   }
