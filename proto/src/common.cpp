@@ -1,4 +1,5 @@
-// Names of the protocol's enums, dataset names, and the binary frame envelope.
+// Names of the protocol's enums, dataset names, the binary frame envelope, the frame legend's presence and the
+// field of a renderer's validation message.
 #include "iso/proto/messages.h"
 
 namespace iso::proto {
@@ -56,6 +57,27 @@ bool is_valid_dataset_name(std::string_view name) {
     if (!ok) return false;
   }
   return name.find("..") == std::string_view::npos;
+}
+
+std::string validation_field(std::string_view m) {
+  auto starts = [&](std::string_view p) { return m.substr(0, p.size()) == p; };
+  if (starts("level ")) return "level";
+  // "clip[2]: ..." names the plane; "clip: ..." the list.
+  if (starts("clip[")) {
+    const auto close = m.find(']');
+    if (close != std::string_view::npos) return std::string(m.substr(0, close + 1));
+  }
+  if (starts("clip:")) return "clip";
+  if (starts("crop:")) return "crop";
+  if (starts("color_by ")) return "color_by";
+  if (starts("color range")) return "color_range";
+  return "";
+}
+
+std::optional<ColorLegend> frame_legend(const RenderTree& tree, const FrameRequest& request) {
+  ColorLegend g = color_legend(tree, request);
+  if (g.by == ColorBy::fixed && !g.caps) return std::nullopt;
+  return g;
 }
 
 std::vector<std::uint8_t> pack_frame(const FrameHeader& header, std::span<const std::uint8_t> jpeg) {

@@ -6,11 +6,13 @@
 #include <nlohmann/json.hpp>
 
 #include "iso/proto/messages.h"
+#include "reader.h"
 
 namespace iso::proto {
 namespace {
 
-using json = nlohmann::json;
+using detail::json;
+using detail::Reader;
 
 /// Follows the JSON path of the value being parsed; used only when the DOM parse failed on a number too large
 /// for a double (nlohmann's out_of_range.406), to name the field, and to recover a top-level "id" read before it.
@@ -109,82 +111,6 @@ json parse_object(std::string_view text, const Limits& limits) {
   if (!j.is_object()) throw ProtocolError(ErrorCode::bad_json, "", "a message must be a JSON object");
   return j;
 }
-
-/// The context of one message: its id once read, and helpers that throw with it.
-struct Reader {
-  const Limits& limits;
-  std::optional<std::int64_t> id;
-
-  [[noreturn]] void fail(const std::string& field, const std::string& message,
-                         ErrorCode code = ErrorCode::bad_request) const {
-    throw ProtocolError(code, field, field.empty() ? message : field + ": " + message, id);
-  }
-
-  static const json* find(const json& o, const char* key) {
-    auto it = o.find(key);
-    return it == o.end() ? nullptr : &*it;
-  }
-
-  double number(const json& v, const std::string& path) const {
-    if (!v.is_number()) fail(path, "must be a number");
-    const double d = v.get<double>();
-    if (!std::isfinite(d)) fail(path, "must be a finite number");
-    return d;
-  }
-  /// A number with no fractional part (800 or 800.0), in [lo, hi]; above hi it fails with `over`.
-  std::int64_t integer(const json& v, const std::string& path, std::int64_t lo, std::int64_t hi,
-                       ErrorCode over = ErrorCode::bad_request) const {
-    if (!v.is_number()) fail(path, "must be an integer");
-    std::int64_t n = 0;
-    bool above = false;
-    if (v.is_number_unsigned()) {
-      const auto u = v.get<std::uint64_t>();
-      above = u > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
-      n = above ? 0 : static_cast<std::int64_t>(u);
-    } else if (v.is_number_integer()) {
-      n = v.get<std::int64_t>();
-    } else {
-      const double d = v.get<double>();
-      if (!std::isfinite(d) || std::floor(d) != d) fail(path, "must be an integer");
-      if (d >= 9.2e18) above = true;
-      else if (d <= -9.2e18) fail(path, "must be at least " + std::to_string(lo));
-      else n = static_cast<std::int64_t>(d);
-    }
-    if (above || n > hi) fail(path, "must be at most " + std::to_string(hi), over);
-    if (n < lo) fail(path, "must be at least " + std::to_string(lo));
-    return n;
-  }
-  double number_in(const json& v, const std::string& path, double lo, double hi, bool lo_open, bool hi_open) const {
-    const double d = number(v, path);
-    const bool ok = (lo_open ? d > lo : d >= lo) && (hi_open ? d < hi : d <= hi);
-    if (!ok)
-      fail(path, "must be in " + std::string(lo_open ? "(" : "[") + fmt(lo) + ", " + fmt(hi) + (hi_open ? ")" : "]"));
-    return d;
-  }
-  std::string string(const json& v, const std::string& path) const {
-    if (!v.is_string()) fail(path, "must be a string");
-    return v.get<std::string>();
-  }
-  bool boolean(const json& v, const std::string& path) const {
-    if (!v.is_boolean()) fail(path, "must be true or false");
-    return v.get<bool>();
-  }
-  Vec3<double> vec3(const json& v, const std::string& path, double lo = -std::numeric_limits<double>::infinity(),
-                    double hi = std::numeric_limits<double>::infinity()) const {
-    if (!v.is_array() || v.size() != 3) fail(path, "must be an array of 3 numbers");
-    double c[3];
-    for (std::size_t i = 0; i < 3; ++i) {
-      const std::string p = path + "[" + std::to_string(i) + "]";
-      c[i] = number(v[i], p);
-      if (c[i] < lo || c[i] > hi) fail(p, "must be in [" + fmt(lo) + ", " + fmt(hi) + "]");
-    }
-    return {c[0], c[1], c[2]};
-  }
-  static std::string fmt(double d) {
-    if (d == std::floor(d) && std::abs(d) < 1e15) return std::to_string(static_cast<long long>(d));
-    return json(d).dump();
-  }
-};
 
 std::optional<std::int64_t> read_id(const json& o, Reader& r) {
   const json* v = Reader::find(o, "id");
@@ -321,6 +247,7 @@ RenderRequest read_render(const json& o, Reader& r, bool http, bool dataset_requ
     if (s == "depth" && http) q.output = Output::depth;
     else if (s != "jpeg") r.fail("output", http ? "must be \"jpeg\" or \"depth\"" : "must be \"jpeg\" (depth is HTTP only)");
   }
+  detail::read_look_inside(o, r, q);
   return q;
 }
 

@@ -1,6 +1,7 @@
 // Serializing server messages (protocol.md "Server messages"). Only finite numbers are written: nlohmann
 // writes NaN and infinity as null, so every double goes through finite() first.
 #include <cmath>
+#include <stdexcept>
 
 #include <nlohmann/json.hpp>
 
@@ -30,6 +31,44 @@ json limits_json(const Limits& l) {
   throw ProtocolError(ErrorCode::bad_request, field, "frame header: " + field + " " + message);
 }
 
+json range_json(double lo, double hi) { return json::array({finite(lo), finite(hi)}); }
+
+/// The header's "legend" (protocol.md "Looking inside"): every key always present.
+json legend_json(const ColorLegend& g) {
+  return json{{"by", to_string(g.by)},      {"colormap", to_string(g.map)},          {"range", range_json(g.lo, g.hi)},
+              {"caps", g.caps},             {"cap_colormap", to_string(g.cap_map)}, {"cap_range", range_json(g.cap_lo, g.cap_hi)}};
+}
+
+ColorLegend parse_legend(const json& j) {
+  if (!j.is_object()) bad_header("legend", "is not an object");
+  ColorLegend g;
+  auto name = [&](const char* key) {
+    auto it = j.find(key);
+    if (it == j.end() || !it->is_string()) bad_header(std::string("legend.") + key, "is not a string");
+    return it->get<std::string>();
+  };
+  auto range = [&](const char* key, double& lo, double& hi) {
+    auto it = j.find(key);
+    if (it == j.end() || !it->is_array() || it->size() != 2 || !(*it)[0].is_number() || !(*it)[1].is_number())
+      bad_header(std::string("legend.") + key, "is not [low, high]");
+    lo = (*it)[0].get<double>();
+    hi = (*it)[1].get<double>();
+  };
+  try {
+    g.by = parse_color_by(name("by"));
+    g.map = parse_colormap(name("colormap"));
+    g.cap_map = parse_colormap(name("cap_colormap"));
+  } catch (const std::invalid_argument& e) {
+    bad_header("legend", e.what());
+  }
+  range("range", g.lo, g.hi);
+  range("cap_range", g.cap_lo, g.cap_hi);
+  auto caps = j.find("caps");
+  if (caps == j.end() || !caps->is_boolean()) bad_header("legend.caps", "is not true or false");
+  g.caps = caps->get<bool>();
+  return g;
+}
+
 }  // namespace
 
 std::string frame_header_json(const FrameHeader& h) {
@@ -53,6 +92,7 @@ std::string frame_header_json(const FrameHeader& h) {
          {"bytes", h.bytes},
          {"jpeg_quality", h.jpeg_quality}};
   if (!h.instance.empty()) j["instance"] = h.instance;
+  if (h.legend) j["legend"] = legend_json(*h.legend);
   return dump(j);
 }
 
@@ -92,6 +132,7 @@ FrameHeader parse_frame_header(std::string_view text) {
   num("jpeg_quality", h.jpeg_quality, false);
   if (auto it = j.find("dataset"); it != j.end() && it->is_string()) h.dataset = it->get<std::string>();
   if (auto it = j.find("instance"); it != j.end() && it->is_string()) h.instance = it->get<std::string>();
+  if (auto it = j.find("legend"); it != j.end()) h.legend = parse_legend(*it);
   if (auto it = j.find("quality"); it != j.end())
     h.quality = (it->is_string() && *it == "interactive") ? Quality::interactive : Quality::still;
   return h;
@@ -178,6 +219,11 @@ std::string pick_json(const PickResult& p) {
     j["surface"] = p.surface;
     j["depth"] = finite(p.depth);
     j["level"] = p.level;
+    j["cap"] = p.cap;
+    if (p.has_curvature) {
+      j["mean_curvature"] = finite(p.mean_curvature);
+      j["gaussian_curvature"] = finite(p.gaussian_curvature);
+    }
   }
   return dump(j);
 }

@@ -271,3 +271,185 @@ TEST(ProtoParse, AcceptedNamesOfTheRendererEnums) {
   EXPECT_EQ(parse_client_message(render(R"("precision":"f64")"), {}).render.frame.precision, iso::Precision::f64);
   EXPECT_EQ(parse_client_message(render(R"("roots":"sturm")"), {}).render.frame.roots, iso::RootMethod::sturm);
 }
+
+// ---- Looking inside (protocol.md "Looking inside"): clip planes, crop box, inside side, colouring ----
+
+TEST(ProtoParseLookInside, BadValuesNameTheirField) {
+  const auto B = ErrorCode::bad_request;
+  const std::string plane = R"({"normal":[1,0,0],"offset":1})";
+  const std::string seven = "[" + plane + "," + plane + "," + plane + "," + plane + "," + plane + "," + plane + "," +
+                            plane + "]";
+  const std::vector<Bad> table = {
+      {"clip not an array", render(R"("clip":{"axis":"x","position":1})"), B, "clip", 7},
+      {"clip of 7 planes", render(R"("clip":)" + seven), B, "clip", 7, "at most 6"},
+      {"clip element a number", render(R"("clip":[5])"), B, "clip[0]", 7},
+      {"clip empty object", render(R"("clip":[{}])"), B, "clip[0].normal", 7, "required"},
+      {"normal without offset", render(R"("clip":[{"normal":[0,0,1]}])"), B, "clip[0].offset", 7},
+      {"offset without normal", render(R"("clip":[{"offset":3}])"), B, "clip[0].normal", 7},
+      {"normal element a string", render(R"("clip":[)" + plane + R"(,{"normal":[0,"1",0],"offset":0}])"), B,
+       "clip[1].normal[1]", 7, "must be a number"},
+      {"normal element 1e400", render(R"("clip":[)" + plane + "," + plane + R"(,{"normal":[0,1e400,0],"offset":0}])"),
+       B, "clip[2].normal[1]", 7, "finite"},
+      {"normal of 2", render(R"("clip":[{"normal":[0,1],"offset":0}])"), B, "clip[0].normal", 7},
+      {"zero normal", render(R"("clip":[{"normal":[0,0,0],"offset":0}])"), B, "clip[0].normal", 7, "zero"},
+      {"tiny normal", render(R"("clip":[{"normal":[1e-13,0,0],"offset":0}])"), B, "clip[0].normal", 7, "zero"},
+      {"normal overflows", render(R"("clip":[{"normal":[1.7e308,1.7e308,0],"offset":0}])"), B, "clip[0].normal", 7,
+       "too large"},
+      {"offset a string", render(R"("clip":[{"normal":[0,0,1],"offset":"3"}])"), B, "clip[0].offset", 7},
+      {"offset null", render(R"("clip":[{"normal":[0,0,1],"offset":null}])"), B, "clip[0].offset", 7},
+      {"misspelt offset", render(R"("clip":[{"normal":[0,0,1],"ofset":3}])"), B, "clip[0].ofset", 7, "not a field"},
+      {"misspelt key beside a full plane", render(R"("clip":[{"normal":[0,0,1],"offset":3,"capp":false}])"), B,
+       "clip[0].capp", 7, "not a field"},
+      {"both forms", render(R"("clip":[{"normal":[0,0,1],"offset":3,"axis":"x","position":1}])"), B, "clip[0].axis",
+       7, "cannot be combined"},
+      {"position beside a normal", render(R"("clip":[{"normal":[0,0,1],"position":1}])"), B, "clip[0].position", 7,
+       "cannot be combined"},
+      {"axis without position", render(R"("clip":[{"axis":"y"}])"), B, "clip[0].position", 7},
+      {"position without axis", render(R"("clip":[{"position":2}])"), B, "clip[0].axis", 7},
+      {"unknown axis", render(R"("clip":[{"axis":"w","position":2}])"), B, "clip[0].axis", 7, "unknown axis"},
+      {"axis +x", render(R"("clip":[{"axis":"+x","position":2}])"), B, "clip[0].axis", 7, "unknown axis"},
+      {"axis upper case", render(R"("clip":[{"axis":"X","position":2}])"), B, "clip[0].axis", 7},
+      {"axis a number", render(R"("clip":[{"axis":0,"position":2}])"), B, "clip[0].axis", 7, "string"},
+      {"position 1e400", render(R"("clip":[{"axis":"z","position":1e400}])"), B, "clip[0].position", 7},
+      {"cap a string", render(R"("clip":[{"axis":"z","position":1,"cap":"no"}])"), B, "clip[0].cap", 7},
+      {"crop an array", render(R"("crop":[0,0,0,1,1,1])"), B, "crop", 7},
+      {"crop without max", render(R"("crop":{"min":[0,0,0]})"), B, "crop.max", 7},
+      {"crop without min", render(R"("crop":{"max":[1,1,1]})"), B, "crop.min", 7},
+      {"crop min of 2", render(R"("crop":{"min":[0,0],"max":[1,1,1]})"), B, "crop.min", 7},
+      {"crop max element NaN-ish", render(R"("crop":{"min":[0,0,0],"max":[1,-1e400,1]})"), B, "crop.max[1]", 7},
+      {"crop max below min", render(R"("crop":{"min":[0,5,0],"max":[1,4,1]})"), B, "crop.max[1]", 7, "at least"},
+      {"crop misspelt key", render(R"("crop":{"min":[0,0,0],"max":[1,1,1],"mx":[2,2,2]})"), B, "crop.mx", 7},
+      {"crop cap a number", render(R"("crop":{"min":[0,0,0],"max":[1,1,1],"cap":1})"), B, "crop.cap", 7},
+      {"inside sideways", render(R"("inside":"sideways")"), B, "inside", 7, "above"},
+      {"inside a bool", render(R"("inside":true)"), B, "inside", 7},
+      {"color_by normal", render(R"("color_by":"normal")"), B, "color_by", 7, "mean_curvature"},
+      {"color_by null", render(R"("color_by":null)"), B, "color_by", 7},
+      {"curvature at degree 1", render(R"("degree":1,"color_by":"mean_curvature")"), B, "color_by", 7, "tri-linear"},
+      {"Gaussian curvature at degree 1", render(R"("color_by":"gaussian_curvature","degree":1)"), B, "color_by", 7,
+       "degree 2 or 3"},
+      {"colormap jet", render(R"("colormap":"jet")"), B, "colormap", 7, "viridis"},
+      {"color_range of 1", render(R"("color_range":[1])"), B, "color_range", 7},
+      {"color_range an object", render(R"("color_range":{"lo":0,"hi":1})"), B, "color_range", 7},
+      {"color_range low a string", render(R"("color_range":["0",1])"), B, "color_range[0]", 7},
+      {"color_range high 1e400", render(R"("color_range":[0,1e400])"), B, "color_range[1]", 7},
+      {"color_range equal ends", render(R"("color_range":[2,2])"), B, "color_range[1]", 7, "greater"},
+      {"color_range reversed", render(R"("color_range":[3,2])"), B, "color_range[1]", 7, "greater"},
+  };
+  for (const auto& c : table) {
+    SCOPED_TRACE(c.name);
+    const ProtocolError e = parse_error_of(c.text);
+    EXPECT_EQ(to_string(e.code), to_string(c.code));
+    EXPECT_EQ(e.field, c.field);
+    EXPECT_EQ(e.id, c.id);
+    // The message starts with the field's path, as every parse error's does (a number beyond the double range
+    // is refused by the JSON reader's path tracker: "clip[2].normal[1] is not a finite number").
+    EXPECT_EQ(std::string(e.what()).rfind(c.field, 0), 0u) << e.what();
+    EXPECT_NE(std::string(e.what()).find(c.says), std::string::npos) << e.what();
+  }
+}
+
+TEST(ProtoParseLookInside, AbsentFieldsKeepTheRenderersDefaults) {
+  const iso::FrameRequest f = parse_client_message(render(), {}).render.frame;
+  const iso::FrameRequest d;
+  EXPECT_TRUE(f.clip.empty());
+  EXPECT_FALSE(f.crop.enabled);
+  EXPECT_EQ(f.inside, iso::Inside::above);
+  EXPECT_EQ(f.color.by, iso::ColorBy::fixed);
+  EXPECT_EQ(f.color.map, d.color.map);
+  EXPECT_TRUE(f.color.auto_range);
+}
+
+TEST(ProtoParseLookInside, PlaneAndAxisFormsGiveThePlaneConvention) {
+  const RenderRequest r = parse_client_message(
+      render(R"("clip":[{"normal":[0,3,4],"offset":-2.5},{"axis":"x","position":10},)"
+             R"({"axis":"-y","position":4,"cap":false},{"axis":"z","position":-1},{"axis":"-z","position":0}])"),
+      {}).render;
+  const auto& c = r.frame.clip;
+  ASSERT_EQ(c.size(), 5u);
+  // Normals are passed as given (the renderer normalises); offsets are distances along the unit normal.
+  EXPECT_EQ(c[0].normal, (std::array<double, 3>{0, 3, 4}));
+  EXPECT_EQ(c[0].offset, -2.5);
+  EXPECT_TRUE(c[0].cap);
+  // "x" = 10 keeps x ≤ 10: normal +x, offset 10.
+  EXPECT_EQ(c[1].normal, (std::array<double, 3>{1, 0, 0}));
+  EXPECT_EQ(c[1].offset, 10);
+  // "-y" = 4 keeps y ≥ 4: normal −y, offset −4 (−y ≤ −4).
+  EXPECT_EQ(c[2].normal, (std::array<double, 3>{0, -1, 0}));
+  EXPECT_EQ(c[2].offset, -4);
+  EXPECT_FALSE(c[2].cap);
+  EXPECT_EQ(c[3].normal, (std::array<double, 3>{0, 0, 1}));
+  EXPECT_EQ(c[3].offset, -1);
+  EXPECT_EQ(c[4].normal, (std::array<double, 3>{0, 0, -1}));
+  EXPECT_EQ(c[4].offset, 0);  // −0: the plane z = 0 keeping z ≥ 0
+  // Six planes are allowed.
+  const std::string p = R"({"axis":"x","position":1})";
+  EXPECT_EQ(parse_client_message(render(R"("clip":[)" + p + "," + p + "," + p + "," + p + "," + p + "," + p + "]"), {})
+                .render.frame.clip.size(),
+            6u);
+  EXPECT_TRUE(parse_client_message(render(R"("clip":[])"), {}).render.frame.clip.empty());
+}
+
+TEST(ProtoParseLookInside, CropInsideAndColouring) {
+  const RenderRequest r = parse_client_message(
+      render(R"("crop":{"min":[1,2,3],"max":[4,2,6],"cap":false},"inside":"below","degree":2,)"
+             R"("color_by":"mean_curvature","color_range":[-0.5,0.25])"),
+      {}).render;
+  const iso::FrameRequest& f = r.frame;
+  EXPECT_TRUE(f.crop.enabled);
+  EXPECT_EQ(f.crop.lo, (std::array<double, 3>{1, 2, 3}));
+  EXPECT_EQ(f.crop.hi, (std::array<double, 3>{4, 2, 6}));  // min = max on an axis: a slab of zero width is allowed
+  EXPECT_FALSE(f.crop.cap);
+  EXPECT_EQ(f.inside, iso::Inside::below);
+  EXPECT_EQ(f.color.by, iso::ColorBy::mean_curvature);
+  EXPECT_EQ(f.color.map, iso::Colormap::coolwarm);  // curvature's default map
+  EXPECT_FALSE(f.color.auto_range);
+  EXPECT_EQ(f.color.lo, -0.5);
+  EXPECT_EQ(f.color.hi, 0.25);
+
+  const iso::FrameRequest v =
+      parse_client_message(render(R"("crop":{"min":[0,0,0],"max":[1,1,1]},"color_by":"value","colormap":"gray")"), {})
+          .render.frame;
+  EXPECT_TRUE(v.crop.cap);  // caps by default
+  EXPECT_EQ(v.color.by, iso::ColorBy::value);
+  EXPECT_EQ(v.color.map, iso::Colormap::grey);  // "gray" is "grey"
+  EXPECT_TRUE(v.color.auto_range);
+  EXPECT_EQ(parse_client_message(render(R"("color_by":"value")"), {}).render.frame.color.map, iso::Colormap::viridis);
+  EXPECT_EQ(parse_client_message(render(R"("color_by":"gaussian_curvature","colormap":"viridis")"), {})
+                .render.frame.color.map,
+            iso::Colormap::viridis);  // a named map wins over the default
+  // Curvature is fine at degree 2 and 3 (3 is the default).
+  EXPECT_NO_THROW(parse_client_message(render(R"("color_by":"gaussian_curvature")"), {}));
+}
+
+TEST(ProtoParseLookInside, HttpBodiesShareTheFields) {
+  const std::string body = R"({"dataset":"foot",)" + kCam + R"(,"clip":[{"axis":"-x","position":3}],"x":1,"y":2})";
+  const HttpPick p = parse_pick_body(body, {});
+  ASSERT_EQ(p.render.frame.clip.size(), 1u);
+  EXPECT_EQ(p.render.frame.clip[0].offset, -3);
+  EXPECT_EQ(parse_render_body(R"({"dataset":"foot",)" + kCam + R"(,"inside":"below"})", {}).frame.inside,
+            iso::Inside::below);
+  try {
+    parse_render_body(R"({"id":4,"dataset":"foot",)" + kCam + R"(,"clip":[{"normal":[0,0,0],"offset":1}]})", {});
+    ADD_FAILURE() << "a zero normal was accepted";
+  } catch (const ProtocolError& e) {
+    EXPECT_EQ(e.field, "clip[0].normal");
+    EXPECT_EQ(e.id, 4);
+  }
+  try {
+    parse_pick_body(R"({"dataset":"foot",)" + kCam + R"(,"crop":{"min":[0,0,9],"max":[1,1,1]},"x":1,"y":2})", {});
+    ADD_FAILURE() << "an inverted crop box was accepted";
+  } catch (const ProtocolError& e) {
+    EXPECT_EQ(e.field, "crop.max[2]");
+  }
+}
+
+TEST(ProtoParseLookInside, RendererValidationMessagesMapToTheirField) {
+  EXPECT_EQ(validation_field("level 9 is outside 0..3"), "level");
+  EXPECT_EQ(validation_field("clip[3]: normal must not be the zero vector"), "clip[3]");
+  EXPECT_EQ(validation_field("clip: at most 6 planes, not 7"), "clip");
+  EXPECT_EQ(validation_field("crop: min must not exceed max on the y axis"), "crop");
+  EXPECT_EQ(validation_field("color_by mean_curvature needs a degree 2 or 3 field: ..."), "color_by");
+  EXPECT_EQ(validation_field("color range must be two finite numbers, low < high"), "color_range");
+  EXPECT_EQ(validation_field("camera eye and target coincide"), "");
+  EXPECT_EQ(validation_field("clipping"), "");
+}

@@ -10,6 +10,8 @@
 #include <nlohmann/json.hpp>
 
 #include "iso/proto/messages.h"
+#include "iso/render_tree.h"
+#include "iso/synthetic.h"
 
 using namespace iso::proto;
 using nlohmann::json;
@@ -307,4 +309,121 @@ TEST(ProtoSerialize, HelloDatasetsPickStatsHealth) {
     EXPECT_EQ(not_ready["state"], to_string(s));
     expect_matches_schema(not_ready, "http/health");
   }
+}
+
+// ---- Looking inside: the frame header's legend and the pick's cap and curvature ----
+
+TEST(ProtoSerializeLookInside, LegendIsWrittenWithEveryKeyAndReadBack) {
+  FrameHeader h = sample_header();
+  EXPECT_FALSE(json::parse(frame_header_json(h)).contains("legend"));  // a plain frame: the header as before
+  iso::ColorLegend g;
+  g.by = iso::ColorBy::mean_curvature;
+  g.map = iso::Colormap::coolwarm;
+  g.lo = -0.25;
+  g.hi = std::numeric_limits<double>::infinity();  // a server bug: written as 0, never as null
+  g.caps = true;
+  g.cap_map = iso::Colormap::grey;
+  g.cap_lo = 0;
+  g.cap_hi = 255;
+  h.legend = g;
+  const json j = json::parse(frame_header_json(h));
+  ASSERT_TRUE(j.contains("legend"));
+  const json& l = j["legend"];
+  EXPECT_EQ(l, json::parse(R"({"by":"mean_curvature","colormap":"coolwarm","range":[-0.25,0.0],"caps":true,)"
+                           R"("cap_colormap":"grey","cap_range":[0.0,255.0]})"));
+  expect_matches_schema(j, "server/frame");
+  const json ls = schema("common")["$defs"]["legend"];
+  for (const auto& k : ls["required"]) EXPECT_TRUE(l.contains(k.get<std::string>())) << k;
+  for (const auto& [k, v] : l.items()) EXPECT_TRUE(ls["properties"].contains(k)) << k;
+
+  const FrameHeader back = parse_frame_header(frame_header_json(h));
+  ASSERT_TRUE(back.legend.has_value());
+  EXPECT_EQ(back.legend->by, iso::ColorBy::mean_curvature);
+  EXPECT_EQ(back.legend->map, iso::Colormap::coolwarm);
+  EXPECT_EQ(back.legend->lo, -0.25);
+  EXPECT_EQ(back.legend->hi, 0.0);
+  EXPECT_TRUE(back.legend->caps);
+  EXPECT_EQ(back.legend->cap_map, iso::Colormap::grey);
+  EXPECT_EQ(back.legend->cap_hi, 255.0);
+  // A fixed colour with caps (a section through a plain surface): "caps" is the cut's, not the colouring's.
+  iso::ColorLegend fixed_capped;
+  fixed_capped.caps = true;
+  h.legend = fixed_capped;
+  const json fc = json::parse(frame_header_json(h))["legend"];
+  EXPECT_EQ(fc["by"], "fixed");
+  EXPECT_EQ(fc["caps"], true);
+  EXPECT_TRUE(parse_frame_header(frame_header_json(h)).legend->caps);
+  h.legend = g;
+  // A malformed legend is refused naming it.
+  json bad = j;
+  bad["legend"]["colormap"] = "jet";
+  EXPECT_THROW(parse_frame_header(bad.dump()), ProtocolError);
+  bad = j;
+  bad["legend"].erase("cap_range");
+  try {
+    parse_frame_header(bad.dump());
+    ADD_FAILURE() << "a legend without cap_range was read";
+  } catch (const ProtocolError& e) {
+    EXPECT_EQ(e.field, "legend.cap_range");
+  }
+}
+
+TEST(ProtoSerializeLookInside, FrameLegendOnlyForColouredOrCappedFrames) {
+  iso::BuildOptions b;
+  b.degree = 2;
+  const auto tree = iso::RenderTree::build(iso::make_synthetic("sphere", 12), b);
+  iso::FrameRequest r;
+  EXPECT_FALSE(frame_legend(*tree, r).has_value());  // fixed colour, no cut
+  r.clip.push_back(iso::ClipPlane{{1, 0, 0}, 5, false});
+  EXPECT_FALSE(frame_legend(*tree, r).has_value());  // a cut without caps changes no colour
+  r.crop.enabled = true;
+  r.crop.hi = {5, 5, 5};
+  const auto capped = frame_legend(*tree, r);
+  ASSERT_TRUE(capped.has_value());  // the crop box caps by default: the legend says what the caps show
+  EXPECT_TRUE(capped->caps);
+  EXPECT_EQ(capped->cap_map, iso::Colormap::grey);
+  EXPECT_EQ(capped->cap_lo, tree->value_range()[0]);
+  EXPECT_EQ(capped->cap_hi, tree->value_range()[1]);
+
+  iso::FrameRequest v;
+  v.color.by = iso::ColorBy::value;
+  const auto byvalue = frame_legend(*tree, v);
+  ASSERT_TRUE(byvalue.has_value());
+  EXPECT_FALSE(byvalue->caps);
+  EXPECT_EQ(byvalue->lo, tree->value_range()[0]);  // auto range: the dataset's values
+  EXPECT_EQ(byvalue->hi, tree->value_range()[1]);
+  v.color.by = iso::ColorBy::mean_curvature;
+  v.color.map = iso::Colormap::coolwarm;
+  const auto curv = frame_legend(*tree, v);
+  ASSERT_TRUE(curv.has_value());
+  const double k = 0.25 / std::min({tree->spacing()[0], tree->spacing()[1], tree->spacing()[2]});
+  EXPECT_DOUBLE_EQ(curv->hi, k);  // ±1/(4 · finest spacing)
+  EXPECT_DOUBLE_EQ(curv->lo, -k);
+  EXPECT_EQ(curv->map, iso::Colormap::coolwarm);
+}
+
+TEST(ProtoSerializeLookInside, PickCarriesCapAndCurvature) {
+  PickResult p;
+  p.id = 9;
+  p.hit = true;
+  p.surface = -1;
+  p.cap = true;
+  const json cap = json::parse(pick_json(p));
+  EXPECT_EQ(cap["cap"], true);
+  EXPECT_EQ(cap["surface"], -1);
+  EXPECT_FALSE(cap.contains("mean_curvature"));
+  EXPECT_FALSE(cap.contains("gaussian_curvature"));
+  expect_matches_schema(cap, "server/pick");
+  p.cap = false;
+  p.surface = 0;
+  p.has_curvature = true;
+  p.mean_curvature = 0.125;
+  p.gaussian_curvature = std::numeric_limits<double>::quiet_NaN();
+  const json curved = json::parse(pick_json(p));
+  EXPECT_EQ(curved["cap"], false);
+  EXPECT_EQ(curved["mean_curvature"], 0.125);
+  EXPECT_TRUE(curved["gaussian_curvature"].is_number());  // finite on the wire
+  expect_matches_schema(curved, "server/pick");
+  p.hit = false;
+  EXPECT_FALSE(json::parse(pick_json(p)).contains("cap"));  // a miss says only that
 }

@@ -98,6 +98,12 @@ struct HttpPick {
 };
 HttpPick parse_pick_body(std::string_view body, const Limits& limits, bool dataset_in_url = false);
 
+/// The JSON field a message of iso::validate_request names (its messages start with the field's name), for the
+/// server's answer when the renderer refuses a request the parser let through: "level 9 is outside 0..3" →
+/// "level", "clip[2]: normal ..." → "clip[2]", "crop: ..." → "crop", "color_by ..." → "color_by", "color range
+/// ..." → "color_range"; "" for a message naming no field a client sent.
+std::string validation_field(std::string_view message);
+
 /// A dataset name is 1..64 characters of [A-Za-z0-9_.-], not starting with '.', so it can never be a path.
 bool is_valid_dataset_name(std::string_view name);
 
@@ -118,7 +124,13 @@ struct FrameHeader {
   std::size_t bytes = 0;       ///< JPEG bytes
   int jpeg_quality = 90;
   std::string instance;        ///< the server that rendered it (--instance): where a client behind a proxy landed
+  /// What the frame's colours mean (look_inside.h, from the tree the frame was rendered with): sent as "legend"
+  /// when the surfaces are coloured by a field or some plane or the crop box may draw caps (frame_legend).
+  std::optional<ColorLegend> legend;
 };
+/// The legend a frame of `request` over `tree` carries in its header, or nothing for a plain frame (colour
+/// fixed, no cut that draws caps), whose header then stays as it was before looking inside existed.
+std::optional<ColorLegend> frame_legend(const RenderTree& tree, const FrameRequest& request);
 std::string frame_header_json(const FrameHeader& header);
 /// One binary WebSocket message: 4-byte little-endian header length N, N bytes of header JSON, the JPEG.
 std::vector<std::uint8_t> pack_frame(const FrameHeader& header, std::span<const std::uint8_t> jpeg);
@@ -190,9 +202,13 @@ struct PickResult {
   int surface = -1;                ///< index into the request's iso list
   double depth = 0;                ///< s along the ray, world units
   int level = 0;                   ///< the level the ray was traced at (iso::PickHit::level)
+  bool cap = false;                ///< the hit is a cap where a clip plane or the crop box cuts the solid
+  /// Curvatures of the isosurface at a surface hit (world units⁻¹, positive on a convex solid), degree 2 and 3.
+  bool has_curvature = false;
+  double mean_curvature = 0, gaussian_curvature = 0;
 };
-/// `{"type":"pick","id":8,"hit":true,"world":[..],"voxel":[..],"value":..,"normal":[..],"surface":0,"depth":..}`;
-/// a miss is `{"type":"pick","id":8,"hit":false}`.
+/// `{"type":"pick","id":8,"hit":true,"world":[..],"voxel":[..],"value":..,"normal":[..],"surface":0,"depth":..,
+/// "level":0,"cap":false}` (with "mean_curvature" and "gaussian_curvature" when has_curvature); a miss is `{"type":"pick","id":8,"hit":false}`.
 std::string pick_json(const PickResult& pick);
 
 /// The answer to `{"type":"stats","id":N}`: this session's counters and the server's adaptive state.
