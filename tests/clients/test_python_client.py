@@ -181,6 +181,42 @@ class SchemaTest(unittest.TestCase):
             self.assertNotEqual(validate(msg, "client/render.schema.json"), [], msg)
         self.assertNotEqual(validate({"camera": CAM}, "http/render.schema.json"), [])  # dataset required over HTTP
 
+    def test_looking_inside_fields_like_the_cpp_validation(self):
+        # The same cases as ProtoParseLookInside in tests/proto/parse_test.cpp, where a schema can say them.
+        good = [{"clip": [{"normal": [0, 3, 4], "offset": -2.5}, {"axis": "-x", "position": 3, "cap": False}]},
+                {"crop": {"min": [0, 0, 0], "max": [1, 1, 1], "cap": False}, "inside": "below"},
+                {"color_by": "mean_curvature", "colormap": "gray", "color_range": [-0.5, 0.5]},
+                {"clip": [{"axis": "z", "position": 1}] * 6}]
+        for fields in good:
+            self.assertEqual(validate(dict({"type": "render", "camera": CAM}, **fields), "client/render.schema.json"),
+                             [], fields)
+            self.assertEqual(validate(dict({"dataset": "foot", "camera": CAM, "x": 1, "y": 2}, **fields),
+                                      "http/pick.schema.json"), [], fields)
+        bad = [{"clip": [{"normal": [0, 0, 1], "ofset": 3}]},                       # misspelt key
+               {"clip": [{"normal": [0, 0, 1], "offset": 3, "capp": False}]},        # one beside a full plane
+               {"clip": [{"normal": [0, 0, 1], "offset": 3, "axis": "x", "position": 1}]},  # both forms
+               {"clip": [{"normal": [0, 0, 1]}]},                                    # offset missing
+               {"clip": [{"axis": "w", "position": 1}]},
+               {"clip": [{"axis": "z", "position": 1}] * 7},
+               {"crop": {"min": [0, 0, 0]}},
+               {"crop": {"min": [0, 0, 0], "max": [1, 1, 1], "mx": 1}},
+               {"inside": "sideways"}, {"color_by": "normal"}, {"colormap": "jet"}, {"color_range": [1]}]
+        for fields in bad:
+            self.assertNotEqual(validate(dict({"type": "render", "camera": CAM}, **fields),
+                                         "client/render.schema.json"), [], fields)
+        legend = {"by": "value", "colormap": "viridis", "range": [0, 1], "caps": True, "cap_colormap": "grey",
+                  "cap_range": [0, 1]}
+        header = {"type": "frame", "id": 1, "dataset": "d", "width": 1, "height": 1, "request_width": 1,
+                  "request_height": 1, "ratio": 1, "quality": "still", "degree": 3, "level": 0, "level_min": 0,
+                  "level_max": 0, "render_ms": 1, "encode_ms": 1, "queue_ms": 0, "hit_pixels": 0, "bytes": 0,
+                  "jpeg_quality": 90}
+        self.assertEqual(validate(dict(header, legend=legend), "server/frame.schema.json"), [])
+        self.assertNotEqual(validate(dict(header, legend=dict(legend, by="normal")), "server/frame.schema.json"), [])
+        cap_hit = {"type": "pick", "id": 1, "hit": True, "world": [0, 0, 0], "voxel": [0, 0, 0], "value": 1,
+                   "normal": [0, 0, 1], "surface": -1, "depth": 1, "level": 0, "cap": True}
+        self.assertEqual(validate(cap_hit, "server/pick.schema.json"), [])
+        self.assertNotEqual(validate({k: v for k, v in cap_hit.items() if k != "cap"}, "server/pick.schema.json"), [])
+
     def test_server_message_samples(self):
         self.assertEqual(validate({"type": "error", "id": 7, "code": "bad_request", "message": "m", "field": "camera"},
                                   "server/error.schema.json"), [])
@@ -380,6 +416,24 @@ class OfflineTest(unittest.TestCase):
         self.assertEqual(ic.normalize_iso([1, {"value": 2, "opacity": 0.5}]),
                          [{"value": 1.0}, {"value": 2, "opacity": 0.5}])
         self.assertIsNone(ic.normalize_iso(None))
+
+    def test_look_inside_fields(self):
+        self.assertEqual(ic.look_inside(), {})
+        f = ic.look_inside(clip=[("x", 4), ("-z", 1, False), (0, 1, 1, 2.5), (1, 0, 0, 3, False),
+                                 {"axis": "y", "position": 2}],
+                           crop=([0, 0, 0], [1, 2, 3], False), inside="below", color_by="value", colormap="grey",
+                           color_range=(0, 1))
+        self.assertEqual(f["clip"], [{"axis": "x", "position": 4.0}, {"axis": "-z", "position": 1.0, "cap": False},
+                                     {"normal": [0.0, 1.0, 1.0], "offset": 2.5},
+                                     {"normal": [1.0, 0.0, 0.0], "offset": 3.0, "cap": False},
+                                     {"axis": "y", "position": 2}])
+        self.assertEqual(f["crop"], {"min": [0.0, 0.0, 0.0], "max": [1.0, 2.0, 3.0], "cap": False})
+        self.assertEqual((f["inside"], f["color_by"], f["colormap"], f["color_range"]), ("below", "value", "grey", [0.0, 1.0]))
+        for bad in ([("x",)], [(1, 0, 3)], [(1, 0, 0, 3, True, 1)]):
+            with self.assertRaises(ValueError):
+                ic.look_inside(clip=bad)
+        with self.assertRaises(ValueError):
+            ic.look_inside(crop=([0, 0, 0],))
 
 
 def _have_websockets():

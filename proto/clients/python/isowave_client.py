@@ -118,6 +118,63 @@ def orbit_camera(info, azimuth_deg=45.0, elevation_deg=25.0, fovy=40.0, distance
     return {"eye": eye, "target": centre, "up": [0, 0, 1], "fovy": fovy}
 
 
+def _clip_plane(plane):
+    """One clip plane in the protocol's form. A dict is sent as it is ({"normal": [x, y, z], "offset": d} or
+    {"axis": "x", "position": p}, each with an optional "cap"); ("x", p) or ("-x", p, cap) is the axis form
+    ("x" keeps x <= p, "-x" keeps x >= p); (nx, ny, nz, d) or (nx, ny, nz, d, cap) the plane n.x <= d."""
+    if isinstance(plane, dict):
+        return dict(plane)
+    plane = list(plane)
+    if plane and isinstance(plane[0], str):
+        if len(plane) not in (2, 3):
+            raise ValueError(f"an axis clip plane is (axis, position[, cap]), not {plane!r}")
+        out, cap = {"axis": plane[0], "position": float(plane[1])}, plane[2:]
+    else:
+        if len(plane) not in (4, 5):
+            raise ValueError(f"a clip plane is (nx, ny, nz, offset[, cap]), not {plane!r}")
+        out, cap = {"normal": [float(v) for v in plane[:3]], "offset": float(plane[3])}, plane[4:]
+    if cap:
+        out["cap"] = bool(cap[0])
+    return out
+
+
+def look_inside(clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None):
+    """The render fields that look inside a volume (protocol.md "Looking inside"), for a request body; None
+    leaves a field out (the server's default).
+
+    clip: up to 6 planes, each as _clip_plane() takes it: [("x", 40), ("-z", 10, False), (0, 1, 1, 25)].
+    crop: {"min": [x, y, z], "max": [x, y, z], "cap": True} or (min, max[, cap]), world units.
+    inside: "above" (the solid is where the field exceeds the isovalue: CT, MR) or "below".
+    color_by: "fixed", "value", "mean_curvature" or "gaussian_curvature" (curvature needs degree 2 or 3).
+    colormap: "viridis", "grey" or "coolwarm" (default: coolwarm for curvature, viridis otherwise).
+    color_range: (low, high), low < high (default: the dataset's value range, or +-1/(4 * finest spacing) for mean
+    curvature and its square for Gaussian curvature).
+    """
+    fields = {}
+    if clip is not None:
+        fields["clip"] = [_clip_plane(p) for p in clip]
+    if crop is not None:
+        if isinstance(crop, dict):
+            fields["crop"] = dict(crop)
+        else:
+            crop = list(crop)
+            if len(crop) not in (2, 3):
+                raise ValueError(f"crop is (min, max[, cap]) or a dict, not {crop!r}")
+            fields["crop"] = {"min": [float(v) for v in crop[0]], "max": [float(v) for v in crop[1]]}
+            if len(crop) == 3:
+                fields["crop"]["cap"] = bool(crop[2])
+    if inside is not None:
+        fields["inside"] = inside
+    if color_by is not None:
+        fields["color_by"] = color_by
+    if colormap is not None:
+        fields["colormap"] = colormap
+    if color_range is not None:
+        lo, hi = color_range
+        fields["color_range"] = [float(lo), float(hi)]
+    return fields
+
+
 def _error_from_body(status, body):
     try:
         e = json.loads(body.decode("utf-8"))["error"]
@@ -206,43 +263,58 @@ class Client:
         return f"{path}?{urllib.parse.urlencode({'dataset': dataset})}" if dataset else path
 
     @staticmethod
-    def _body(dataset, camera, iso, width, height, opts):
+    def _body(dataset, camera, iso, width, height, opts, look=None):
         body = {"dataset": dataset, "camera": camera, "width": width, "height": height}
         iso = normalize_iso(iso)
         if iso is not None:
             body["iso"] = iso
+        body.update(look_inside(**(look or {})))
         body.update(opts)
         return body
 
-    def render(self, dataset, camera=None, iso=None, width=800, height=600, **opts):
-        """JPEG bytes. camera None: orbit_camera() of the dataset. opts: any render field (level, degree, ...)."""
+    def render(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+        """JPEG bytes. camera None: orbit_camera() of the dataset. opts: any render field (level, degree, ...).
+
+        clip, crop, inside, color_by, colormap, color_range look inside the volume: see look_inside(). The
+        response headers (last_headers) then carry X-Isowave-Legend, the JSON legend of the frame's colours.
+        """
         camera = camera or self.default_camera(dataset)
+        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range)
         ctype, payload = self._request("POST", self._routed("/api/render", dataset),
-                                       self._body(dataset, camera, iso, width, height, opts))
+                                       self._body(dataset, camera, iso, width, height, opts, look))
         if not ctype.startswith("image/jpeg"):
             raise IsowaveError("bad_response", f"/api/render answered {ctype!r}, not image/jpeg")
         return payload
 
     def render_to_file(self, path, dataset, camera=None, iso=None, width=800, height=600, **opts):
+        """render() (clip= etc. included, through opts) into a file; returns its size in bytes."""
         data = self.render(dataset, camera, iso, width, height, **opts)
         with open(path, "wb") as f:
             f.write(data)
         return len(data)
 
-    def depth(self, dataset, camera=None, iso=None, width=800, height=600, **opts):
-        """numpy float32 (height, width): distance along each ray, +inf where nothing was hit."""
+    def depth(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+        """numpy float32 (height, width): distance along each ray, +inf where nothing was hit (a cap's depth is
+        the cut's). clip= etc. as render()."""
         camera = camera or self.default_camera(dataset)
         opts = dict(opts, output="depth")
+        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range)
         ctype, payload = self._request("POST", self._routed("/api/render", dataset),
-                                       self._body(dataset, camera, iso, width, height, opts))
+                                       self._body(dataset, camera, iso, width, height, opts, look))
         if not ctype.startswith("application/x-npy"):
             raise IsowaveError("bad_response", f"depth answered {ctype!r}, not application/x-npy")
         return parse_npy(payload)
 
-    def pick(self, dataset, camera=None, iso=None, width=800, height=600, x=None, y=None, **opts):
-        """What lies under pixel (x, y) (default: the centre) of that render: the pick message as a dict."""
+    def pick(self, dataset, camera=None, iso=None, width=800, height=600, x=None, y=None, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+        """What lies under pixel (x, y) (default: the centre) of that render: the pick message as a dict.
+
+        With clip= etc. (as render()) the ray is cut the same way: "cap" says whether the hit is a cap (the cut
+        through the solid, "surface" -1), and a surface hit at degree 2 or 3 carries "mean_curvature" and
+        "gaussian_curvature" (world units).
+        """
         camera = camera or self.default_camera(dataset)
-        body = self._body(dataset, camera, iso, width, height, opts)
+        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range)
+        body = self._body(dataset, camera, iso, width, height, opts, look)
         body["x"] = width // 2 if x is None else x
         body["y"] = height // 2 if y is None else y
         return self._json("POST", self._routed("/api/pick", dataset), body)
@@ -435,11 +507,14 @@ class WsSession:
         finally:
             self._awaited = None
 
-    def render(self, dataset=None, camera=None, iso=None, width=800, height=600, **opts):
+    def render(self, dataset=None, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
         """Sends a render request and returns its first frame as (header dict, JPEG bytes).
 
         quality="interactive" returns the interactive frame; the still that follows it (same id) is returned by
-        ``next_frame()``. camera is required (the session knows no dataset geometry).
+        ``next_frame()``. camera is required (the session knows no dataset geometry). clip, crop, inside,
+        color_by, colormap, color_range: see look_inside(); the header then carries "legend" when the colours
+        mean something (color_by not "fixed", or caps). A later ``pick()`` picks in this request's view, cuts
+        included.
         """
         if camera is None:
             raise ValueError("render over the WebSocket needs a camera (see Client.default_camera)")
@@ -449,6 +524,7 @@ class WsSession:
         iso = normalize_iso(iso)
         if iso is not None:
             msg["iso"] = iso
+        msg.update(look_inside(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range))
         msg.update(opts)
         rid = self.send(msg)
         self.last_id = rid
