@@ -158,7 +158,7 @@ bool RenderScheduler::render_slice(std::uint64_t key, Flight& f, const std::atom
     give_frame(std::move(f.frame));
     fail.code = proto::ErrorCode::bad_request;
     const std::string what = e.what();
-    fail.field = what.rfind("level", 0) == 0 ? "level" : "";
+    fail.field = proto::validation_field(what);  // validate_request's messages start with the field
     fail.message = what;
     finish(key, std::move(fail));
     return false;
@@ -206,7 +206,8 @@ RenderScheduler::EncodeTask RenderScheduler::frame_rendered(Session& s, std::uin
     s.ratio = std::clamp(f.ratio * factor, options_.min_interactive_ratio, 1.0);
   }
   const double queue_ms = ms_between(f.job.submitted, f.started);
-  return EncodeTask{key, std::move(f.job), std::move(f.frame), f.stats, queue_ms, f.ratio};
+  std::optional<ColorLegend> legend = proto::frame_legend(*f.tree, f.request);
+  return EncodeTask{key, std::move(f.job), std::move(f.frame), f.stats, queue_ms, f.ratio, legend};
 }
 
 void RenderScheduler::encode_loop() {
@@ -276,6 +277,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
   h.render_ms = t.stats.render_ms;
   h.queue_ms = t.queue_ms;
   h.hit_pixels = t.stats.hit_pixels;
+  h.legend = t.legend;
   const auto e0 = Clock::now();
   if (rq.output == proto::Output::depth) {
     out.depth.assign(f.depth.begin(), f.depth.end());

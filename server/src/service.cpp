@@ -336,6 +336,10 @@ proto::PickResult Service::to_pick_result(const PickHit& h, std::int64_t id) {
   p.surface = h.surface;
   p.depth = h.depth;
   p.level = h.level;
+  p.cap = h.cap;
+  p.has_curvature = h.has_curvature;
+  p.mean_curvature = h.mean_curvature;
+  p.gaussian_curvature = h.gaussian_curvature;
   return p;
 }
 

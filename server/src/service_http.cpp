@@ -306,7 +306,8 @@ void Service::http_pick(const HttpRequest& r, Respond respond) {
         const PickHit h = pick_pixel(*tree, pick.render.frame, pick.x, pick.y);
         respond(json_response(200, proto::pick_json(to_pick_result(h, pick.render.id))));
       } catch (const std::invalid_argument& e) {
-        respond(error_response(proto::ErrorCode::bad_request, e.what()));
+        // validate_request's refusal names its field (the parser checked x and y against the size already).
+        respond(error_response(proto::ErrorCode::bad_request, e.what(), proto::validation_field(e.what())));
       } catch (const DatasetLoadError& e) {
         respond(error_response(proto::ErrorCode::bad_request, e.what(), "dataset"));
       } catch (const std::exception& e) {

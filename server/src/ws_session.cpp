@@ -235,7 +235,9 @@ void WsSession::handle_pick(const proto::PickRequest& pick) {
       const PickHit h = pick_pixel(*tf.get(), job.request.frame, pick.x, pick.y);
       c->send_text(proto::pick_json(Service::to_pick_result(h, pick.id)));
     } catch (const std::invalid_argument& e) {
-      c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, field));
+      // A pixel outside the image names x or y; a request the renderer refuses names its field.
+      c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id,
+                                     field.empty() ? proto::validation_field(e.what()) : field));
     } catch (const DatasetLoadError& e) {
       c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, "dataset"));
     } catch (const std::exception& e) {

@@ -69,4 +69,7 @@ if(TARGET isowave)
   iso_python_server_test(datasets_uploads tests/server/test_datasets_uploads.py)
   # WebSocket pick/stats/cancel, the Origin check, the rate and session limits (websockets client).
   iso_python_server_test(ws_messages tests/server/test_ws_messages.py)
+  # Looking inside: clip/crop/colour errors naming their field (WebSocket and HTTP), the frame header's legend
+  # (also the still follow-up's and X-Isowave-Legend), a pick's cap (the reference Python client).
+  iso_python_server_test(look_inside tests/server/test_look_inside.py)
 endif()

@@ -33,6 +33,10 @@ class FakeBackend final : public Backend {
     std::int64_t id;
     int width, height;
     bool cancelled;
+    /// The request's looking-inside fields as the backend saw them (the scheduler must pass them through).
+    std::size_t clip_planes = 0;
+    bool crop = false;
+    ColorBy color_by = ColorBy::fixed;
   };
 
   FrameStats render(const std::shared_ptr<const RenderTree>&, const FrameRequest& request, Frame& out,
@@ -63,7 +67,8 @@ class FakeBackend final : public Backend {
     stats.render_ms = std::chrono::duration<double, std::milli>(per_frame_).count();
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      calls_.push_back({id, request.camera.width, request.camera.height, stats.cancelled});
+      calls_.push_back({id, request.camera.width, request.camera.height, stats.cancelled, request.clip.size(),
+                        request.crop.enabled, request.color.by});
       --rendering_now_;
       --rendering_of_width_[request.camera.width];
     }
@@ -264,6 +269,48 @@ TEST(Scheduler, InteractiveIsSmallerThenAStillOfTheSameIdFollows) {
   ASSERT_EQ(calls.size(), 2u);
   EXPECT_LT(calls[0].width, 200);
   EXPECT_EQ(calls[1].width, 200);
+}
+
+// Clip planes, crop box and colouring travel with the job into the interactive frame and its still follow-up
+// (a copy of the interactive job), and both headers carry the legend of the tree they were rendered with.
+TEST(Scheduler, TheStillFollowUpKeepsTheCutsAndBothFramesCarryTheLegend) {
+  FakeBackend backend(5ms);
+  Metrics metrics;
+  RenderScheduler sched(backend, metrics, options());
+  Inbox inbox;
+  const auto s = sched.open_session(inbox.deliver());
+  RenderJob j = job(6, 200, 100, proto::Quality::interactive);
+  j.request.frame.clip.push_back(ClipPlane{{1, 0, 0}, 7.5, true});
+  j.request.frame.crop.enabled = true;
+  j.request.frame.crop.hi = {15, 15, 15};
+  j.request.frame.color.by = ColorBy::value;
+  sched.submit(s, std::move(j));
+  ASSERT_TRUE(inbox.wait_for(6, 3s, 2)) << "expected an interactive frame and its still follow-up";
+  sched.submit(s, job(8));  // a plain frame after them: no legend
+  ASSERT_TRUE(inbox.wait_for(8, 3s));
+  sched.stop();
+  const auto calls = backend.calls();
+  ASSERT_EQ(calls.size(), 3u);
+  for (int i = 0; i < 2; ++i) {
+    SCOPED_TRACE(i == 0 ? "interactive" : "still follow-up");
+    EXPECT_EQ(calls[i].clip_planes, 1u);
+    EXPECT_TRUE(calls[i].crop);
+    EXPECT_EQ(calls[i].color_by, ColorBy::value);
+  }
+  EXPECT_EQ(calls[2].clip_planes, 0u);
+  std::lock_guard<std::mutex> lock(inbox.mutex);
+  ASSERT_EQ(inbox.outcomes.size(), 3u);
+  const auto range = tiny_tree().get()->value_range();
+  for (int i = 0; i < 2; ++i) {
+    const auto& legend = inbox.outcomes[i].header.legend;
+    ASSERT_TRUE(legend.has_value()) << i;
+    EXPECT_EQ(legend->by, ColorBy::value);
+    EXPECT_TRUE(legend->caps);
+    EXPECT_EQ(legend->lo, range[0]);  // the auto range: the value range of the frame's tree
+    EXPECT_EQ(legend->hi, range[1]);
+  }
+  EXPECT_EQ(inbox.outcomes[1].header.quality, proto::Quality::still);
+  EXPECT_FALSE(inbox.outcomes[2].header.legend.has_value());
 }
 
 // The follow-up still counts its delay from the interactive frame's delivery: a slow interactive frame (200 ms

@@ -197,6 +197,9 @@ class RenderScheduler {
     FrameStats stats;
     double queue_ms = 0;
     double ratio = 1;
+    /// The header's legend, from the tree the frame was rendered with (its value range and spacing give the
+    /// auto ranges); the encoder no longer holds that tree.
+    std::optional<ColorLegend> legend;
   };
 
   void render_loop();
