@@ -39,6 +39,10 @@ if(TARGET isowave)
   # `bench` without --out must not overwrite the committed figures in bench/results.
   add_test(NAME cli.bench_default_out COMMAND isowave bench --help)
   set_tests_properties(cli.bench_default_out PROPERTIES LABELS "unit" PASS_REGULAR_EXPRESSION "--out TEXT=out/bench ")
+  # `render --help` lists the looking-inside flags (tools/isowave/look_flags.cpp), in the order they are added.
+  add_test(NAME cli.render_help_look_inside COMMAND isowave render --help)
+  set_tests_properties(cli.render_help_look_inside PROPERTIES LABELS "unit" PASS_REGULAR_EXPRESSION
+                       "--clip TEXT.*--crop TEXT.*--no-crop-cap.*--inside.*--color-by.*--colormap.*--color-range")
 endif()
 
 if(TARGET iso::image_io)
@@ -47,8 +51,8 @@ if(TARGET iso::image_io)
   pkg_check_modules(ISO_TEST_TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
   file(GLOB ISO_TOOL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cpp)
   add_executable(iso_tool_tests ${ISO_TOOL_TESTS})
-  target_link_libraries(iso_tool_tests PRIVATE iso::image_io GTest::gmock GTest::gtest GTest::gtest_main ZLIB::ZLIB
-                        PkgConfig::ISO_TEST_TURBOJPEG)
+  target_link_libraries(iso_tool_tests PRIVATE iso::image_io iso::cli_flags GTest::gmock GTest::gtest GTest::gtest_main
+                        ZLIB::ZLIB PkgConfig::ISO_TEST_TURBOJPEG)
   iso_set_warnings(iso_tool_tests)
   iso_enable_sanitizers(iso_tool_tests)
   gtest_discover_tests(iso_tool_tests PROPERTIES LABELS "unit" TIMEOUT 60 DISCOVERY_TIMEOUT 60)

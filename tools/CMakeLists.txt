@@ -11,6 +11,14 @@ target_link_libraries(iso_image_io PUBLIC iso::renderer PRIVATE ZLIB::ZLIB PkgCo
 iso_set_warnings(iso_image_io)
 iso_enable_sanitizers(iso_image_io)
 
+# The looking-inside flags (clip, crop, colouring): a library of their own so that iso_tool_tests can link them.
+add_library(iso_cli_flags STATIC isowave/look_flags.cpp)
+add_library(iso::cli_flags ALIAS iso_cli_flags)
+target_include_directories(iso_cli_flags PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(iso_cli_flags PUBLIC iso::renderer CLI11::CLI11)
+iso_set_warnings(iso_cli_flags)
+iso_enable_sanitizers(iso_cli_flags)
+
 add_executable(isowave
   isowave/main.cpp
   isowave/cli_common.cpp
@@ -23,7 +31,7 @@ add_executable(isowave
   isowave/cmd_token.cpp)
 target_compile_definitions(isowave PRIVATE ISO_HAVE_BENCH)
 target_link_libraries(isowave PRIVATE iso::renderer iso::image_io nlohmann_json::nlohmann_json)
-target_link_libraries(isowave PRIVATE CLI11::CLI11 iso::server iso::cuda)
+target_link_libraries(isowave PRIVATE CLI11::CLI11 iso::cli_flags iso::server iso::cuda)
 iso_set_warnings(isowave)
 iso_enable_sanitizers(isowave)
 set_target_properties(isowave PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -12,6 +12,7 @@
 #include "isowave/cli_common.h"
 #include "isowave/commands.h"
 #include "isowave/image_io.h"
+#include "isowave/look_flags.h"
 #include "isowave/render_setup.h"
 
 namespace iso::cli {
@@ -35,6 +36,7 @@ struct RenderArgs {
   std::string out, depth, normals, stats;
   int repeat = 0;
   int jpeg_quality = 92;
+  LookArgs look;  // --clip, --crop, --inside, --color-by, ...
 };
 
 // A directory that exists and that we may write into, so a long render cannot fail at the very end.
@@ -103,6 +105,7 @@ FrameRequest parse_request(const RenderArgs& a, ViewArgs& view) {
   req.packets = a.packets == "on";
   req.want_depth = true;
   req.want_normals = !a.normals.empty();
+  a.look.apply(req, a.build.degree);
   if (req.roots == RootMethod::sturm && req.precision == Precision::f32)
     std::fprintf(stderr, "isowave: note: Sturm sequences in float are the seed paper's baseline and lose close or "
                          "double roots (speckle); use --precision double with --roots sturm for clean images\n");
@@ -189,6 +192,15 @@ void write_stats_json(const RenderArgs& a, const FrameRequest& req, const Loaded
                    {"level", a.level},
                    {"isos", nlohmann::json::array()}};
   for (const auto& s : req.isos) j["settings"]["isos"].push_back({{"value", s.value}, {"color", s.color}, {"opacity", s.opacity}});
+  // What the frame looked inside with, so that a stats file says which cut and colouring its figures are for.
+  nlohmann::json clip = nlohmann::json::array();
+  for (const auto& p : req.clip) clip.push_back({{"normal", p.normal}, {"offset", p.offset}, {"cap", p.cap}});
+  j["settings"]["clip"] = clip;
+  if (req.crop.enabled) j["settings"]["crop"] = {{"min", req.crop.lo}, {"max", req.crop.hi}, {"cap", req.crop.cap}};
+  j["settings"]["inside"] = to_string(req.inside);
+  j["settings"]["color_by"] = to_string(req.color.by);
+  j["settings"]["colormap"] = to_string(req.color.map);
+  if (!req.color.auto_range) j["settings"]["color_range"] = {req.color.lo, req.color.hi};
   j["camera"] = {{"eye", {req.camera.eye.x, req.camera.eye.y, req.camera.eye.z}},
                  {"target", {req.camera.target.x, req.camera.target.y, req.camera.target.z}},
                  {"up", {req.camera.up.x, req.camera.up.y, req.camera.up.z}}, {"fovy", req.camera.fovy_deg},
@@ -248,6 +260,7 @@ void register_render(CLI::App& app) {
   sub->add_option("--repeat", a->repeat, "Render N timed frames after one warm-up (0: a single, timed frame)")
       ->check(CLI::Range(0, 100000));
   sub->add_option("--jpeg-quality", a->jpeg_quality, "JPEG quality")->check(CLI::Range(1, 100))->capture_default_str();
+  a->look.add_to(*sub);
   sub->callback([a] { run_render(*a); });
 }
 
