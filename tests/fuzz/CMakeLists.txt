@@ -39,7 +39,7 @@ if(ISO_FUZZ)
   set(iso_fuzzed_sources
     renderer src/volume.cpp src/volume_nrrd.cpp src/volume_nifti.cpp src/volume_raw.cpp src/volume_dicom.cpp
     src/dicom_series.cpp
-    proto src/parse.cpp src/common.cpp src/serialize.cpp
+    proto src/parse.cpp src/parse_look_inside.cpp src/common.cpp src/serialize.cpp
     server_core src/static_files.cpp src/service.cpp)
   foreach(item IN LISTS iso_fuzzed_sources)
     if(NOT item MATCHES "^src/")

@@ -4,6 +4,7 @@
 /// frame message). messages.h documents ProtocolError as the only exception; anything else escaping is a finding,
 /// and so is a successful parse that breaks the documented limits.
 
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <span>
@@ -29,6 +30,20 @@ void check_render(const iso::proto::RenderRequest& r, const Limits& limits) {
   check(r.jpeg_quality >= 1 && r.jpeg_quality <= 100);
   check(r.degree >= 1 && r.degree <= 3);
   check(r.dataset.empty() || iso::proto::is_valid_dataset_name(r.dataset));
+  // Looking inside: nothing the parser accepts is refused by the renderer's tree-free checks
+  // (validate_look_inside), so a bad cut is always named by its JSON path, never by a renderer message.
+  const iso::FrameRequest& f = r.frame;
+  check(f.clip.size() <= static_cast<std::size_t>(iso::kMaxClipPlanes));
+  for (const iso::ClipPlane& p : f.clip) {
+    const double n = std::hypot(p.normal[0], p.normal[1], p.normal[2]);
+    check(std::isfinite(n) && n >= 1e-12 && std::isfinite(p.offset));
+  }
+  if (f.crop.enabled)
+    for (std::size_t a = 0; a < 3; ++a)
+      check(std::isfinite(f.crop.lo[a]) && std::isfinite(f.crop.hi[a]) && f.crop.lo[a] <= f.crop.hi[a]);
+  check(f.color.auto_range || (std::isfinite(f.color.lo) && std::isfinite(f.color.hi) && f.color.lo < f.color.hi));
+  const bool curvature = f.color.by == iso::ColorBy::mean_curvature || f.color.by == iso::ColorBy::gaussian_curvature;
+  check(!curvature || r.degree >= 2);
 }
 
 }  // namespace

@@ -56,6 +56,11 @@ def proto() -> None:
     pick_body = dict(render, x=10, y=20)
     pick_body.pop("type")
     put("proto_message", "pick_body.json", json.dumps(pick_body, separators=(",", ":")))
+    # Looking inside: both plane forms, a crop box, the inside side and a colouring (parse_look_inside.cpp).
+    look = dict(render, clip=[{"normal": [0, 1, 1], "offset": 40.5}, {"axis": "-x", "position": 90, "cap": False}],
+                crop={"min": [0, 0, 0], "max": [180, 216, 180], "cap": True}, inside="above", color_by="value",
+                colormap="grey", color_range=[-1000, 3000])
+    put("proto_message", "render_look_inside.json", json.dumps(look, separators=(",", ":")))
     put("proto_message", "stats_cancel.json", '{"type":"stats","id":9} {"type":"cancel","id":10}')
     put("proto_message", "bad_nan.json", '{"type":"render","id":3,"camera":{"eye":[1e999,0,0],"target":[0,0,0]}}')
     header = {"id": 7, "dataset": "head", "width": 320, "height": 240, "request_width": 640, "request_height": 480,
@@ -64,6 +69,10 @@ def proto() -> None:
               "jpeg_quality": 75}
     hj = json.dumps(header, separators=(",", ":")).encode()
     put("proto_message", "frame.bin", struct.pack("<I", len(hj)) + hj + b"\xff\xd8\xff\xd9")
+    legend = {"by": "mean_curvature", "colormap": "coolwarm", "range": [-0.25, 0.25], "caps": True,
+              "cap_colormap": "grey", "cap_range": [0, 255]}
+    lj = json.dumps(dict(header, legend=legend), separators=(",", ":")).encode()
+    put("proto_message", "frame_legend.bin", struct.pack("<I", len(lj)) + lj + b"\xff\xd8\xff\xd9")
 
 
 def nrrd() -> None:
