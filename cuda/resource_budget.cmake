@@ -15,21 +15,28 @@
 #   is compiled out on the device, since with it double d3 spilled 1024 B):
 #                                 float  d1 96 / 3096 / 0,  d2 128 / 3096 / 0,  d3 255 / 3096 / 0
 #                                 double d1 156 / 6184 / 0, d2 222 / 6184 / 0,  d3 255 / 6808 / 708
+#   with clip planes, caps and colouring (issue 21): the kernel's parameters grew by ClipParams + ColorParams
+#   (float 164 B, double 312 B), which ptxas keeps on the stack with the rest of PixelKernel (the visitors hold
+#   references into it), and a hit's colouring is out of line (ISO_HD_COLD, hd.h): inlined, its registers made
+#   double d3 spill 1816 B; out of line d3 spills 112 B (the colouring itself 80 B, not counted here) and float
+#   d3 uses 235 registers instead of 254:
+#                                 float  d1 118 / 3328 / 0, d2 154 / 3408 / 0,  d3 235 / 3552 / 0
+#                                 double d1 184 / 6632 / 0, d2 220 / 6784 / 0,  d3 255 / 7264 / 112
 # The budgets add ~3% (and 64 B of spills) so that a compiler update's noise does not fail a build. Lower them when
 # the per-ray code gets leaner; raise them only with a measurement that says why.
 set(budget_regs 255)
-set(budget_stack_float_1 3200)
-set(budget_stack_float_2 3200)
-set(budget_stack_float_3 3200)
-set(budget_stack_double_1 6400)
-set(budget_stack_double_2 6400)
-set(budget_stack_double_3 7040)
+set(budget_stack_float_1 3440)
+set(budget_stack_float_2 3520)
+set(budget_stack_float_3 3680)
+set(budget_stack_double_1 6848)
+set(budget_stack_double_2 7000)
+set(budget_stack_double_3 7488)
 set(budget_spill_float_1 64)
 set(budget_spill_float_2 64)
 set(budget_spill_float_3 64)
 set(budget_spill_double_1 64)
 set(budget_spill_double_2 64)
-set(budget_spill_double_3 768)
+set(budget_spill_double_3 192)
 
 file(REMOVE ${STAMP})
 set(include_args "")

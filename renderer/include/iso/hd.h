@@ -21,6 +21,15 @@
 #define ISO_HD_FORCE_INLINE inline
 #endif
 
+/// A rarely taken branch of the per-ray code kept out of line on the device (the colouring of a hit, a cap):
+/// inlined there, its registers add to the traversal loop's pressure (double d3 spilled 1.1 KB more); on the
+/// host it is an ordinary inline function.
+#if defined(__CUDACC__)
+#define ISO_HD_COLD __host__ __device__ __noinline__
+#else
+#define ISO_HD_COLD inline
+#endif
+
 #if defined(__CUDA_ARCH__)
 #define ISO_IS_GPU_CODE 1
 #else

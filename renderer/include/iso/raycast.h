@@ -126,7 +126,7 @@ struct CellVisitor {
 
   /// What a surface hit's colour map shows: its isovalue (the field value there), or a curvature of the
   /// isosurface from the cell's gradient and Hessian, in world units (0 where the gradient vanishes).
-  ISO_HD_INLINE T hit_color_value(const T* c, const T* u, int iso) const {
+  ISO_HD_COLD T hit_color_value(const T* c, const T* u, int iso) const {
     if (p.color.by == kColorValue) return p.isos.value[iso];
     const T inv_h = T(1) / T(v.h);
     const T inv_scale[3] = {inv_h / p.spacing.x, inv_h / p.spacing.y, inv_h / p.spacing.z};

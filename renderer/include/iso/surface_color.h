@@ -29,31 +29,58 @@ struct ColorParams {
   bool inside_below = false;          ///< the solid is where the field is below the isovalue
 };
 
-/// The colour of map `map` at x ∈ [0, 1] (clamped): piecewise linear through the maps' published stops
-/// (matplotlib's viridis at tenths; Moreland's cool-warm at quarters; a linear grey ramp).
+/// Stop i of a map (viridis: 0..10, cool-warm: 0..4). A switch of constants rather than a table: a local
+/// array in device code lives on the thread's stack (ptxas counted 3304 B against the 3200 B budget with
+/// tables), where constants stay immediates.
+ISO_HD_INLINE void colormap_stop(bool coolwarm, int i, float* c) {
+  auto set = [c](float r, float g, float b) {
+    c[0] = r;
+    c[1] = g;
+    c[2] = b;
+  };
+  if (coolwarm) {
+    switch (i) {
+      case 0: set(0.230f, 0.299f, 0.754f); return;
+      case 1: set(0.552f, 0.690f, 0.996f); return;
+      case 2: set(0.865f, 0.865f, 0.865f); return;
+      case 3: set(0.956f, 0.604f, 0.486f); return;
+      default: set(0.706f, 0.016f, 0.150f); return;
+    }
+  }
+  switch (i) {
+    case 0: set(0.267f, 0.005f, 0.329f); return;
+    case 1: set(0.283f, 0.141f, 0.458f); return;
+    case 2: set(0.254f, 0.265f, 0.530f); return;
+    case 3: set(0.208f, 0.372f, 0.553f); return;
+    case 4: set(0.165f, 0.471f, 0.558f); return;
+    case 5: set(0.128f, 0.567f, 0.551f); return;
+    case 6: set(0.135f, 0.659f, 0.518f); return;
+    case 7: set(0.267f, 0.749f, 0.441f); return;
+    case 8: set(0.478f, 0.821f, 0.318f); return;
+    case 9: set(0.741f, 0.873f, 0.150f); return;
+    default: set(0.993f, 0.906f, 0.144f); return;
+  }
+}
+
+/// The colour of map `map` at x ∈ [0, 1] (clamped; NaN as 0): piecewise linear through the maps' published
+/// stops (matplotlib's viridis at tenths; Moreland's cool-warm at quarters; a linear grey ramp).
 template <class T>
 ISO_HD_INLINE void colormap_rgb(int map, T x, T* rgb) {
-  x = x < T(0) ? T(0) : (x > T(1) ? T(1) : x);
+  x = x > T(0) ? (x < T(1) ? x : T(1)) : T(0);
   if (map == kMapGrey) {
     rgb[0] = rgb[1] = rgb[2] = T(0.08) + T(0.92) * x;  // not pure black: a shaded cap stays readable
     return;
   }
-  const float viridis[11][3] = {{0.267f, 0.005f, 0.329f}, {0.283f, 0.141f, 0.458f}, {0.254f, 0.265f, 0.530f},
-                                {0.208f, 0.372f, 0.553f}, {0.165f, 0.471f, 0.558f}, {0.128f, 0.567f, 0.551f},
-                                {0.135f, 0.659f, 0.518f}, {0.267f, 0.749f, 0.441f}, {0.478f, 0.821f, 0.318f},
-                                {0.741f, 0.873f, 0.150f}, {0.993f, 0.906f, 0.144f}};
-  const float coolwarm[5][3] = {{0.230f, 0.299f, 0.754f}, {0.552f, 0.690f, 0.996f}, {0.865f, 0.865f, 0.865f},
-                                {0.956f, 0.604f, 0.486f}, {0.706f, 0.016f, 0.150f}};
   const bool cw = map == kMapCoolwarm;
   const int segments = cw ? 4 : 10;
   const T f = x * T(segments);
   int i = static_cast<int>(f);
   i = i >= segments ? segments - 1 : i;
   const T w = f - T(i);
-  for (int ch = 0; ch < 3; ++ch) {
-    const T a = T(cw ? coolwarm[i][ch] : viridis[i][ch]), b = T(cw ? coolwarm[i + 1][ch] : viridis[i + 1][ch]);
-    rgb[ch] = a + w * (b - a);
-  }
+  float a[3], b[3];
+  colormap_stop(cw, i, a);
+  colormap_stop(cw, i + 1, b);
+  for (int ch = 0; ch < 3; ++ch) rgb[ch] = T(a[ch]) + w * (T(b[ch]) - T(a[ch]));
 }
 
 /// Second derivatives d²w[0..d]/du² of the basis at u (zero for degree 1: a tri-linear cell is linear along
