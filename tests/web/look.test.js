@@ -257,6 +257,10 @@ test('reopening the URL restores planes, crop box, colouring and ruler; broken p
     const s3 = await page3.evaluate(() => window.isowave.state);
     assert.deepEqual(s3.clip, [{ normal: [0, 1, 0], offset: 9, cap: true }], 'only the well-formed plane is kept');
     assert.deepEqual([s3.crop, s3.colorBy, s3.colorRange, s3.ruler, s3.colormap, s3.inside], [null, 'fixed', null, null, 'coolwarm', 'below']);
-    for (const p of [page, page2, page3]) assert.deepEqual(p.consoleErrors, []);
+    for (const p of [page, page2, page3]) {
+      // waitSettled saw the latest request's own still, so the server took it; and no refusal is on show.
+      assert.match(await p.locator('#status').innerText(), /Connected/);
+      assert.deepEqual(p.consoleErrors, []);
+    }
   });
 });
