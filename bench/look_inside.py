@@ -72,6 +72,7 @@ def main():
     ap.add_argument("--old")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--out", default=str(ROOT / "bench/results"))
+    ap.add_argument("--identity-only", action="store_true", help="only part 1 (needs --old); writes nothing")
     a = ap.parse_args()
     new = str(Path(a.new).resolve())
     old = str(Path(a.old).resolve()) if a.old else None
@@ -81,6 +82,11 @@ def main():
             result["golden_identity"] = golden_identity(old, new, tmp)
             g = result["golden_identity"]
             print(f"golden cases, old vs new: {g['identical']}/{g['cases']} byte-identical (png, depth, normals)")
+            for row in g["rows"]:
+                if not row["identical"]:
+                    print("  differs:", row["case"])
+            if a.identity_only:
+                return
         configs = list(CONFIGS) + ([("old build, nothing clipped", None)] if old else [])
         times = {name: [] for name, _ in configs}
         for _ in range(a.rounds):

@@ -18,10 +18,10 @@
 #   with clip planes, caps and colouring (issue 21): the kernel's parameters grew by ClipParams + ColorParams
 #   (float 164 B, double 312 B), which ptxas keeps on the stack with the rest of PixelKernel (the visitors hold
 #   references into it), and a hit's colouring is out of line (ISO_HD_COLD, hd.h): inlined, its registers made
-#   double d3 spill 1816 B; out of line d3 spills 112 B (the colouring itself 80 B, not counted here) and float
-#   d3 uses 235 registers instead of 254:
-#                                 float  d1 118 / 3328 / 0, d2 154 / 3408 / 0,  d3 235 / 3552 / 0
-#                                 double d1 184 / 6632 / 0, d2 220 / 6784 / 0,  d3 255 / 7264 / 112
+#   double d3 spill 1816 B; out of line d3 spills 112 B (the colouring itself 72 B, not counted here) and float
+#   d3 uses 233 registers instead of 254:
+#                                 float  d1 118 / 3328 / 0, d2 160 / 3408 / 0,  d3 233 / 3552 / 0
+#                                 double d1 186 / 6632 / 0, d2 224 / 6784 / 0,  d3 255 / 7256 / 112
 # The budgets add ~3% (and 64 B of spills) so that a compiler update's noise does not fail a build. Lower them when
 # the per-ray code gets leaner; raise them only with a measurement that says why.
 set(budget_regs 255)

@@ -21,11 +21,14 @@
 #define ISO_HD_FORCE_INLINE inline
 #endif
 
-/// A rarely taken branch of the per-ray code kept out of line on the device (the colouring of a hit, a cap):
-/// inlined there, its registers add to the traversal loop's pressure (double d3 spilled 1.1 KB more); on the
-/// host it is an ordinary inline function.
+/// A rarely taken branch of the per-ray code kept out of line (the colouring of a hit): inlined on the device,
+/// its registers add to the traversal loop's pressure (double d3 spilled 1.1 KB more); inlined on the host, it
+/// changes how the compiler contracts the hit's arithmetic into FMAs, and frames that never take it differed in
+/// the last bit of their normals.
 #if defined(__CUDACC__)
 #define ISO_HD_COLD __host__ __device__ __noinline__
+#elif defined(__GNUC__) || defined(__clang__)
+#define ISO_HD_COLD inline __attribute__((noinline, cold))
 #else
 #define ISO_HD_COLD inline
 #endif

@@ -116,17 +116,22 @@ struct CellVisitor {
     if (p.color.by == kColorFixed) {
       shade_and_composite(p.shading, p.style[iso], n, world_dir, out);
     } else {
-      SurfaceStyle<T> st = p.style[iso];
-      colormap_rgb<T>(p.color.map, (hit_color_value(c, u, iso) - p.color.lo) * p.color.inv_range, st.color);
-      shade_and_composite(p.shading, st, n, world_dir, out);
+      shade_colored(c, u, iso, n);
     }
     t_last = t;
     armed[iso] = false;
   }
 
+  /// Shades a hit whose colour comes from the colour map (out of line: ISO_HD_COLD).
+  ISO_HD_COLD void shade_colored(const T* c, const T* u, int iso, Vec3<T> n) {
+    SurfaceStyle<T> st = p.style[iso];
+    colormap_rgb<T>(p.color.map, (hit_color_value(c, u, iso) - p.color.lo) * p.color.inv_range, st.color);
+    shade_and_composite(p.shading, st, n, world_dir, out);
+  }
+
   /// What a surface hit's colour map shows: its isovalue (the field value there), or a curvature of the
   /// isosurface from the cell's gradient and Hessian, in world units (0 where the gradient vanishes).
-  ISO_HD_COLD T hit_color_value(const T* c, const T* u, int iso) const {
+  ISO_HD_INLINE T hit_color_value(const T* c, const T* u, int iso) const {
     if (p.color.by == kColorValue) return p.isos.value[iso];
     const T inv_h = T(1) / T(v.h);
     const T inv_scale[3] = {inv_h / p.spacing.x, inv_h / p.spacing.y, inv_h / p.spacing.z};
