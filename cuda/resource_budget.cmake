@@ -22,15 +22,19 @@
 #   d3 uses 233 registers instead of 254:
 #                                 float  d1 118 / 3328 / 0, d2 160 / 3408 / 0,  d3 233 / 3552 / 0
 #                                 double d1 186 / 6632 / 0, d2 224 / 6784 / 0,  d3 255 / 7256 / 112
+#   with the second dataset sampled at hits (issue 21; its SampleView adds 64 B of parameters; its sampling is out
+#   of line, inlined into the cap path it raised float d1 to 144 registers):
+#                                 float  d1 138 / 3408 / 0, d2 176 / 3480 / 0,  d3 232 / 3632 / 0
+#                                 double d1 250 / 6696 / 0, d2 246 / 6848 / 0,  d3 255 / 7320 / 112
 # The budgets add ~3% (and 64 B of spills) so that a compiler update's noise does not fail a build. Lower them when
 # the per-ray code gets leaner; raise them only with a measurement that says why.
 set(budget_regs 255)
-set(budget_stack_float_1 3440)
-set(budget_stack_float_2 3520)
-set(budget_stack_float_3 3680)
-set(budget_stack_double_1 6848)
-set(budget_stack_double_2 7000)
-set(budget_stack_double_3 7488)
+set(budget_stack_float_1 3504)
+set(budget_stack_float_2 3584)
+set(budget_stack_float_3 3744)
+set(budget_stack_double_1 6896)
+set(budget_stack_double_2 7056)
+set(budget_stack_double_3 7544)
 set(budget_spill_float_1 64)
 set(budget_spill_float_2 64)
 set(budget_spill_float_3 64)

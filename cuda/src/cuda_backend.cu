@@ -238,6 +238,20 @@ class CudaBackend final : public Backend {
       st.render_ms = elapsed_ms();
       return st;
     }
+    // A second dataset (coloured by, or sampled for picks) is held at level 0 for the frame too. Taken after the
+    // frame's own tree, which this frame's hold keeps from being evicted to make room for it.
+    std::optional<ResidentTrees::Hold> second;
+    if (r.second_tree) {
+      try {
+        second.emplace(*trees_, r.second_tree, 0, fs.stream, control);
+      } catch (const FrameCancelled&) {
+        st.cancelled = true;
+        st.next_tile = control.first_tile;
+        st.render_ms = elapsed_ms();
+        return st;
+      }
+    }
+    const LevelView* second_view = second ? &second->level_view(0) : nullptr;
     const StreamDrain drain{fs.stream};
     out.use_memory(pinned_frame_memory());  // once per frame object: pooled frames stay pinned
     prepare_frame(r, out);
@@ -257,8 +271,8 @@ class CudaBackend final : public Backend {
     const int row_end = dispatch_degree(tree.degree(), [&](auto deg) {
       constexpr int D = decltype(deg)::value;
       if (r.precision == Precision::f64)
-        return launch<double, D>(tree, r, use->views(), fs, tiles_x, tiles_y, row_first, control);
-      return launch<float, D>(tree, r, use->views(), fs, tiles_x, tiles_y, row_first, control);
+        return launch<double, D>(tree, r, use->views(), second_view, fs, tiles_x, tiles_y, row_first, control);
+      return launch<float, D>(tree, r, use->views(), second_view, fs, tiles_x, tiles_y, row_first, control);
     });
     // Readback straight into the caller's pinned frame: only the tile rows this call rendered (the others keep
     // what earlier slices wrote; a stopped frame's are partial, and the scheduler drops stopped frames).
@@ -327,9 +341,11 @@ class CudaBackend final : public Backend {
   /// Renders band after band on the slot's stream from tile row `row0`; returns the row after the last one
   /// finished (tiles_y unless stopped or the slice's time ran out; a slice renders one band at least).
   template <class T, int D>
-  int launch(const RenderTree& tree, const FrameRequest& r, const LevelView* views, FrameSlot& fs, int tiles_x,
-             int tiles_y, int row0, const RenderControl& control) {
+  int launch(const RenderTree& tree, const FrameRequest& r, const LevelView* views, const LevelView* second_view,
+             FrameSlot& fs, int tiles_x, int tiles_y, int row0, const RenderControl& control) {
     PixelKernel<T> k = make_pixel_kernel<T>(tree, r);
+    // make_pixel_kernel points the second dataset at host memory; the kernel reads the resident copy.
+    k.params.color.second = second_view ? sample_view(*second_view) : SampleView{};
     k.rgb = static_cast<std::uint8_t*>(fs.rgb.get());
     k.depth = r.want_depth ? static_cast<float*>(fs.depth.get()) : nullptr;
     k.normals = r.want_normals ? static_cast<float*>(fs.normals.get()) : nullptr;

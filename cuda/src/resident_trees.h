@@ -68,6 +68,8 @@ class ResidentTrees {
     Hold(const Hold&) = delete;
     Hold& operator=(const Hold&) = delete;
     const LevelView* views() const { return views_; }  ///< device array, indexed by level
+    /// Level j's view, held on the host with device pointers (j must be one of the levels uploaded).
+    const LevelView& level_view(int j) const { return dt_->levels.at(static_cast<std::size_t>(j)).view; }
 
    private:
     ResidentTrees& trees_;

@@ -21,7 +21,9 @@ ColorBy parse_color_by(const std::string& s) {
   if (s == "value") return ColorBy::value;
   if (s == "mean_curvature") return ColorBy::mean_curvature;
   if (s == "gaussian_curvature") return ColorBy::gaussian_curvature;
-  throw std::invalid_argument("unknown colouring \"" + s + "\" (fixed, value, mean_curvature, gaussian_curvature)");
+  if (s == "second_dataset") return ColorBy::second_dataset;
+  throw std::invalid_argument("unknown colouring \"" + s +
+                              "\" (fixed, value, mean_curvature, gaussian_curvature, second_dataset)");
 }
 
 Colormap parse_colormap(const std::string& s) {
@@ -39,6 +41,7 @@ std::string to_string(ColorBy v) {
     case ColorBy::value: return "value";
     case ColorBy::mean_curvature: return "mean_curvature";
     case ColorBy::gaussian_curvature: return "gaussian_curvature";
+    case ColorBy::second_dataset: return "second_dataset";
   }
   return "fixed";
 }
@@ -92,13 +95,19 @@ ColorLegend color_legend(const RenderTree& tree, const FrameRequest& r) {
       case ColorBy::value: g.lo = vr[0]; g.hi = vr[1]; break;
       case ColorBy::mean_curvature: g.lo = -k; g.hi = k; break;
       case ColorBy::gaussian_curvature: g.lo = -k * k; g.hi = k * k; break;
+      case ColorBy::second_dataset: {
+        const auto sr = r.second_tree ? value_range(*r.second_tree) : vr;
+        g.lo = sr[0];
+        g.hi = sr[1];
+        break;
+      }
     }
   } else {
     g.lo = r.color.lo;
     g.hi = r.color.hi;
   }
   g.caps = any_cap(r);
-  if (r.color.by == ColorBy::value) {
+  if (r.color.by == ColorBy::value || r.color.by == ColorBy::second_dataset) {
     g.cap_map = g.map;
     g.cap_lo = g.lo;
     g.cap_hi = g.hi;
@@ -132,6 +141,24 @@ void validate_look_inside(const FrameRequest& r, const RenderTree& tree) {
   const Coloring& c = r.color;
   if (!c.auto_range && !(std::isfinite(c.lo) && std::isfinite(c.hi) && c.lo < c.hi))
     fail("color range must be two finite numbers, low < high");
+  if (c.by == ColorBy::second_dataset && !r.second_tree)
+    fail("color_by second_dataset needs a second dataset (second_dataset)");
+  if (r.second_tree) {
+    const RenderTree& s2 = *r.second_tree;
+    const auto d1 = tree.dims(), d2 = s2.dims();
+    const auto s1 = tree.spacing(), sp2 = s2.spacing();
+    auto grid = [](std::array<int, 3> d) {
+      return std::to_string(d[0]) + "x" + std::to_string(d[1]) + "x" + std::to_string(d[2]);
+    };
+    if (d1 != d2)
+      fail("second_dataset: its grid " + grid(d2) + " is not the dataset's " + grid(d1) +
+           " (the two are sampled at the same points)");
+    for (int ax = 0; ax < 3; ++ax)
+      if (std::abs(s1[static_cast<std::size_t>(ax)] - sp2[static_cast<std::size_t>(ax)]) >
+          1e-6 * std::abs(s1[static_cast<std::size_t>(ax)]))
+        fail("second_dataset: its spacing differs from the dataset's on the " + std::string(1, char('x' + ax)) +
+             " axis");
+  }
   if ((c.by == ColorBy::mean_curvature || c.by == ColorBy::gaussian_curvature) && tree.degree() < 2)
     fail("color_by " + to_string(c.by) +
          " needs a degree 2 or 3 field: a tri-linear field's gradient jumps at every cell face and its second "

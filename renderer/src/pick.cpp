@@ -100,6 +100,10 @@ PickHit pick_pixel(const RenderTree& tree, const FrameRequest& r, int px, int py
   for (int a = 0; a < 3; ++a)
     out.voxel[static_cast<std::size_t>(a)] = std::clamp(out.voxel[static_cast<std::size_t>(a)], 0.0, double(dims[static_cast<std::size_t>(a)] - 1));
   out.value = tree.evaluate(level, out.voxel[0], out.voxel[1], out.voxel[2]);
+  if (r.second_tree) {
+    out.has_second = true;
+    out.second_value = r.second_tree->evaluate(0, out.voxel[0], out.voxel[1], out.voxel[2]);
+  }
   if (out.cap) return out;  // a cut through the solid: its value is the field's, no isosurface's
   const bool below = r.inside == Inside::below;
   if (tree.degree() == 2)

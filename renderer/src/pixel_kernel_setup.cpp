@@ -25,7 +25,7 @@ LodParams make_lod_params(const RenderTree& tree, const FrameRequest& r) {
 }
 
 static_assert(kClipPlaneSlots == kMaxClipPlanes, "clip_ray.h and look_inside.h disagree on the plane count");
-static_assert(kColorGaussianCurvature == static_cast<int>(ColorBy::gaussian_curvature) &&
+static_assert(kColorSecond == static_cast<int>(ColorBy::second_dataset) &&
                   kMapCoolwarm == static_cast<int>(Colormap::coolwarm),
               "surface_color.h's indices follow look_inside.h's enums");
 
@@ -57,6 +57,19 @@ void set_look_inside(TraceParams<T>& params, const RenderTree& tree, const Frame
   k.cap_lo = static_cast<T>(legend.cap_lo);
   k.cap_inv_range = static_cast<T>(1.0 / (legend.cap_hi - legend.cap_lo));
   k.inside_below = r.inside == Inside::below;
+  if (r.second_tree) k.second = sample_view(r.second_tree->view(0));  // host memory: a GPU backend repoints it
+}
+
+SampleView sample_view(const LevelView& v) {
+  SampleView s;
+  s.coef = v.coef;
+  for (int ax = 0; ax < 3; ++ax) {
+    s.dims[ax] = v.dims[ax];
+    s.ncells[ax] = v.ncells[ax];
+    s.cell_lo[ax] = v.cell_lo[ax];
+  }
+  s.degree = v.degree;
+  return s;
 }
 
 template void set_look_inside<float>(TraceParams<float>&, const RenderTree&, const FrameRequest&);

@@ -37,6 +37,7 @@ struct RenderArgs {
   int repeat = 0;
   int jpeg_quality = 92;
   LookArgs look;  // --clip, --crop, --inside, --color-by, ...
+  std::string second;  // --second: a second dataset on the same grid
 };
 
 // A directory that exists and that we may write into, so a long render cannot fail at the very end.
@@ -201,6 +202,7 @@ void write_stats_json(const RenderArgs& a, const FrameRequest& req, const Loaded
   j["settings"]["color_by"] = to_string(req.color.by);
   j["settings"]["colormap"] = to_string(req.color.map);
   if (!req.color.auto_range) j["settings"]["color_range"] = {req.color.lo, req.color.hi};
+  if (!a.second.empty()) j["settings"]["second"] = a.second;
   j["camera"] = {{"eye", {req.camera.eye.x, req.camera.eye.y, req.camera.eye.z}},
                  {"target", {req.camera.target.x, req.camera.target.y, req.camera.target.z}},
                  {"up", {req.camera.up.x, req.camera.up.y, req.camera.up.z}}, {"fovy", req.camera.fovy_deg},
@@ -217,6 +219,14 @@ void run_render(const RenderArgs& a) {
   Loaded l = load_and_build(a.volume, a.build, a.isos.empty());
   settle_isovalues(req, l);
   req.camera = make_camera(a, view, *l.tree, l.volume.orientation);
+  if (!a.second.empty()) {
+    // Loaded and built like the first (the same flags); the renderer checks that the grids agree.
+    VolumeArgs second = a.volume;
+    second.path = a.second;
+    req.second_tree = load_and_build(second, a.build, false).tree;
+  } else if (req.color.by == ColorBy::second_dataset) {
+    throw CLI::ValidationError("--color-by", "second_dataset needs --second VOLUME");
+  }
 
   const TimedFrames t = render_frames(a, req, l.tree);
   write_frame_files(a, t.frame);
@@ -261,6 +271,9 @@ void register_render(CLI::App& app) {
       ->check(CLI::Range(0, 100000));
   sub->add_option("--jpeg-quality", a->jpeg_quality, "JPEG quality")->check(CLI::Range(1, 100))->capture_default_str();
   a->look.add_to(*sub);
+  sub->add_option("--second", a->second,
+                  "A second volume on the same grid (dims, spacing), sampled at each hit: --color-by second_dataset "
+                  "shows it (a dose or PET over a CT surface); loaded with the same flags");
   sub->callback([a] { run_render(*a); });
 }
 

@@ -97,7 +97,7 @@ void LookArgs::add_to(CLI::App& app) {
       ->check(CLI::IsMember({"above", "below"}));
   app.add_option("--color-by", color_by,
                  "Colour surfaces by: fixed (the --iso colour), value, mean_curvature, gaussian_curvature "
-                 "(curvature needs --degree 2 or 3)");
+                 "(curvature needs --degree 2 or 3), second_dataset (the --second volume at each hit)");
   app.add_option("--colormap", colormap, "viridis, grey (gray) or coolwarm (default: coolwarm for curvature, else viridis)");
   app.add_option("--color-range", color_range,
                  "lo,hi: the values at the colour map's ends (default: the value range, or +-1/(4 x finest spacing) "

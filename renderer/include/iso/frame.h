@@ -7,6 +7,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <memory_resource>
 #include <string>
 #include <type_traits>
@@ -68,6 +69,10 @@ struct FrameRequest {
   CropBox crop;
   Inside inside = Inside::above;
   Coloring color;
+  /// A second dataset's tree on the same grid (dims and spacing), sampled at level 0 at each hit: for colouring
+  /// by it (ColorBy::second_dataset) and for picks, which then report its value. Set by the caller (the server
+  /// resolves `second_dataset` names); null: none.
+  std::shared_ptr<const RenderTree> second_tree;
 };
 
 /// A frame buffer's allocator: a std::pmr allocator (the memory comes from the frame's resource) whose resize

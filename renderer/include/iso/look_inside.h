@@ -39,8 +39,10 @@ struct CropBox {
 enum class Inside { above, below };
 
 /// What colours a hit. Caps always show the field value: through `map` and `range` when `by` is value, through
-/// the grey ramp over the dataset's value range otherwise (a section then reads like a slice).
-enum class ColorBy { fixed, value, mean_curvature, gaussian_curvature };
+/// the grey ramp over the dataset's value range otherwise (a section then reads like a slice); with
+/// second_dataset, surfaces and caps show the second dataset's field at the hit (FrameRequest::second_tree: a
+/// dose or PET volume on the same grid) through `map` and `range`.
+enum class ColorBy { fixed, value, mean_curvature, gaussian_curvature, second_dataset };
 enum class Colormap { viridis, grey, coolwarm };
 
 struct Coloring {
@@ -53,7 +55,7 @@ struct Coloring {
 /// Parsers for the names used by the CLI and the protocol; each throws std::invalid_argument naming the accepted
 /// names.
 Inside parse_inside(const std::string& s);                ///< "above" | "below"
-ColorBy parse_color_by(const std::string& s);             ///< "fixed" | "value" | "mean_curvature" | "gaussian_curvature"
+ColorBy parse_color_by(const std::string& s);  ///< "fixed" | "value" | "mean_curvature" | "gaussian_curvature" | "second_dataset"
 Colormap parse_colormap(const std::string& s);            ///< "viridis" | "grey" (also "gray") | "coolwarm"
 std::string to_string(Inside v);
 std::string to_string(ColorBy v);
@@ -71,8 +73,9 @@ struct ColorLegend {
   double cap_lo = 0, cap_hi = 1;
 };
 
-/// The legend of `request`'s frame over `tree`: auto ranges become the dataset's value range (value) or
-/// ±1/(4·finest spacing) (mean curvature; its square for Gaussian curvature), in world units.
+/// The legend of `request`'s frame over `tree`: auto ranges become the dataset's value range (value), the
+/// second dataset's (second_dataset) or ±1/(4·finest spacing) (mean curvature; its square for Gaussian
+/// curvature), in world units.
 ColorLegend color_legend(const RenderTree& tree, const FrameRequest& request);
 
 /// Whether any clip plane or the crop box is active.

@@ -25,6 +25,9 @@ struct PickHit {
   /// FrameRequest::inside), from the spline's gradient and Hessian; computed for surface hits at degree 2 and 3.
   bool has_curvature = false;
   double mean_curvature = 0, gaussian_curvature = 0;
+  /// The second dataset's field at the hit (level 0), when the request has one (FrameRequest::second_tree).
+  bool has_second = false;
+  double second_value = 0;
 };
 
 /// Traces the ray through pixel (px, py) (pixel centres at +0.5, as CONVENTIONS §4) of `request`'s image.

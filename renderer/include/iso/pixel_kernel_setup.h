@@ -21,6 +21,10 @@ void set_look_inside(TraceParams<T>& params, const RenderTree& tree, const Frame
 extern template void set_look_inside<float>(TraceParams<float>&, const RenderTree&, const FrameRequest&);
 extern template void set_look_inside<double>(TraceParams<double>&, const RenderTree&, const FrameRequest&);
 
+/// The sampling view of a level-0 LevelView (h = 1), for FrameRequest::second_tree: host pointers from a host
+/// view, device pointers from a device copy's view.
+SampleView sample_view(const LevelView& view);
+
 /// The per-frame constants of `request` (already validated) on `tree`, with null output pointers.
 template <class T>
 PixelKernel<T> make_pixel_kernel(const RenderTree& tree, const FrameRequest& request);

@@ -116,17 +116,25 @@ struct CellVisitor {
     if (p.color.by == kColorFixed) {
       shade_and_composite(p.shading, p.style[iso], n, world_dir, out);
     } else {
-      shade_colored(c, u, iso, n);
+      shade_colored(c, u, t, iso, n);
     }
     t_last = t;
     armed[iso] = false;
   }
 
   /// Shades a hit whose colour comes from the colour map (out of line: ISO_HD_COLD).
-  ISO_HD_COLD void shade_colored(const T* c, const T* u, int iso, Vec3<T> n) {
+  ISO_HD_COLD void shade_colored(const T* c, const T* u, T t, int iso, Vec3<T> n) {
     SurfaceStyle<T> st = p.style[iso];
-    colormap_rgb<T>(p.color.map, (hit_color_value(c, u, iso) - p.color.lo) * p.color.inv_range, st.color);
+    const T x = p.color.by == kColorSecond ? second_at(t) : hit_color_value(c, u, iso);
+    colormap_rgb<T>(p.color.map, (x - p.color.lo) * p.color.inv_range, st.color);
     shade_and_composite(p.shading, st, n, world_dir, out);
+  }
+
+  /// The second dataset's field where the ray is at parameter t (its point in level-0 index space).
+  ISO_HD_INLINE T second_at(T t) const {
+    const Vec3<T> q = ray.o + ray.d * t;
+    const T idx[3] = {T(v.cell_lo[0]) + T(v.h) * q.x, T(v.cell_lo[1]) + T(v.h) * q.y, T(v.cell_lo[2]) + T(v.h) * q.z};
+    return sample_field<T>(p.color.second, idx);
   }
 
   /// What a surface hit's colour map shows: its isovalue (the field value there), or a curvature of the
@@ -417,7 +425,14 @@ ISO_HD_INLINE bool trace_cap(const LevelView& v, const TraceParams<T>& p, const 
   }
   if (inner < 0) return false;
   SurfaceStyle<T> st = p.style[inner];
-  colormap_rgb<T>(p.color.cap_map, (f - p.color.cap_lo) * p.color.cap_inv_range, st.color);
+  T shown = f;
+  if (p.color.by == kColorSecond) {
+    // The cut shows the second dataset there (a dose over the section), through the surfaces' map.
+    const T idx[3] = {T(v.cell_lo[0]) + T(v.h) * lr.cell.o.x, T(v.cell_lo[1]) + T(v.h) * lr.cell.o.y,
+                      T(v.cell_lo[2]) + T(v.h) * lr.cell.o.z};
+    shown = sample_field_out_of_line<T>(p.color.second, idx);
+  }
+  colormap_rgb<T>(p.color.cap_map, (shown - p.color.cap_lo) * p.color.cap_inv_range, st.color);
   out.hit = true;
   out.first_cap = true;
   out.depth = lr.t_origin;

@@ -16,7 +16,55 @@ namespace iso {
 /// Colour-map indices (look_inside.h's Colormap, in order).
 enum : int { kMapViridis = 0, kMapGrey = 1, kMapCoolwarm = 2 };
 /// Colouring indices (look_inside.h's ColorBy, in order).
-enum : int { kColorFixed = 0, kColorValue = 1, kColorMeanCurvature = 2, kColorGaussianCurvature = 3 };
+enum : int { kColorFixed = 0, kColorValue = 1, kColorMeanCurvature = 2, kColorGaussianCurvature = 3, kColorSecond = 4 };
+
+/// A second dataset's level 0, sampled at hits (look_inside.h's FrameRequest::second_tree): its coefficients and
+/// grid, on the device where the kernel runs (the CUDA backend points it at the resident copy).
+struct SampleView {
+  const float* coef = nullptr;
+  int dims[3] = {0, 0, 0};
+  int ncells[3] = {0, 0, 0};
+  double cell_lo[3] = {0, 0, 0};
+  int degree = 0;  ///< 0: none
+};
+
+/// The field of `s` at level-0 index-space point p (clamped into its domain's cells, as the per-ray code's own).
+template <class T, int D>
+ISO_HD_INLINE T sample_field_degree(const SampleView& s, const T* p) {
+  int cell[3];
+  T u[3];
+  for (int ax = 0; ax < 3; ++ax) {
+    const T q = p[ax] - T(s.cell_lo[ax]);
+    int i = static_cast<int>(q);
+    i = q < T(i) ? i - 1 : i;
+    i = i < 0 ? 0 : (i > s.ncells[ax] - 1 ? s.ncells[ax] - 1 : i);
+    cell[ax] = i;
+    u[ax] = q - T(i);
+  }
+  const long sy = s.dims[0], sz = static_cast<long>(s.dims[0]) * s.dims[1];
+  const float* base = s.coef + cell[0] + cell[1] * sy + cell[2] * sz;
+  T c[(D + 1) * (D + 1) * (D + 1)];
+  int n = 0;
+  for (int cz = 0; cz <= D; ++cz)
+    for (int cy = 0; cy <= D; ++cy)
+      for (int cx = 0; cx <= D; ++cx) c[n++] = static_cast<T>(base[cx + cy * sy + cz * sz]);
+  return cell_value<T, D>(c, u);
+}
+
+/// sample_field_degree at the second dataset's own degree.
+template <class T>
+ISO_HD_INLINE T sample_field(const SampleView& s, const T* p) {
+  if (s.degree == 1) return sample_field_degree<T, 1>(s, p);
+  if (s.degree == 2) return sample_field_degree<T, 2>(s, p);
+  return sample_field_degree<T, 3>(s, p);
+}
+
+/// sample_field kept out of line (ISO_HD_COLD): for callers on the hot path of every ray (a cap), whose
+/// registers it would otherwise add to on the device.
+template <class T>
+ISO_HD_COLD T sample_field_out_of_line(const SampleView& s, const T* p) {
+  return sample_field<T>(s, p);
+}
 
 /// What the colouring of a frame needs per hit.
 template <class T>
@@ -27,6 +75,7 @@ struct ColorParams {
   int cap_map = kMapGrey;
   T cap_lo = T(0), cap_inv_range = T(1);
   bool inside_below = false;          ///< the solid is where the field is below the isovalue
+  SampleView second;                  ///< kColorSecond: the field the colours show
 };
 
 /// Stop i of a map (viridis: 0..10, cool-warm: 0..4). A switch of constants rather than a table: a local
