@@ -40,6 +40,9 @@ TEST(SecondDataset, EachHitShowsTheSecondFieldAtItsPoint) {
   const auto second = test::build_tree(make_ramp(kN, kN, kN, 0.5, 2.0, -1.0, 60.0), 3, 0);
   CpuRenderer renderer(tree);
   FrameRequest r = sphere_view();
+  // A cut through part of the sphere, so that some pixels are caps: they show the second field at the cut, by
+  // the same rule; the others are the surface.
+  r.clip = {ClipPlane{{1, 0, 0}, kC + 6, true}};
   r.second_tree = second;
   r.color.by = ColorBy::second_dataset;
   r.color.map = Colormap::grey;
@@ -51,12 +54,13 @@ TEST(SecondDataset, EachHitShowsTheSecondFieldAtItsPoint) {
   // The expected pixel: grey(ramp at e + s·dir) through the headlight shading of raycast.h (two-sided
   // Blinn-Phong: ambient 0.12, diffuse 0.78, specular 0.3, shininess 40, opaque).
   const CameraFrame<double> cam = make_frame<double>(r.camera);
-  int hits = 0, worst = 0;
+  int hits = 0, caps = 0, worst = 0;
   for (int py = 0; py < r.camera.height; ++py)
     for (int px = 0; px < r.camera.width; ++px) {
       const std::size_t p = static_cast<std::size_t>(py) * r.camera.width + px;
       if (!std::isfinite(f.depth[p])) continue;
       ++hits;
+      caps += f.normals[3 * p] == 1.0f ? 1 : 0;  // the plane's normal, exactly
       const Ray<double> ray = pixel_ray(cam, double(px), double(py));
       const Vec3<double> q = ray.origin + ray.dir * double(f.depth[p]);
       const double g = 0.08 + 0.92 * std::clamp((ramp(q.x, q.y, q.z) - 0.0) / 160.0, 0.0, 1.0);
@@ -67,12 +71,15 @@ TEST(SecondDataset, EachHitShowsTheSecondFieldAtItsPoint) {
       for (int ch = 0; ch < 3; ++ch) worst = std::max(worst, std::abs(int(f.rgb[3 * p + ch]) - expected));
     }
   EXPECT_GT(hits, 1000);
+  EXPECT_GT(caps, 200);
+  EXPECT_GT(hits - caps, 500);
   EXPECT_LE(worst, 1) << "a pixel's colour is not the second field at its hit";
 }
 
 TEST(SecondDataset, CapsShowTheSecondFieldToo) {
   // The same volume as its own second dataset: colouring by it must equal colouring by value, caps included
-  // (a cap by value shows the field at the cut; by second dataset, the second field there).
+  // (a cap by value shows the field at the cut; by second dataset, the second field there), and the range
+  // and map follow the request in both.
   const auto tree = test::build_tree(make_sphere(kN), 3, 1);
   CpuRenderer renderer(tree);
   FrameRequest by_value = sphere_view();
