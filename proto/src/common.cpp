@@ -70,6 +70,8 @@ std::string validation_field(std::string_view m) {
   if (starts("clip:")) return "clip";
   if (starts("crop:")) return "crop";
   if (starts("color_by ")) return "color_by";
+  // "second_dataset: its grid ... is not the dataset's ...": the second dataset is the one at fault.
+  if (starts("second_dataset:")) return "second_dataset";
   if (starts("color range")) return "color_range";
   return "";
 }

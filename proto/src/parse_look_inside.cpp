@@ -1,4 +1,5 @@
-// Parsing a render request's clip planes, crop box, inside side and colouring (protocol.md "Looking inside").
+// Parsing a render request's clip planes, crop box, inside side, colouring and second dataset (protocol.md
+// "Looking inside").
 // The same rigour as the other fields: every bad value is a ProtocolError naming its JSON path. Unlike the top
 // level, the clip and crop objects refuse unknown keys: a misspelt "ofset" would otherwise mean offset 0, a cut
 // through the world origin that looks plausible and is wrong.
@@ -119,6 +120,20 @@ void read_coloring(const json& o, Reader& r, int degree, Coloring& c) {
   }
 }
 
+/// `second_dataset`: a name only here (the server resolves it to a tree, and the renderer checks its grid). Named
+/// like `dataset`, by the same rule; required by color_by second_dataset, which would otherwise have nothing to
+/// show and be refused only once the frame reached the renderer.
+void read_second_dataset(const json& o, Reader& r, RenderRequest& q) {
+  q.second_dataset.clear();
+  if (const json* v = Reader::find(o, "second_dataset")) {
+    q.second_dataset = r.string(*v, "second_dataset");
+    if (!is_valid_dataset_name(q.second_dataset))
+      r.fail("second_dataset", "must be 1..64 characters of A-Z a-z 0-9 _ . - (not starting with '.', no '..')");
+  }
+  if (q.frame.color.by == ColorBy::second_dataset && q.second_dataset.empty())
+    r.fail("second_dataset", "is required with color_by \"second_dataset\": the name of a dataset on the same grid");
+}
+
 }  // namespace
 
 void read_look_inside(const json& o, Reader& r, RenderRequest& q) {
@@ -128,6 +143,7 @@ void read_look_inside(const json& o, Reader& r, RenderRequest& q) {
   f.inside = Inside::above;
   if (const json* v = Reader::find(o, "inside")) f.inside = read_name(*v, r, "inside", parse_inside);
   read_coloring(o, r, q.degree, f.color);
+  read_second_dataset(o, r, q);
 }
 
 }  // namespace iso::proto::detail

@@ -224,6 +224,7 @@ std::string pick_json(const PickResult& p) {
       j["mean_curvature"] = finite(p.mean_curvature);
       j["gaussian_curvature"] = finite(p.gaussian_curvature);
     }
+    if (p.has_second) j["second_value"] = finite(p.second_value);
   }
   return dump(j);
 }

@@ -334,6 +334,12 @@ TEST(ProtoParseLookInside, BadValuesNameTheirField) {
       {"color_range high 1e400", render(R"("color_range":[0,1e400])"), B, "color_range[1]", 7},
       {"color_range equal ends", render(R"("color_range":[2,2])"), B, "color_range[1]", 7, "greater"},
       {"color_range reversed", render(R"("color_range":[3,2])"), B, "color_range[1]", 7, "greater"},
+      {"second_dataset a path", render(R"("second_dataset":"../dose")"), B, "second_dataset", 7, "1..64 characters"},
+      {"second_dataset empty", render(R"("second_dataset":"")"), B, "second_dataset", 7, "1..64 characters"},
+      {"second_dataset a number", render(R"("second_dataset":3)"), B, "second_dataset", 7, "string"},
+      {"second_dataset null", render(R"("second_dataset":null)"), B, "second_dataset", 7, "string"},
+      {"color_by second_dataset without one", render(R"("color_by":"second_dataset")"), B, "second_dataset", 7,
+       "is required with color_by"},
   };
   for (const auto& c : table) {
     SCOPED_TRACE(c.name);
@@ -421,6 +427,33 @@ TEST(ProtoParseLookInside, CropInsideAndColouring) {
   EXPECT_NO_THROW(parse_client_message(render(R"("color_by":"gaussian_curvature")"), {}));
 }
 
+TEST(ProtoParseLookInside, SecondDatasetIsANameWithAnyColouring) {
+  EXPECT_TRUE(parse_client_message(render(), {}).render.second_dataset.empty());
+  const RenderRequest r =
+      parse_client_message(render(R"("second_dataset":"dose_1.v2","color_by":"second_dataset")"), {}).render;
+  EXPECT_EQ(r.second_dataset, "dose_1.v2");
+  EXPECT_EQ(r.frame.color.by, iso::ColorBy::second_dataset);
+  EXPECT_EQ(r.frame.color.map, iso::Colormap::viridis);  // a field's default map, as for value
+  EXPECT_TRUE(r.frame.color.auto_range);
+  EXPECT_FALSE(r.frame.second_tree);  // the server resolves the name; the parser has no registry
+  // Any colouring may name one (picks then report its value), and no colouring.
+  EXPECT_EQ(parse_client_message(render(R"("second_dataset":"pet","color_by":"value")"), {}).render.second_dataset,
+            "pet");
+  EXPECT_EQ(parse_client_message(render(R"("second_dataset":"pet")"), {}).render.second_dataset, "pet");
+  // The HTTP bodies take it too, render and pick.
+  EXPECT_EQ(parse_render_body(R"({"dataset":"ct",)" + kCam + R"(,"second_dataset":"pet"})", {}).second_dataset, "pet");
+  EXPECT_EQ(parse_pick_body(R"({"dataset":"ct",)" + kCam + R"(,"second_dataset":"pet","x":1,"y":2})", {})
+                .render.second_dataset,
+            "pet");
+  try {
+    parse_pick_body(R"({"id":5,"dataset":"ct",)" + kCam + R"(,"color_by":"second_dataset","x":1,"y":2})", {});
+    ADD_FAILURE() << "color_by second_dataset without second_dataset was accepted";
+  } catch (const ProtocolError& e) {
+    EXPECT_EQ(e.field, "second_dataset");
+    EXPECT_EQ(e.id, 5);
+  }
+}
+
 TEST(ProtoParseLookInside, HttpBodiesShareTheFields) {
   const std::string body = R"({"dataset":"foot",)" + kCam + R"(,"clip":[{"axis":"-x","position":3}],"x":1,"y":2})";
   const HttpPick p = parse_pick_body(body, {});
@@ -450,6 +483,12 @@ TEST(ProtoParseLookInside, RendererValidationMessagesMapToTheirField) {
   EXPECT_EQ(validation_field("crop: min must not exceed max on the y axis"), "crop");
   EXPECT_EQ(validation_field("color_by mean_curvature needs a degree 2 or 3 field: ..."), "color_by");
   EXPECT_EQ(validation_field("color range must be two finite numbers, low < high"), "color_range");
+  EXPECT_EQ(validation_field("second_dataset: its grid 40x40x40 is not the dataset's 41x41x41 ..."), "second_dataset");
+  EXPECT_EQ(validation_field("second_dataset: its spacing differs from the dataset's on the y axis ..."),
+            "second_dataset");
+  // The renderer's refusal of the colouring without a tree names the colouring (the parser names second_dataset
+  // first, so a client sees this one only through a caller that skipped the parser).
+  EXPECT_EQ(validation_field("color_by second_dataset needs a second dataset (second_dataset)"), "color_by");
   EXPECT_EQ(validation_field("camera eye and target coincide"), "");
   EXPECT_EQ(validation_field("clipping"), "");
 }

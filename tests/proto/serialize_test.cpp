@@ -2,6 +2,7 @@
 // round trips, and the error-code tables.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -402,6 +403,29 @@ TEST(ProtoSerializeLookInside, FrameLegendOnlyForColouredOrCappedFrames) {
   EXPECT_EQ(curv->map, iso::Colormap::coolwarm);
 }
 
+TEST(ProtoSerializeLookInside, LegendOfTheSecondDatasetIsItsRange) {
+  iso::BuildOptions b;
+  b.degree = 2;
+  const auto sphere = iso::RenderTree::build(iso::make_synthetic("sphere", 12), b);
+  const auto ramp = iso::RenderTree::build(iso::make_synthetic("ramp", 12), b);
+  iso::FrameRequest r;
+  r.color.by = iso::ColorBy::second_dataset;
+  r.second_tree = ramp;
+  const auto g = frame_legend(*sphere, r);
+  ASSERT_TRUE(g.has_value());
+  // The auto range is the second field's, not the frame's own dataset's (a dose's Gy, not the CT's HU).
+  EXPECT_EQ(g->lo, ramp->value_range()[0]);
+  EXPECT_EQ(g->hi, ramp->value_range()[1]);
+  EXPECT_NE(g->hi, sphere->value_range()[1]);
+  FrameHeader h = sample_header();
+  h.legend = g;
+  const json j = json::parse(frame_header_json(h));
+  EXPECT_EQ(j["legend"]["by"], "second_dataset");
+  const json by = schema("common")["$defs"]["legend"]["properties"]["by"]["enum"];
+  EXPECT_NE(std::find(by.begin(), by.end(), json("second_dataset")), by.end()) << "the legend schema's by lacks it";
+  EXPECT_EQ(parse_frame_header(frame_header_json(h)).legend->by, iso::ColorBy::second_dataset);
+}
+
 TEST(ProtoSerializeLookInside, PickCarriesCapAndCurvature) {
   PickResult p;
   p.id = 9;
@@ -424,6 +448,13 @@ TEST(ProtoSerializeLookInside, PickCarriesCapAndCurvature) {
   EXPECT_EQ(curved["mean_curvature"], 0.125);
   EXPECT_TRUE(curved["gaussian_curvature"].is_number());  // finite on the wire
   expect_matches_schema(curved, "server/pick");
+  EXPECT_FALSE(curved.contains("second_value"));  // no second dataset named
+  p.has_second = true;
+  p.second_value = 17.25;
+  const json second = json::parse(pick_json(p));
+  EXPECT_EQ(second["second_value"], 17.25);
+  expect_matches_schema(second, "server/pick");
   p.hit = false;
   EXPECT_FALSE(json::parse(pick_json(p)).contains("cap"));  // a miss says only that
+  EXPECT_FALSE(json::parse(pick_json(p)).contains("second_value"));
 }

@@ -57,6 +57,9 @@ std::string to_string(Output o);
 struct RenderRequest {
   std::int64_t id = 0;
   std::string dataset;        ///< empty: the session's default dataset
+  /// `second_dataset`: a dataset on the same grid whose field colours hits (color_by second_dataset) and picks
+  /// report (second_value); empty: none. The server resolves it to frame.second_tree (the parser cannot).
+  std::string second_dataset;
   FrameRequest frame;         ///< camera (with width/height), isos (empty: the dataset's suggested isovalue), level...
   Quality quality = Quality::still;
   int jpeg_quality = 90;      ///< 1..100
@@ -206,9 +209,13 @@ struct PickResult {
   /// Curvatures of the isosurface at a surface hit (world units⁻¹, positive on a convex solid), degree 2 and 3.
   bool has_curvature = false;
   double mean_curvature = 0, gaussian_curvature = 0;
+  /// The second dataset's field at the hit (level 0), when the request named `second_dataset`.
+  bool has_second = false;
+  double second_value = 0;
 };
 /// `{"type":"pick","id":8,"hit":true,"world":[..],"voxel":[..],"value":..,"normal":[..],"surface":0,"depth":..,
-/// "level":0,"cap":false}` (with "mean_curvature" and "gaussian_curvature" when has_curvature); a miss is `{"type":"pick","id":8,"hit":false}`.
+/// "level":0,"cap":false}` (with "mean_curvature" and "gaussian_curvature" when has_curvature, "second_value" when
+/// has_second); a miss is `{"type":"pick","id":8,"hit":false}`.
 std::string pick_json(const PickResult& pick);
 
 /// The answer to `{"type":"stats","id":N}`: this session's counters and the server's adaptive state.
