@@ -238,8 +238,11 @@ bool RenderScheduler::eligible(const Session& s) const {
   if (s.closed || s.on_thread) return false;
   if (s.stage == Stage::rendering) return s.flight.has_value();
   if (s.stage != Stage::idle || !s.pending) return false;
-  // A job without a tree is started at once so that start_flight reports it as an error.
-  return !s.pending->tree.valid() || s.pending->tree.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
+  // A job without a tree is started at once so that start_flight reports it as an error. One naming a second
+  // dataset waits for that tree as well (the registry's on_ready notifies for each).
+  auto ready = [](const TreeFuture& t) { return t.wait_for(std::chrono::seconds(0)) == std::future_status::ready; };
+  if (!s.pending->tree.valid()) return true;
+  return ready(s.pending->tree) && (!s.pending->second_tree.valid() || ready(s.pending->second_tree));
 }
 
 RenderScheduler::Class RenderScheduler::class_of(const Session& s) {

@@ -110,9 +110,32 @@ std::optional<RenderScheduler::Flight> RenderScheduler::start_flight(std::uint64
     finish(key, std::move(fail));
     return std::nullopt;
   }
+  // The second dataset's tree, refused the same way but naming second_dataset: the client named two datasets and
+  // must learn which one failed.
+  TreePtr second;
+  if (job.second_tree.valid()) {
+    try {
+      second = job.second_tree.get();
+    } catch (const DatasetLoadError& e) {
+      fail.code = proto::ErrorCode::bad_request;
+      fail.field = "second_dataset";
+      fail.message = "second_dataset '" + job.request.second_dataset + "' cannot be loaded: " + e.what();
+      finish(key, std::move(fail));
+      return std::nullopt;
+    } catch (const std::exception& e) {
+      fail.code = proto::ErrorCode::internal;
+      fail.field = "second_dataset";
+      fail.message = "second_dataset '" + job.request.second_dataset + "' could not be built: " + e.what();
+      finish(key, std::move(fail));
+      return std::nullopt;
+    }
+  }
   // The request as rendered: interactive frames at the session's ratio, at least 16 pixels a side.
   FrameRequest& req = f.request;
   req = job.request.frame;
+  // Held by the flight's request for every slice, so the registry counts it as resident until the frame ends
+  // (dataset_registry.h: a tree evicted while held stays counted and is taken back, never built twice).
+  req.second_tree = std::move(second);
   if (job.request.quality == proto::Quality::interactive && ratio < 1.0) {
     req.camera.width = std::max(16, static_cast<int>(std::lround(req.camera.width * ratio)));
     req.camera.height = std::max(16, static_cast<int>(std::lround(req.camera.height * ratio)));
@@ -193,6 +216,8 @@ RenderScheduler::EncodeTask RenderScheduler::frame_rendered(Session& s, std::uin
   s.last_rendered = f.job;
   s.last_rendered->tree = TreeFuture();  // weakly: the session's last frame must not pin an evicted tree
   s.last_rendered->rendered_tree = f.tree;
+  s.last_rendered->second_tree = TreeFuture();  // weakly too, for the same reason
+  s.last_rendered->rendered_second_tree = f.request.second_tree;
   SessionCounters& c = s.counters;
   const double render_ms = f.stats.render_ms;
   c.mean_render_ms = (c.mean_render_ms * double(c.frames) + render_ms) / double(c.frames + 1);

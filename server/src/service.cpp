@@ -340,6 +340,8 @@ proto::PickResult Service::to_pick_result(const PickHit& h, std::int64_t id) {
   p.has_curvature = h.has_curvature;
   p.mean_curvature = h.mean_curvature;
   p.gaussian_curvature = h.gaussian_curvature;
+  p.has_second = h.has_second;
+  p.second_value = h.second_value;
   return p;
 }
 
@@ -382,6 +384,29 @@ void Service::resolve_dataset(proto::RenderRequest& r, const std::string& defaul
     throw proto::ProtocolError(proto::ErrorCode::bad_request, "dataset", "no dataset named (and no default)", r.id);
   if (!registry_->contains(r.dataset))
     throw proto::ProtocolError(proto::ErrorCode::unknown_dataset, "dataset", unknown_dataset_message(r.dataset), r.id);
+  // The second dataset passes the same check as the first: a session may name as second only what it could
+  // render as its primary. (The server has no per-dataset access rules beyond being served: the token, when
+  // configured, grants every dataset, and names with a leading '.' are never served.)
+  if (!r.second_dataset.empty() && !registry_->contains(r.second_dataset))
+    throw proto::ProtocolError(proto::ErrorCode::unknown_dataset, "second_dataset",
+                               "second_dataset: " + unknown_dataset_message(r.second_dataset), r.id);
+}
+
+void Service::request_trees(const proto::RenderRequest& r, RenderJob& job, const std::function<void()>& on_ready) {
+  try {
+    job.tree = registry_->tree(r.dataset, r.degree, on_ready);
+  } catch (const std::exception& e) {
+    throw proto::ProtocolError(proto::ErrorCode::bad_request, "degree", e.what(), r.id);
+  }
+  job.second_tree = TreeFuture();
+  if (r.second_dataset.empty()) return;
+  try {
+    // The request's degree, as for the first: one tree per (dataset, degree) is what the registry caches and
+    // budgets, and a second session colouring by the same dataset shares it.
+    job.second_tree = registry_->tree(r.second_dataset, r.degree, on_ready);
+  } catch (const std::exception& e) {
+    throw proto::ProtocolError(proto::ErrorCode::bad_request, "second_dataset", e.what(), r.id);
+  }
 }
 
 std::string Service::unknown_dataset_message(const std::string& name) const {

@@ -225,21 +225,23 @@ Abandon Service::http_render(const HttpRequest& r, Respond respond) {
   const int degree = req.degree;
   RenderJob job;
   try {
-    job.tree = registry_->tree(dataset, degree, [sched] { sched->notify(); });
-  } catch (const std::exception& e) {
+    request_trees(req, job, [sched] { sched->notify(); });
+  } catch (const proto::ProtocolError& e) {
     scheduler_->close_session(k);
     release();
-    respond(error_response(proto::ErrorCode::bad_request, e.what(), "degree"));
+    respond(error_response(e.code, e.what(), e.field));
     return {};
   }
   // Isovalue default: the dataset's suggestion, known once its volume is loaded (the tree build loads it).
   if (req.frame.isos.empty()) {
     TreeFuture tf = job.tree;
-    registry_->tree(dataset, degree, [this, k, req, tf, dataset]() mutable {
+    TreeFuture second = job.second_tree;  // the scheduler waits for it too
+    registry_->tree(dataset, degree, [this, k, req, tf, second, dataset]() mutable {
       add_suggested_isovalue(req);
       RenderJob j;
       j.request = std::move(req);
       j.tree = tf;
+      j.second_tree = second;
       scheduler_->submit(k, std::move(j));
     });
     return abandon;
@@ -291,15 +293,27 @@ void Service::http_pick(const HttpRequest& r, Respond respond) {
     metrics_.error(proto::to_string(e.code));
     return respond(error_response(e.code, e.what(), e.field));
   }
-  TreeFuture tf;
+  // Both trees first (the futures the pick reads), then one callback per tree: the pick is posted once the last
+  // of them is ready, whichever that is.
+  RenderJob trees;
   try {
-    tf = registry_->tree(pick.render.dataset, pick.render.degree);
-  } catch (const std::exception& e) {
-    return respond(error_response(proto::ErrorCode::bad_request, e.what(), "degree"));
+    request_trees(pick.render, trees, {});
+  } catch (const proto::ProtocolError& e) {
+    return respond(error_response(e.code, e.what(), e.field));
   }
+  TreeFuture tf = trees.tree, second = trees.second_tree;
   auto sched = scheduler_.get();
-  registry_->tree(pick.render.dataset, pick.render.degree, [this, sched, tf, pick, respond]() mutable {
-    const bool posted = sched->post_pick([this, tf, pick, respond]() mutable {
+  auto post = [this, sched, tf, second, pick, respond]() mutable {
+    const bool posted = sched->post_pick([this, tf, second, pick, respond]() mutable {
+      if (second.valid()) {
+        try {
+          pick.render.frame.second_tree = second.get();
+        } catch (const DatasetLoadError& e) {
+          return respond(error_response(proto::ErrorCode::bad_request, e.what(), "second_dataset"));
+        } catch (const std::exception& e) {
+          return respond(error_response(proto::ErrorCode::internal, e.what(), "second_dataset"));
+        }
+      }
       try {
         TreePtr tree = tf.get();
         if (pick.render.frame.isos.empty()) add_suggested_isovalue(pick.render);
@@ -317,7 +331,18 @@ void Service::http_pick(const HttpRequest& r, Respond respond) {
     if (!posted)
       respond(error_response(proto::ErrorCode::busy, "too many picks are waiting (" +
                                                          std::to_string(RenderScheduler::kMaxPendingPicks) + "); retry"));
-  });
+  };
+  auto left = std::make_shared<std::atomic<int>>(second.valid() ? 2 : 1);
+  auto when_ready = [left, post]() mutable {
+    if (left->fetch_sub(1) == 1) post();
+  };
+  try {
+    registry_->tree(pick.render.dataset, pick.render.degree, when_ready);
+    if (second.valid()) registry_->tree(pick.render.second_dataset, pick.render.degree, when_ready);
+  } catch (const std::exception& e) {
+    // Stopped between the two calls (shutting down): the count never reaches 0, so this is the only answer.
+    return respond(error_response(proto::ErrorCode::internal, e.what()));
+  }
 }
 
 }  // namespace iso::server

@@ -171,9 +171,9 @@ void WsSession::handle_render(proto::RenderRequest&& request) {
   RenderJob job;
   auto& sched = service_.scheduler();
   try {
-    job.tree = service_.registry().tree(request.dataset, request.degree, [&sched] { sched.notify(); });
-  } catch (const std::exception& e) {
-    return send_error(proto::ErrorCode::bad_request, e.what(), request.id, "degree");
+    service_.request_trees(request, job, [&sched] { sched.notify(); });
+  } catch (const proto::ProtocolError& e) {
+    return send_error(e.code, e.what(), request.id, e.field);
   }
   std::uint64_t mine;
   {
@@ -189,9 +189,10 @@ void WsSession::handle_render(proto::RenderRequest&& request) {
   // then, unless a newer request came in the meantime (latest wins).
   std::weak_ptr<WsSession> weak = weak_from_this();
   TreeFuture tf = job.tree;
+  TreeFuture second = job.second_tree;  // the scheduler waits for it (its on_ready notifies)
   const std::string dataset = request.dataset;
   const int degree = request.degree;
-  service_.registry().tree(dataset, degree, [weak, mine, tf, req = std::move(request)]() mutable {
+  service_.registry().tree(dataset, degree, [weak, mine, tf, second, req = std::move(request)]() mutable {
     auto self = weak.lock();
     if (!self) return;
     {
@@ -202,6 +203,7 @@ void WsSession::handle_render(proto::RenderRequest&& request) {
     RenderJob j;
     j.request = std::move(req);
     j.tree = tf;
+    j.second_tree = second;
     self->service_.scheduler().submit(self->key_, std::move(j));
   });
 }
@@ -228,9 +230,36 @@ void WsSession::handle_pick(const proto::PickRequest& pick) {
     if (tf.wait_for(std::chrono::seconds(0)) != std::future_status::ready)
       return send_error(proto::ErrorCode::busy, "the dataset's tree is being built again; retry the pick", pick.id);
   }
-  const bool posted = service_.scheduler().post_pick([weak, tf, job = std::move(*last), pick, field]() {
+  // The second dataset's tree likewise: the frame's if alive, else the registry's at the frame's degree.
+  TreeFuture second;
+  if (!last->request.second_dataset.empty()) {
+    if (TreePtr alive = last->rendered_second_tree.lock()) {
+      std::promise<TreePtr> p;
+      p.set_value(std::move(alive));
+      second = p.get_future().share();
+    } else {
+      try {
+        second = service_.registry().tree(last->request.second_dataset, last->request.degree);
+      } catch (const std::exception& e) {
+        return send_error(proto::ErrorCode::internal, e.what(), pick.id, "second_dataset");
+      }
+      if (second.wait_for(std::chrono::seconds(0)) != std::future_status::ready)
+        return send_error(proto::ErrorCode::busy, "the second dataset's tree is being built again; retry the pick",
+                          pick.id, "second_dataset");
+    }
+  }
+  const bool posted = service_.scheduler().post_pick([weak, tf, second, job = std::move(*last), pick, field]() mutable {
     auto c = weak.lock();
     if (!c) return;
+    // last_rendered holds its trees weakly (its request's second_tree is null): the pick takes them again.
+    if (second.valid()) {
+      try {
+        job.request.frame.second_tree = second.get();
+      } catch (const std::exception& e) {
+        c->send_text(proto::error_json(proto::ErrorCode::bad_request, e.what(), pick.id, "second_dataset"));
+        return;
+      }
+    }
     try {
       const PickHit h = pick_pixel(*tf.get(), job.request.frame, pick.x, pick.y);
       c->send_text(proto::pick_json(Service::to_pick_result(h, pick.id)));

@@ -179,6 +179,81 @@ TEST(Registry, ASessionsLastFrameDoesNotKeepAnEvictedTreeResident) {
   sched.stop();
 }
 
+// The CPU renderer with a hook that runs inside render(), while the frame is on the device.
+class HookedBackend : public Backend {
+ public:
+  std::function<void(const TreePtr&, const FrameRequest&)> during;
+  FrameStats render(const std::shared_ptr<const RenderTree>& tree, const FrameRequest& request, Frame& out,
+                    const RenderControl& control) override {
+    if (during) during(tree, request);
+    return cpu_.render(tree, request, out, control);
+  }
+  std::string name() const override { return "hooked"; }
+  std::string device() const override { return "cpu, hooked"; }
+  std::size_t resident_bytes() const override { return cpu_.resident_bytes(); }
+
+ private:
+  CpuRenderer cpu_;
+};
+
+// A frame naming a second dataset renders with its tree (FrameRequest::second_tree), holds it while it renders so
+// that both trees count as resident even when the budget has evicted one, and afterwards keeps it only weakly.
+TEST(Registry, AFramesSecondTreeIsHeldWhileItRendersAndOnlyWeaklyAfter) {
+  const std::size_t biggest = largest_sphere32_tree_bytes();
+  // Room for one tree: building the second evicts the first, which the job still holds.
+  DatasetRegistry reg({spec("s", "synth:sphere:32"), spec("r", "synth:ramp:32")}, biggest + 4096);
+  HookedBackend backend;
+  Metrics metrics;
+  RenderScheduler sched(backend, metrics, SchedulerOptions{});
+  std::promise<RenderOutcome> delivered;
+  const auto session = sched.open_session([&](RenderOutcome&& out) { delivered.set_value(std::move(out)); });
+  RenderJob job;
+  job.request.dataset = "s";
+  job.request.second_dataset = "r";
+  job.request.degree = 1;
+  job.request.quality = proto::Quality::still;
+  job.request.frame.camera.eye = {60, -40, 30};
+  job.request.frame.camera.target = {15.5, 15.5, 15.5};
+  job.request.frame.camera.width = 64;
+  job.request.frame.camera.height = 48;
+  job.request.frame.isos = {IsoSurface{100.0}};
+  job.request.frame.color.by = ColorBy::second_dataset;
+  job.tree = reg.tree("s", 1);
+  get_within(job.tree, 30s);
+  job.second_tree = reg.tree("r", 1);
+  const std::weak_ptr<const RenderTree> second = get_within(job.second_tree, 30s);
+  reg.wait_idle();
+  const RenderTree* seen = nullptr;
+  bool both_counted = false;
+  backend.during = [&](const TreePtr& tree, const FrameRequest& r) {
+    seen = r.second_tree.get();
+    if (r.second_tree) both_counted = reg.resident_bytes() >= tree->resident_bytes() + r.second_tree->resident_bytes();
+  };
+  sched.submit(session, std::move(job));
+  auto answer = delivered.get_future();
+  ASSERT_EQ(answer.wait_for(10s), std::future_status::ready);
+  const RenderOutcome out = answer.get();
+  ASSERT_TRUE(out.ok) << out.message;
+  ASSERT_NE(seen, nullptr) << "the frame was rendered without its second tree";
+  EXPECT_EQ(seen, second.lock().get()) << "the registry's tree of r";
+  EXPECT_TRUE(both_counted) << "while the frame renders, both its trees are resident and counted";
+  ASSERT_TRUE(out.header.legend.has_value());
+  EXPECT_EQ(out.header.legend->by, ColorBy::second_dataset);
+  EXPECT_EQ(out.header.legend->hi, second.lock()->value_range()[1]);  // the ramp's range, not the sphere's
+  std::this_thread::sleep_for(50ms);  // the encoder has let go of the frame it delivered
+  auto last = sched.last_rendered(session);
+  ASSERT_TRUE(last);
+  EXPECT_FALSE(last->second_tree.valid()) << "the last frame holds its second tree weakly";
+  EXPECT_FALSE(last->request.frame.second_tree);
+  EXPECT_EQ(last->rendered_second_tree.lock().get(), seen) << "for a pick, while it lives";
+  // Another tree evicts both; nothing of the last frame keeps them resident.
+  get_within(reg.tree("s", 2), 30s);
+  reg.wait_idle();
+  EXPECT_TRUE(second.expired()) << "an evicted second tree is still held by the session";
+  EXPECT_LE(reg.resident_bytes(), reg.memory_budget());
+  sched.stop();
+}
+
 // A tree evicted while a frame still holds it is resident all the same: it is counted, and asking for it again
 // takes it back instead of building a second copy.
 TEST(Registry, AnEvictedTreeStillInUseIsCountedAndTakenBack) {

@@ -56,12 +56,17 @@ using Clock = std::chrono::steady_clock;
 struct RenderJob {
   proto::RenderRequest request;  ///< request.frame.camera has the full requested size
   TreeFuture tree;
+  /// request.second_dataset's tree (at the request's degree), empty when it names none. The job waits for both
+  /// trees; the frame holds both while it renders (FrameRequest::second_tree), so neither can go mid-frame.
+  TreeFuture second_tree;
   Clock::time_point submitted = Clock::now();
   std::uint64_t seq = 0;  ///< set by submit: frames of a session are delivered in this order, older ones dropped
   bool follow_up = false;  ///< the still the scheduler renders after an interactive frame (any newer request stops it)
   /// last_rendered() only: the tree it was rendered with, held weakly (`tree` is empty there), so that a session's
   /// last frame does not keep an evicted tree resident; a pick takes it again from the registry if it is gone.
   std::weak_ptr<const RenderTree> rendered_tree;
+  /// The same for the second dataset's tree (expired and null when the request names none).
+  std::weak_ptr<const RenderTree> rendered_second_tree;
 };
 
 /// What comes back for a job: a frame (header + JPEG, or depth), or an error.

@@ -188,6 +188,11 @@ class Service {
   /// Fills a parsed request's defaults from the dataset (isovalue) and checks what the registry knows.
   /// Throws proto::ProtocolError.
   void resolve_dataset(proto::RenderRequest& request, const std::string& default_dataset);
+  /// Asks the registry for the job's trees: request.dataset's into job.tree and, when it names one,
+  /// request.second_dataset's into job.second_tree, both at the request's degree and the same way (built or
+  /// loaded on demand, under the memory budget); `on_ready` runs once for each when it is ready. Throws
+  /// proto::ProtocolError naming `degree` or `second_dataset` when the registry cannot be asked (shutting down).
+  void request_trees(const proto::RenderRequest& request, RenderJob& job, const std::function<void()>& on_ready);
   /// Gives a request without isosurfaces the dataset's suggested isovalue (known once its volume is loaded,
   /// which the tree build does); leaves it empty otherwise, and validation then names `iso`.
   void add_suggested_isovalue(proto::RenderRequest& request) const;
