@@ -434,6 +434,10 @@ class OfflineTest(unittest.TestCase):
                 ic.look_inside(clip=bad)
         with self.assertRaises(ValueError):
             ic.look_inside(crop=([0, 0, 0],))
+        # The second dataset is passed through as a name (the server resolves it); absent, it is left out.
+        self.assertEqual(ic.look_inside(color_by="second_dataset", second_dataset="dose"),
+                         {"color_by": "second_dataset", "second_dataset": "dose"})
+        self.assertNotIn("second_dataset", ic.look_inside(color_by="value"))
 
 
 def _have_websockets():

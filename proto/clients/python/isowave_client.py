@@ -138,17 +138,23 @@ def _clip_plane(plane):
     return out
 
 
-def look_inside(clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None):
+def look_inside(clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None,
+                second_dataset=None):
     """The render fields that look inside a volume (protocol.md "Looking inside"), for a request body; None
     leaves a field out (the server's default).
 
     clip: up to 6 planes, each as _clip_plane() takes it: [("x", 40), ("-z", 10, False), (0, 1, 1, 25)].
     crop: {"min": [x, y, z], "max": [x, y, z], "cap": True} or (min, max[, cap]), world units.
     inside: "above" (the solid is where the field exceeds the isovalue: CT, MR) or "below".
-    color_by: "fixed", "value", "mean_curvature" or "gaussian_curvature" (curvature needs degree 2 or 3).
+    color_by: "fixed", "value", "mean_curvature", "gaussian_curvature" (curvature needs degree 2 or 3) or
+    "second_dataset" (needs second_dataset).
     colormap: "viridis", "grey" or "coolwarm" (default: coolwarm for curvature, viridis otherwise).
-    color_range: (low, high), low < high (default: the dataset's value range, or +-1/(4 * finest spacing) for mean
-    curvature and its square for Gaussian curvature).
+    color_range: (low, high), low < high (default: the dataset's value range, the second dataset's for
+    "second_dataset", or +-1/(4 * finest spacing) for mean curvature and its square for Gaussian curvature).
+    second_dataset: the name of a served dataset on the same grid (dims and spacing) as the request's, e.g. a dose
+    or PET volume over a CT: sampled at level 0 at each hit, it colours surfaces and caps with color_by
+    "second_dataset", and a pick of such a request reports it as "second_value" (with any color_by). A grid that
+    differs, or an unknown name, is an IsowaveError whose field is "second_dataset".
     """
     fields = {}
     if clip is not None:
@@ -172,6 +178,8 @@ def look_inside(clip=None, crop=None, inside=None, color_by=None, colormap=None,
     if color_range is not None:
         lo, hi = color_range
         fields["color_range"] = [float(lo), float(hi)]
+    if second_dataset is not None:
+        fields["second_dataset"] = second_dataset
     return fields
 
 
@@ -272,14 +280,15 @@ class Client:
         body.update(opts)
         return body
 
-    def render(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+    def render(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
         """JPEG bytes. camera None: orbit_camera() of the dataset. opts: any render field (level, degree, ...).
 
-        clip, crop, inside, color_by, colormap, color_range look inside the volume: see look_inside(). The
+        clip, crop, inside, color_by, colormap, color_range, second_dataset look inside the volume: see look_inside(). The
         response headers (last_headers) then carry X-Isowave-Legend, the JSON legend of the frame's colours.
         """
         camera = camera or self.default_camera(dataset)
-        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range)
+        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
+                    second_dataset=second_dataset)
         ctype, payload = self._request("POST", self._routed("/api/render", dataset),
                                        self._body(dataset, camera, iso, width, height, opts, look))
         if not ctype.startswith("image/jpeg"):
@@ -293,27 +302,30 @@ class Client:
             f.write(data)
         return len(data)
 
-    def depth(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+    def depth(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
         """numpy float32 (height, width): distance along each ray, +inf where nothing was hit (a cap's depth is
         the cut's). clip= etc. as render()."""
         camera = camera or self.default_camera(dataset)
         opts = dict(opts, output="depth")
-        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range)
+        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
+                    second_dataset=second_dataset)
         ctype, payload = self._request("POST", self._routed("/api/render", dataset),
                                        self._body(dataset, camera, iso, width, height, opts, look))
         if not ctype.startswith("application/x-npy"):
             raise IsowaveError("bad_response", f"depth answered {ctype!r}, not application/x-npy")
         return parse_npy(payload)
 
-    def pick(self, dataset, camera=None, iso=None, width=800, height=600, x=None, y=None, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+    def pick(self, dataset, camera=None, iso=None, width=800, height=600, x=None, y=None, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
         """What lies under pixel (x, y) (default: the centre) of that render: the pick message as a dict.
 
         With clip= etc. (as render()) the ray is cut the same way: "cap" says whether the hit is a cap (the cut
         through the solid, "surface" -1), and a surface hit at degree 2 or 3 carries "mean_curvature" and
-        "gaussian_curvature" (world units).
+        "gaussian_curvature" (world units); with second_dataset= a hit carries "second_value", the second dataset's
+        field there.
         """
         camera = camera or self.default_camera(dataset)
-        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range)
+        look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
+                    second_dataset=second_dataset)
         body = self._body(dataset, camera, iso, width, height, opts, look)
         body["x"] = width // 2 if x is None else x
         body["y"] = height // 2 if y is None else y
@@ -507,12 +519,12 @@ class WsSession:
         finally:
             self._awaited = None
 
-    def render(self, dataset=None, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, **opts):
+    def render(self, dataset=None, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
         """Sends a render request and returns its first frame as (header dict, JPEG bytes).
 
         quality="interactive" returns the interactive frame; the still that follows it (same id) is returned by
         ``next_frame()``. camera is required (the session knows no dataset geometry). clip, crop, inside,
-        color_by, colormap, color_range: see look_inside(); the header then carries "legend" when the colours
+        color_by, colormap, color_range, second_dataset: see look_inside(); the header then carries "legend" when the colours
         mean something (color_by not "fixed", or caps). A later ``pick()`` picks in this request's view, cuts
         included.
         """
@@ -524,7 +536,8 @@ class WsSession:
         iso = normalize_iso(iso)
         if iso is not None:
             msg["iso"] = iso
-        msg.update(look_inside(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range))
+        msg.update(look_inside(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
+                    second_dataset=second_dataset))
         msg.update(opts)
         rid = self.send(msg)
         self.last_id = rid
