@@ -228,6 +228,48 @@ TEST(SphereCutPaths, ClippingOffLeavesTheFrameAsItWas) {
   EXPECT_EQ(a.depth, b.depth);
 }
 
+TEST(SphereCutPaths, TranslucentCapsCompositeOverWhatLiesBehind) {
+  // Skin over bone, as nested spheres: an outer surface at r = 16 (opacity 0.35) around an opaque inner one at
+  // r = 8. A cut through the centre: where it meets the inner ball, the innermost enclosing surface is the
+  // opaque one and the cap is opaque; in the annulus, the cap takes the outer surface's 0.35 and what lies
+  // behind it shows through: front-to-back compositing makes that pixel 0.35·(the opaque cap) + 0.65·(the
+  // same ray with the cap off), within 8-bit rounding.
+  const auto tree = test::build_tree(make_sphere(kN), 3, 1);
+  CpuRenderer renderer(tree);
+  FrameRequest r = cut_view(0.0, Precision::f32, true);
+  r.isos = {IsoSurface{kR * kR, {0.9, 0.75, 0.65}, 0.35}, IsoSurface{8.0 * 8.0, {1, 1, 1}, 1.0}};
+  FrameRequest opaque = r, open = r;
+  opaque.isos[0].opacity = 1.0;
+  open.clip[0].cap = false;
+  Frame f, fo, fn;
+  renderer.render(r, f);
+  renderer.render(opaque, fo);
+  renderer.render(open, fn);
+  const CameraFrame<double> cam = make_frame<double>(r.camera);
+  int annulus = 0, disk = 0, worst = 0;
+  for (int py = 0; py < r.camera.height; ++py)
+    for (int px = 0; px < r.camera.width; ++px) {
+      const Ray<double> ray = pixel_ray(cam, double(px), double(py));
+      const Vec3<double> q = ray.origin + ray.dir * ((kC - ray.origin.y) / ray.dir.y);
+      const double d = std::hypot(q.x - kC, q.z - kC);
+      const std::size_t p = static_cast<std::size_t>(py) * r.camera.width + px;
+      if (d < 7.9) {
+        ++disk;  // opaque cap: the outer surface's opacity plays no part
+        for (int ch = 0; ch < 3; ++ch) worst = std::max(worst, std::abs(int(f.rgb[3 * p + ch]) - int(fo.rgb[3 * p + ch])));
+      } else if (d > 8.1 && d < kR - 0.1) {
+        ++annulus;
+        EXPECT_EQ(f.depth[p], fo.depth[p]);  // the first hit is the translucent cap, at the plane
+        for (int ch = 0; ch < 3; ++ch) {
+          const double expected = 0.35 * fo.rgb[3 * p + ch] + 0.65 * fn.rgb[3 * p + ch];
+          worst = std::max(worst, static_cast<int>(std::ceil(std::abs(f.rgb[3 * p + ch] - expected) - 1e-9)));
+        }
+      }
+    }
+  EXPECT_GT(disk, 300);
+  EXPECT_GT(annulus, 1000);
+  EXPECT_LE(worst, 1);
+}
+
 TEST(LookInsideValidation, BadPlanesBoxesAndColouringsAreRefused) {
   const auto tree = test::build_tree(make_sphere(16), 1, 0);
   FrameRequest r = test::sphere32_view(8, 8);
