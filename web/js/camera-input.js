@@ -43,7 +43,7 @@ export class CameraInput {
     this.pointers.set(e.pointerId, p);
     if (this.pointers.size === 1) {
       const panning = e.button === 2 || e.shiftKey;
-      this.gesture = { kind: panning ? 'pan' : 'orbit', start: p, last: p, moved: false, startedAt: e.timeStamp };
+      this.gesture = { kind: panning ? 'pan' : 'orbit', start: p, last: p, moved: false };
     } else if (this.pointers.size === 2) {
       this.gesture = { kind: 'pinch', moved: true, ...this.pinchState() };
     }
@@ -93,7 +93,7 @@ export class CameraInput {
     if (this.pointers.size === 1 && g.kind === 'pinch') {
       // One finger lifted from a pinch: the other carries on orbiting from where it is.
       const rest = [...this.pointers.values()][0];
-      this.gesture = { kind: 'orbit', start: rest, last: rest, moved: true, startedAt: e.timeStamp };
+      this.gesture = { kind: 'orbit', start: rest, last: rest, moved: true };
       return;
     }
     if (this.pointers.size > 0) return;

@@ -45,22 +45,9 @@ export class Connection extends EventTarget {
     this.hello = null;
     this.backoffMs = BACKOFF_START_MS;
     this.retryTimer = null;
-    this.stopped = false;
-  }
-
-  httpUrl(path) {
-    return new URL(path, this.baseUrl).toString();
-  }
-
-  fetchJson(path, options = {}) {
-    return fetch(this.httpUrl(path), {
-      ...options,
-      headers: { ...authHeaders(this.token), ...(options.headers || {}) },
-    });
   }
 
   connect() {
-    this.stopped = false;
     clearTimeout(this.retryTimer);
     const url = new URL('ws', this.baseUrl);
     url.protocol = this.baseUrl.protocol === 'https:' ? 'wss:' : 'ws:';
@@ -108,7 +95,6 @@ export class Connection extends EventTarget {
       this.socket = null;
       this.hello = null;
       this.dispatchEvent(new CustomEvent('close'));
-      if (this.stopped) return;
       if (!opened) this.diagnoseRefusal();
       else {
         if (RECONNECT_AT_ONCE.has(event.code)) this.backoffMs = 0;
@@ -121,9 +107,10 @@ export class Connection extends EventTarget {
   async diagnoseRefusal() {
     let reason = 'Server unreachable.';
     try {
-      const health = await fetch(this.httpUrl('api/health'), { cache: 'no-store' });
+      const get = (path) => fetch(new URL(path, this.baseUrl), { cache: 'no-store', headers: authHeaders(this.token) });
+      const health = await get('api/health');
       if (health.ok) {
-        const probe = await this.fetchJson('api/datasets', { cache: 'no-store' });
+        const probe = await get('api/datasets');
         if (probe.status === 401) {
           this.emitState('refused', 'Access refused: the token is missing or wrong. Open the link with ?token=… and reload.', 'unauthorized');
           return;
@@ -144,7 +131,7 @@ export class Connection extends EventTarget {
     } catch {
       // fetch failing as well means the server is down or unreachable: the default reason.
     }
-    if (!this.stopped) this.scheduleRetry(reason);
+    this.scheduleRetry(reason);
   }
 
   scheduleRetry(reason) {
@@ -156,7 +143,6 @@ export class Connection extends EventTarget {
   }
 
   emitState(state, text, code = '') {
-    this.state = state;
     this.dispatchEvent(new CustomEvent('state', { detail: { state, text, code } }));
   }
 
@@ -174,7 +160,7 @@ export class Connection extends EventTarget {
   setDataset(name) {
     if (!name || name === this.dataset) return;
     this.dataset = name;
-    if (this.stopped || !this.socket) return;  // the next connect names it
+    if (!this.socket) return; // the next connect names it
     const old = this.socket;
     this.socket = null;
     this.hello = null;
@@ -182,11 +168,5 @@ export class Connection extends EventTarget {
     old.close(1000, 'dataset changed');
     this.dispatchEvent(new CustomEvent('close'));
     this.connect();
-  }
-
-  close() {
-    this.stopped = true;
-    clearTimeout(this.retryTimer);
-    if (this.socket) this.socket.close();
   }
 }

@@ -9,7 +9,7 @@ const PALETTE = [[0.9, 0.8, 0.6], [0.85, 0.3, 0.25], [0.3, 0.6, 0.9], [0.5, 0.8,
 
 const $ = (id) => document.getElementById(id);
 const formatNumber = (x) => (Math.abs(x) >= 1000 || Number.isInteger(x) ? String(Math.round(x * 100) / 100) : String(Number(x.toPrecision(5))));
-const formatTriple = (v, sep = '×') => v.map((x) => formatNumber(x)).join(sep);
+const formatTriple = (v) => v.map(formatNumber).join('×');
 
 export function describeDataset(d) {
   const unit = d.unit ? ` ${d.unit}` : '';
@@ -53,9 +53,9 @@ export class Controls {
     this.presetBox = $('ct-presets');
     this.presetBox.querySelectorAll('[data-preset]').forEach((b) => b.addEventListener('click', () => this.applyPreset(b.dataset.preset)));
     this.addButton.addEventListener('click', () => this.addSurface());
-    for (const [id, key, parse] of [['degree', 'degree', Number], ['level', 'level', (v) => (v === 'auto' ? 'auto' : Number(v))],
-      ['roots', 'roots', String], ['precision', 'precision', String], ['orbit', 'orbit', String]]) {
-      $(id).addEventListener('change', (e) => host.update((s) => { s[key] = parse(e.target.value); }));
+    for (const [key, parse] of [['degree', Number], ['level', (v) => (v === 'auto' ? 'auto' : Number(v))],
+      ['roots', String], ['precision', String], ['orbit', String]]) {
+      $(key).addEventListener('change', (e) => host.update((s) => { s[key] = parse(e.target.value); }));
     }
     addEventListener('resize', () => this.redrawHistograms());
   }

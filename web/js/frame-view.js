@@ -2,6 +2,7 @@
 // request frames at), decodes JPEGs off the main thread, and draws only frames newer than the one shown.
 
 const QUALITY_RANK = { interactive: 0, still: 1 };
+const side = (x) => Math.max(1, Math.min(8192, Math.round(x)));
 
 export class FrameView extends EventTarget {
   constructor(canvas) {
@@ -25,8 +26,8 @@ export class FrameView extends EventTarget {
   /** Takes the box's size now, so the first request need not wait for the observer's first report. */
   measure() {
     const rect = this.canvas.getBoundingClientRect();
-    this.canvas.width = Math.max(1, Math.min(8192, Math.round(rect.width * devicePixelRatio)));
-    this.canvas.height = Math.max(1, Math.min(8192, Math.round(rect.height * devicePixelRatio)));
+    this.canvas.width = side(rect.width * devicePixelRatio);
+    this.canvas.height = side(rect.height * devicePixelRatio);
   }
 
   /** Size requests use: the canvas's pixel size. */
@@ -35,18 +36,8 @@ export class FrameView extends EventTarget {
   }
 
   onResize(entry) {
-    let width, height;
-    const box = entry.devicePixelContentBoxSize && entry.devicePixelContentBoxSize[0];
-    if (box) {
-      width = box.inlineSize;
-      height = box.blockSize;
-    } else {
-      const rect = this.canvas.getBoundingClientRect();
-      width = Math.round(rect.width * devicePixelRatio);
-      height = Math.round(rect.height * devicePixelRatio);
-    }
-    width = Math.max(1, Math.min(8192, width));
-    height = Math.max(1, Math.min(8192, height));
+    const box = entry.devicePixelContentBoxSize?.[0], rect = this.canvas.getBoundingClientRect();
+    const width = side(box ? box.inlineSize : rect.width * devicePixelRatio), height = side(box ? box.blockSize : rect.height * devicePixelRatio);
     if (width === this.canvas.width && height === this.canvas.height) return;
     this.canvas.width = width;
     this.canvas.height = height;

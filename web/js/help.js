@@ -31,7 +31,7 @@ export class HelpDialog {
   /** Patient scans: the view keys are anatomical views. */
   setAnatomical(anatomical) {
     const rows = SHORTCUTS.map((s) => [s.keys.map((k) => `<kbd>${k}</kbd>`).join(' '), (anatomical && s.anatomical) || s.text])
-      .concat(MOUSE.map(([a, b]) => [a, b]));
+      .concat(MOUSE);
     this.dialog.querySelector('tbody').innerHTML = rows.map(([a, b]) => `<tr><td>${a}</td><td>${b}</td></tr>`).join('');
   }
 
@@ -58,15 +58,13 @@ export function installShortcuts(actions) {
       ArrowUp: () => (e.shiftKey ? actions.pan(0, -30) : actions.orbit(0, step)),
       ArrowDown: () => (e.shiftKey ? actions.pan(0, 30) : actions.orbit(0, -step)),
       '+': () => actions.zoom(0.9), '=': () => actions.zoom(0.9), '-': () => actions.zoom(1.1), _: () => actions.zoom(1.1),
-      r: actions.reset, R: actions.reset,
+      r: actions.reset,
       // The view buttons' slots: +X … −Z, or Anterior … Inferior for a patient scan.
       1: () => actions.axis(0), 2: () => actions.axis(1), 3: () => actions.axis(2),
       4: () => actions.axis(3), 5: () => actions.axis(4), 6: () => actions.axis(5),
-      a: actions.toggleOrbit, A: actions.toggleOrbit, c: actions.copyLink, C: actions.copyLink,
-      s: actions.saveFrame, S: actions.saveFrame, '?': actions.help,
-      m: actions.measure, M: actions.measure,
+      a: actions.toggleOrbit, c: actions.copyLink, s: actions.saveFrame, m: actions.measure, '?': actions.help,
     };
-    const run = map[e.key];
+    const run = map[e.key] || map[e.key.toLowerCase()]; // R, A, C, S, M as r, a, c, s, m
     if (!run) return;
     e.preventDefault();
     run();

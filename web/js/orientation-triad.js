@@ -40,10 +40,7 @@ export class OrientationTriad {
     for (const l of [...this.labels].sort((a, b) => a.toward - b.toward)) {
       const { group, line, text } = this.items[l.letter];
       const along = Math.hypot(l.x, l.y) < ALONG_VIEW;
-      line.setAttribute('x1', c);
-      line.setAttribute('y1', c);
-      line.setAttribute('x2', c + l.x * AXIS_PX);
-      line.setAttribute('y2', c - l.y * AXIS_PX);
+      [c, c, c + l.x * AXIS_PX, c - l.y * AXIS_PX].forEach((v, i) => line.setAttribute(['x1', 'y1', 'x2', 'y2'][i], v));
       line.style.display = along ? 'none' : '';
       const [x, y] = along ? [c, c] : [c + l.x * LABEL_PX, c - l.y * LABEL_PX];
       text.setAttribute('x', x.toFixed(1));

@@ -81,8 +81,7 @@ export class RenderPacer {
   }
 
   stillSeen(id) {
-    const entry = this.sentLog.get(id);
-    return !!(entry && entry.stillSeen);
+    return !!this.sentLog.get(id)?.stillSeen;
   }
 
   noteFrame(id, quality) {

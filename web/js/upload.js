@@ -152,9 +152,7 @@ export class Uploader {
 
   send(body, name, token, what, contentType) {
     return new Promise((resolve) => {
-      const url = new URL('api/datasets', this.host.baseUrl);
-      url.search = `?name=${encodeURIComponent(name)}`;
-      url.hash = '';
+      const url = new URL(`api/datasets?name=${encodeURIComponent(name)}`, this.host.baseUrl); // no hash: a relative URL's query drops it
       const xhr = (this.xhr = new XMLHttpRequest());
       xhr.open('POST', url);
       xhr.setRequestHeader('Authorization', `Bearer ${token}`);
