@@ -23,14 +23,18 @@ export class Legend {
     this.key = '';
   }
 
-  /** legend: the header's (absent: nothing to explain); units: the dataset's {value, length}. */
-  show(legend, { value, length }) {
+  /** legend: the header's (absent: nothing to explain); units: the dataset's {value, length}, second: the second
+   *  dataset's listing. */
+  show(legend, { value, length, second }) {
     const L = this.last = legend || {}, rows = [];
     const u = (t, x) => t + (x ? ` (${x})` : '');
-    const title = { value: u('value', value), mean_curvature: u('mean curvature', length && `1/${length}`), gaussian_curvature: u('Gaussian curvature', length && `1/${length}²`) };
+    const title = { value: u('value', value), mean_curvature: u('mean curvature', length && `1/${length}`), gaussian_curvature: u('Gaussian curvature', length && `1/${length}²`),
+      second_dataset: u(`second dataset ${second?.name}`, second?.unit) };
     if (title[L.by]) rows.push([title[L.by], L.colormap, L.range]);
-    // Caps show the value: a bar of their own unless the surfaces' reads the same.
-    if (L.caps && !(L.by === 'value' && L.cap_colormap === L.colormap && `${L.cap_range}` === `${L.range}`)) rows.push([`cap: ${title.value}`, L.cap_colormap, L.cap_range]);
+    // Caps show the value (the second field's when colouring by it): a bar of their own unless the surfaces' reads
+    // the same.
+    const cap = title[L.by === 'second_dataset' ? L.by : 'value'];
+    if (L.caps && !(cap === title[L.by] && L.cap_colormap === L.colormap && `${L.cap_range}` === `${L.range}`)) rows.push([`cap: ${cap}`, L.cap_colormap, L.cap_range]);
     const key = JSON.stringify(rows);
     if (key === this.key) return;
     this.key = key;

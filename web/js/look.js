@@ -2,6 +2,9 @@
 // (a plain view's request stays as it was).
 const $ = (id) => document.getElementById(id);
 
+/** The datasets but d on d's grid (same dims and spacing): the ones the server takes as its second_dataset. */
+export const sameGrid = (all, d) => all.filter((x) => x !== d && x.dims && `${x.dims}/${x.spacing}` === `${d?.dims}/${d?.spacing}`);
+
 export function lookBody(s) {
   const b = {};
   if (s.clip.length) b.clip = s.clip.map(({ normal, offset, cap }) => ({ normal, offset, cap }));
@@ -11,6 +14,7 @@ export function lookBody(s) {
     b.color_by = s.colorBy;
     if (s.colormap) b.colormap = s.colormap; // else the server's: coolwarm for curvature, viridis for value
     if (s.colorRange) b.color_range = s.colorRange; // else the data's values, or ±1/(4·spacing) for curvature
+    if (s.colorBy === 'second_dataset') b.second_dataset = s.second; // its values colour surfaces and caps
   }
   return b;
 }
@@ -29,7 +33,12 @@ export class LookControls {
     const on = (id, change, redraw = true) => $(id).addEventListener('change', (e) => { host.update((s) => change(s, e.target)); if (redraw) this.render(); });
     on('crop-on', (s, t) => { s.crop = t.checked ? { min: [0, 0, 0], max: [...host.extent()], cap: $('crop-cap').checked } : null; });
     on('crop-cap', (s, t) => { if (s.crop) s.crop.cap = t.checked; });
-    on('color-by', (s, t) => { s.colorBy = t.value; });
+    on('color-by', (s, t) => {
+      s.colorBy = t.value;
+      const c = this.choices();
+      if (t.value === 'second_dataset' && !c.some((d) => d.name === s.second)) s.second = c[0].name; // offered only with one
+    });
+    on('second', (s, t) => { s.second = t.value; });
     on('colormap', (s, t) => { s.colormap = t.value; });
     on('inside', (s, t) => { s.inside = t.value; });
     // Both ends in order, or none: the automatic range (not redrawn: one end typed waits for the other).
@@ -37,6 +46,10 @@ export class LookControls {
     on('range-lo', range, 0);
     on('range-hi', range, 0);
     $('degree').addEventListener('change', () => this.render());
+  }
+
+  choices() {
+    return sameGrid(this.host.datasets(), this.host.dataset());
   }
 
   cropInput(input, eventAt) {
@@ -62,8 +75,13 @@ export class LookControls {
         input.parentNode.nextSibling.textContent = `${+c.min[k].toFixed(1)}–${+c.max[k].toFixed(1)}`;
       }
     }
-    // Curvature needs a smooth field: the server refuses it at degree 1.
-    for (const o of $('color-by').options) o.disabled = s.degree === 1 && o.value.includes('curv');
+    // Curvature needs a smooth field: the server refuses it at degree 1; a second dataset, one on this grid.
+    const near = this.choices();
+    for (const o of $('color-by').options) o.disabled = o.value.includes('curv') ? s.degree === 1 : o.value === 'second_dataset' && !near.length;
+    $('color-by').lastElementChild.title = near.length ? '' : 'No other dataset has this grid (dims and spacing)';
+    $('second').replaceChildren(...near.map((d) => new Option(d.name)));
+    $('second').value = s.second;
+    $('second').hidden = $('second').labels[0].hidden = s.colorBy !== 'second_dataset';
     $('color-by').value = s.colorBy;
     $('colormap').value = s.colormap;
     $('inside').value = s.inside;

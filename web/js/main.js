@@ -15,7 +15,7 @@ import { StatusBar } from './status-bar.js';
 import { HelpDialog, installShortcuts } from './help.js';
 import { saveFrame, saveDepth } from './save.js';
 import { ClipPlanes } from './clip.js';
-import { LookControls, lookBody } from './look.js';
+import { LookControls, lookBody, sameGrid } from './look.js';
 import { Legend } from './legend.js';
 import { Ruler, lengthUnit } from './ruler.js';
 
@@ -74,6 +74,7 @@ function stateFrom(wanted) {
     // In this dataset's world units: another dataset starts without them.
     clip: (sameDataset && wanted.clip) || [], crop: (sameDataset && wanted.crop) || null, ruler: (sameDataset && wanted.ruler) || null,
     inside: wanted.inside ?? 'above', colorBy: wanted.colorBy ?? 'fixed', colormap: wanted.colormap ?? '', colorRange: wanted.colorRange ?? null,
+    second: wanted.second ?? '',
   };
 }
 
@@ -91,8 +92,7 @@ function renderBody() {
 
 function requestFrame({ interactive = false, eventAt = performance.now(), force = false } = {}) {
   if (!state) return;
-  // The server refuses curvature at degree 1: linear drops back to fixed colours.
-  if (state.degree === 1 && state.colorBy.includes('curv')) state.colorBy = 'fixed';
+  colourable();
   // A session on another dataset reconnects first, naming this one (a proxy routes by it); the view is asked
   // for again once the new session lists its datasets.
   connection.setDataset(state.dataset);
@@ -102,14 +102,30 @@ function requestFrame({ interactive = false, eventAt = performance.now(), force 
   drawMarks();
 }
 
+/** The server refuses curvature at degree 1 (linear drops back to fixed colours) and a second dataset on another
+ *  grid (one an old link names may be gone or changed: fixed colours too). */
+function colourable() {
+  if (state.degree === 1 && state.colorBy.includes('curv')) state.colorBy = 'fixed';
+  if (state.colorBy === 'second_dataset' && !sameGrid(datasets, currentDataset()).some((d) => d.name === state.second)) state.colorBy = 'fixed';
+}
+
 /** Plane handles and ruler, projected with the camera asked for last. */
 function drawMarks() {
   clipPlanes.draw(state.camera);
   ruler.draw(state.camera);
 }
 
+/** Another dataset, keeping what is not in its world units; false when it is not listed. */
+function openDataset(name) {
+  if (!datasets.some((d) => d.name === name)) return false;
+  state = stateFrom({ ...state, dataset: name, camera: null, iso: null });
+  pickPanel.element.hidden = true;
+  return true;
+}
+
 /** Controls, view buttons and help for the state's dataset. */
 function renderControls() {
+  colourable();
   controls.render();
   clipPlanes.render();
   look.render();
@@ -127,6 +143,7 @@ function renderControls() {
 const host = {
   state: () => state,
   dataset: currentDataset,
+  datasets: () => datasets,
   extent: () => currentDataset()?.extent || [1, 1, 1],
   orientation: () => orientationOf(currentDataset()),
   /** The turntable's vertical: a patient scan's superior axis, else z. */
@@ -145,11 +162,8 @@ const host = {
   },
   endInteraction: () => pacer.endInteraction(),
   selectDataset(name) {
-    const d = datasets.find((x) => x.name === name);
-    if (!d || !state) return;
-    state = { ...stateFrom({ ...state, dataset: name, camera: null, iso: null }), dataset: name };
+    if (!state || !openDataset(name)) return;
     renderControls();
-    pickPanel.element.hidden = true;
     requestFrame();
   },
   pick(x, y, boxWidth, boxHeight) {
@@ -165,11 +179,14 @@ const look = new LookControls(host);
 const ruler = new Ruler(host, $('marks'), $('measure'));
 new CameraInput($('view'), host);
 
-/** Keyboard moves behave like a short drag: interactive frames, a still once the keys rest. */
-function keyboardCamera(camera) {
-  host.setCamera(camera, performance.now());
+/** Keyboard moves (and resizes) behave like a short drag: interactive frames, a still once they rest. */
+function restSoon() {
   clearTimeout(gestureTimer);
   gestureTimer = setTimeout(() => pacer.endInteraction(), GESTURE_IDLE_MS);
+}
+function keyboardCamera(camera) {
+  host.setCamera(camera, performance.now());
+  restSoon();
 }
 
 function setView(camera) {
@@ -177,6 +194,9 @@ function setView(camera) {
   state.camera = camera;
   requestFrame();
 }
+
+/** A save's failure in the status bar: the server's refusal, or what went wrong in the page. */
+const failed = (what) => (err) => (err.serverError ? statusBar.serverError(err.serverError, what) : statusBar.message('error', `${what} failed: ${err.message}`));
 
 const actions = {
   orbit: (yaw, pitch) => state && keyboardCamera(orbitTurntable(state.camera, yaw, pitch, host.vertical())),
@@ -210,23 +230,14 @@ const actions = {
     if (!state) return;
     const still = frameView.lastStill;
     const upToDate = still && pacer.lastSent && still.header.id === pacer.lastSent.id && !pacer.queued && !pacer.inFlight;
-    try {
-      await saveFrame({ baseUrl: location.href, token, request: renderBody(), currentStillJpeg: upToDate ? still.jpeg : null, format: $('frame-format').value });
-    } catch (err) {
-      if (err.serverError) statusBar.serverError(err.serverError, 'Save frame');
-      else statusBar.message('error', `Save frame failed: ${err.message}`);
-    }
+    await saveFrame({ baseUrl: location.href, token, request: renderBody(), currentStillJpeg: upToDate ? still.jpeg : null, format: $('frame-format').value })
+      .catch(failed('Save frame'));
   },
   async saveDepth() {
     if (!state) return;
     statusBar.message('ok', 'Rendering the depth map…');
-    try {
-      await saveDepth({ baseUrl: location.href, token, request: renderBody() });
-      statusBar.message('ok', 'Depth map saved (.npy, float32, +inf where nothing was hit).');
-    } catch (err) {
-      if (err.serverError) statusBar.serverError(err.serverError, 'Save depth');
-      else statusBar.message('error', `Save depth failed: ${err.message}`);
-    }
+    await saveDepth({ baseUrl: location.href, token, request: renderBody() })
+      .then(() => statusBar.message('ok', 'Depth map saved (.npy, float32, +inf where nothing was hit).'), failed('Save depth'));
   },
 };
 installShortcuts(actions);
@@ -265,11 +276,7 @@ connection.addEventListener('message', (e) => {
     if (!datasets.length) return statusBar.connection('error', 'The server has no datasets to show.');
     controls.setDatasets(datasets);
     if (!state || !currentDataset()) state = stateFrom(state || decodeViewState(location.hash));
-    if (pendingOpen && datasets.some((d) => d.name === pendingOpen)) {
-      state = { ...stateFrom({ ...state, dataset: pendingOpen, camera: null, iso: null }), dataset: pendingOpen };
-      pickPanel.element.hidden = true;
-      pendingOpen = '';
-    }
+    if (pendingOpen && openDataset(pendingOpen)) pendingOpen = '';
     renderControls();
     // After a reconnect this is the view we had; the server has forgotten our session. Asked as interactive
     // so a quick low-resolution picture comes first; the server follows it with the full still by itself.
@@ -277,7 +284,8 @@ connection.addEventListener('message', (e) => {
   } else if (m.type === 'pick') {
     lastPick = m;
     ruler.add(m);
-    pickPanel.show(m, state ? state.iso.length : 1, ruler.lines(), lengthUnit(currentDataset()));
+    const second = datasets.find((d) => d.name === pacer.lastSent?.body.second_dataset);
+    pickPanel.show(m, state ? state.iso.length : 1, ruler.lines(), lengthUnit(currentDataset()), second);
   } else if (m.type === 'error') {
     statusBar.serverError(m, m.code === 'busy' ? 'Server busy, retrying' : 'Request refused');
     if (pacer.inFlight && m.id === pacer.inFlight.id) {
@@ -296,7 +304,7 @@ frameView.addEventListener('frame', (e) => {
   const { header, bytes, shownAt } = e.detail;
   const sent = pacer.sentLog.get(header.id);
   overlay.frameShown(header, bytes, shownAt, sent);
-  legend.show(header.legend, { value: currentDataset()?.unit || '', length: lengthUnit(currentDataset()) });
+  legend.show(header.legend, { value: currentDataset()?.unit || '', length: lengthUnit(currentDataset()), second: datasets.find((d) => d.name === state.second) });
   frameLog.push({ id: header.id, quality: header.quality, ratio: header.ratio, renderMs: header.render_ms, shownAt,
     sentAt: sent?.sentAt, eventAt: sent?.eventAt, firstEventAt: sent?.firstEventAt, requestQuality: sent?.quality });
   if (frameLog.length > 1000) frameLog.shift();
@@ -304,8 +312,7 @@ frameView.addEventListener('frame', (e) => {
 frameView.addEventListener('resize', () => {
   if (!state) return;
   requestFrame({ interactive: true });
-  clearTimeout(gestureTimer);
-  gestureTimer = setTimeout(() => pacer.endInteraction(), GESTURE_IDLE_MS);
+  restSoon();
 });
 addEventListener('hashchange', () => {
   // Only a hash the user typed or pasted: our own writes go through replaceState and fire no event.

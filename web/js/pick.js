@@ -18,8 +18,8 @@ export class PickPanel {
     this.element.textContent = 'picking…';
   }
 
-  /** extra: more lines (the ruler's); unit: of length, for curvature (1/unit). */
-  show(answer, isoCount, extra = [], unit = '') {
+  /** extra: more lines (the ruler's); unit: of length, for curvature (1/unit); second: the second dataset's listing. */
+  show(answer, isoCount, extra = [], unit = '', second) {
     this.last = answer;
     this.element.hidden = false;
     const f = (v, digits = 2) => v.map((x) => x.toFixed(digits)).join(', ');
@@ -28,6 +28,7 @@ export class PickPanel {
       ? [
           answer.cap ? 'cap       (the cut)' : `surface   ${answer.surface + 1}${isoCount > 1 ? ` of ${isoCount}` : ''}`,
           `value     ${Number(answer.value.toPrecision(6))}`,
+          ...k(`${second?.name}: `.padEnd(10), answer.second_value, second?.unit ? ` ${second.unit}` : ''),
           `world     ${f(answer.world)}`,
           `voxel     ${f(answer.voxel)}`,
           `normal    ${f(answer.normal)}`,

@@ -2,13 +2,14 @@
 //   #dataset=head&eye=x,y,z&target=x,y,z&up=x,y,z&fovy=40&iso=60:e6cc99:1;90:ff4040:0.4
 //    &degree=3&level=auto&roots=bernstein&precision=float&orbit=turntable
 //    &clip=nx,ny,nz,offset,cap;...&crop=min,max,cap&inside=below&color=value&cmap=grey&crange=lo,hi&ruler=a,b
+//    &second=NAME (with color=second_dataset)
 // Written with history.replaceState (throttled) so dragging does not flood the back button's history.
 
 const WRITE_INTERVAL_MS = 200;
 const ROOTS = ['bernstein', 'sturm', 'march'];
 const PRECISIONS = ['float', 'double'];
 const ORBITS = ['turntable', 'arcball'];
-const COLOR_BY = ['fixed', 'value', 'mean_curvature', 'gaussian_curvature'];
+const COLOR_BY = ['fixed', 'value', 'mean_curvature', 'gaussian_curvature', 'second_dataset'];
 const COLORMAPS = ['viridis', 'grey', 'coolwarm'];
 
 const num = (x) => String(Number(x.toPrecision(7)));
@@ -34,6 +35,7 @@ export function encodeViewState(s) {
   if (s.crop) parts.push(`crop=${vec(s.crop.min)},${vec(s.crop.max)},${+s.crop.cap}`);
   if (s.inside === 'below') parts.push('inside=below');
   if (s.colorBy !== 'fixed') parts.push(`color=${s.colorBy}`);
+  if (s.colorBy === 'second_dataset') parts.push(`second=${encodeURIComponent(s.second)}`);
   if (s.colormap) parts.push(`cmap=${s.colormap}`);
   if (s.colorRange) parts.push(`crange=${vec(s.colorRange)}`);
   if (s.ruler) parts.push(`ruler=${vec(s.ruler[0])},${vec(s.ruler[1])}`);
@@ -81,6 +83,7 @@ export function decodeViewState(hash) {
   if (c && [0, 1, 2].every((k) => c[k] <= c[k + 3])) out.crop = { min: c.slice(0, 3), max: c.slice(3, 6), cap: !!c[6] };
   if (params.get('inside') === 'below') out.inside = 'below';
   if (COLOR_BY.includes(params.get('color'))) out.colorBy = params.get('color');
+  if (params.get('second')) out.second = params.get('second'); // the page checks it is listed, on this grid
   if (COLORMAPS.includes(params.get('cmap'))) out.colormap = params.get('cmap');
   const range = parseNums(params.get('crange'), 2);
   if (range && range[0] < range[1]) out.colorRange = range;
