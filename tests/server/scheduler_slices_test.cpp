@@ -225,7 +225,9 @@ TEST(SchedulerSlices, TheDeadlineCountsRenderTimeNotTheWaitsBetweenSlices) {
   Metrics metrics;
   SchedulerOptions o = sliced(5);
   // Between the frame's render time (49 tiles of 1 ms: ~50 ms, up to 4x that when a loaded machine preempts the
-  // spinning tiles) and its wall time sharing the device with four other sessions (~250 ms, as many times more).
+  // spinning tiles) and its wall time sharing the device with eight other sessions (~450 ms). With four others
+  // the wall time came out at 197.5-199.9 ms on the 2-core VM (idle, the build before issue 21 too: the setup,
+  // not the scheduler), too close to the deadline to show anything.
   o.max_frame_ms = 200;
   RenderScheduler sched(backend, metrics, o);
   std::mutex m;
@@ -236,7 +238,7 @@ TEST(SchedulerSlices, TheDeadlineCountsRenderTimeNotTheWaitsBetweenSlices) {
     outcomes.push_back(std::move(out));
     cv.notify_all();
   });
-  std::vector<Inbox> others(4);
+  std::vector<Inbox> others(8);
   std::vector<std::uint64_t> busy;
   for (auto& inbox : others) busy.push_back(sched.open_session(inbox.deliver()));
   std::atomic<bool> flooding{true};
