@@ -41,13 +41,10 @@ template <int D>
 bool curvature_at(const RenderTree& tree, int level, const std::array<double, 3>& voxel, bool inside_below,
                   double& mean, double& gaussian) {
   const LevelView v = tree.view(level);
+  double q[3], u[3];
   int cell[3];
-  double u[3];
-  for (int ax = 0; ax < 3; ++ax) {
-    const double q = (voxel[static_cast<std::size_t>(ax)] - v.cell_lo[ax]) / v.h;
-    cell[ax] = std::clamp(static_cast<int>(std::floor(q)), 0, v.ncells[ax] - 1);
-    u[ax] = q - cell[ax];
-  }
+  for (int ax = 0; ax < 3; ++ax) q[ax] = (voxel[static_cast<std::size_t>(ax)] - v.cell_lo[ax]) / v.h;
+  locate_cell<double>(q, v.ncells, cell, u);
   double c[(D + 1) * (D + 1) * (D + 1)];
   gather_cell<double, D>(v, cell[0], cell[1], cell[2], c);
   const auto sp = tree.spacing();

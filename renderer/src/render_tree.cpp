@@ -74,14 +74,10 @@ LevelView RenderTree::view(int j) const {
 double RenderTree::evaluate(int j, double x, double y, double z) const {
   // The per-ray evaluator itself (gather_cell + cell_value), in double: one definition of the field.
   const LevelView v = view(j);
-  const double p[3] = {x, y, z};
+  const double q[3] = {(x - v.cell_lo[0]) / v.h, (y - v.cell_lo[1]) / v.h, (z - v.cell_lo[2]) / v.h};
   int cell[3];
   double u[3];
-  for (int ax = 0; ax < 3; ++ax) {
-    const double q = (p[ax] - v.cell_lo[ax]) / v.h;
-    cell[ax] = std::clamp(static_cast<int>(std::floor(q)), 0, v.ncells[ax] - 1);
-    u[ax] = q - cell[ax];
-  }
+  locate_cell<double>(q, v.ncells, cell, u);
   return dispatch_degree(degree_, [&](auto deg) {
     constexpr int D = decltype(deg)::value;
     double c[(D + 1) * (D + 1) * (D + 1)];

@@ -13,17 +13,37 @@
 
 namespace iso {
 
-/// Copies the (D+1)³ coefficients of cell (i, j, k) into c, a fastest: c[a + (D+1)(b + (D+1)c)].
+/// Copies the (D+1)³ coefficients of cell (i, j, k) of a coefficient grid (`dims`, x fastest) into c, a fastest:
+/// c[a + (D+1)(b + (D+1)c)].
 template <class T, int D>
-ISO_HD_INLINE void gather_cell(const LevelView& v, int i, int j, int k, T* c) {
-  const long sx = 1, sy = v.dims[0], sz = static_cast<long>(v.dims[0]) * v.dims[1];
-  const float* base = v.coef + i * sx + j * sy + k * sz;
+ISO_HD_INLINE void gather_cell(const float* coef, const int* dims, int i, int j, int k, T* c) {
+  const long sx = 1, sy = dims[0], sz = static_cast<long>(dims[0]) * dims[1];
+  const float* base = coef + i * sx + j * sy + k * sz;
   int n = 0;
   for (int cz = 0; cz <= D; ++cz)
     for (int cy = 0; cy <= D; ++cy) {
       const float* row = base + cy * sy + cz * sz;
       for (int cx = 0; cx <= D; ++cx) c[n++] = static_cast<T>(row[cx]);
     }
+}
+
+/// The same for cell (i, j, k) of a level.
+template <class T, int D>
+ISO_HD_INLINE void gather_cell(const LevelView& v, int i, int j, int k, T* c) {
+  gather_cell<T, D>(v.coef, v.dims, i, j, k, c);
+}
+
+/// The cell holding cell coordinates q (per axis: floor(q), clamped to [0, ncells − 1], since rounding may put a
+/// point on the domain's far face just outside) and q's local coordinates u in it.
+template <class T>
+ISO_HD_INLINE void locate_cell(const T* q, const int* ncells, int* cell, T* u) {
+  for (int ax = 0; ax < 3; ++ax) {
+    int i = static_cast<int>(q[ax]);
+    i = q[ax] < T(i) ? i - 1 : i;
+    i = i < 0 ? 0 : (i > ncells[ax] - 1 ? ncells[ax] - 1 : i);
+    cell[ax] = i;
+    u[ax] = q[ax] - T(i);
+  }
 }
 
 /// Gathers like gather_cell and returns the coefficients' min and max (a conservative range of the field over

@@ -60,13 +60,7 @@ ISO_HD_INLINE bool clip_interval(const ClipParams<T>& c, const Ray<T>& ray, T& t
       t1 = far < t1 ? far : t1;
     }
   }
-  // A fixed trip count, unrolled: the planes' arrays are then read at constant offsets, which on the device
-  // keeps them in the kernel's parameter space instead of a copy on the thread's stack.
-#ifdef __CUDACC__
-#pragma unroll
-#endif
-  for (int i = 0; i < kClipPlaneSlots; ++i) {
-    if (i >= c.planes) break;
+  for (int i = 0; i < c.planes; ++i) {
     const Vec3<T> n{c.normal[i][0], c.normal[i][1], c.normal[i][2]};
     const T nd = dot(n, ray.dir);
     const T gap = c.offset[i] - dot(n, ray.origin);  // ≥ 0: the origin is on the kept side

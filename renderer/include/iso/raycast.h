@@ -84,6 +84,12 @@ ISO_HD_INLINE void shade_and_composite(const Shading<T>& sh, const SurfaceStyle<
   out.alpha += a;
 }
 
+/// Level-0 index space of a point in level `v`'s cell coordinates (where a second dataset is sampled).
+template <class T>
+ISO_HD_INLINE void level_to_index(const LevelView& v, const Vec3<T>& q, T* idx) {
+  for (int ax = 0; ax < 3; ++ax) idx[ax] = T(v.cell_lo[ax]) + T(v.h) * q[ax];
+}
+
 namespace detail {
 
 /// The visitor run on each candidate cell: finds the surfaces' hits in the cell's interval in order.
@@ -130,10 +136,10 @@ struct CellVisitor {
     shade_and_composite(p.shading, st, n, world_dir, out);
   }
 
-  /// The second dataset's field where the ray is at parameter t (its point in level-0 index space).
+  /// The second dataset's field where the ray is at parameter t.
   ISO_HD_INLINE T second_at(T t) const {
-    const Vec3<T> q = ray.o + ray.d * t;
-    const T idx[3] = {T(v.cell_lo[0]) + T(v.h) * q.x, T(v.cell_lo[1]) + T(v.h) * q.y, T(v.cell_lo[2]) + T(v.h) * q.z};
+    T idx[3];
+    level_to_index(v, ray.o + ray.d * t, idx);
     return sample_field<T>(p.color.second, idx);
   }
 
@@ -403,17 +409,10 @@ ISO_HD_FORCE_INLINE bool level_ray(const LevelView& v, const TraceParams<T>& p, 
 template <class T, int D>
 ISO_HD_INLINE bool trace_cap(const LevelView& v, const TraceParams<T>& p, const LevelRay<T>& lr, const Vec3<T>& dir,
                              TraceResult<T>& out) {
-  // The entry point's cell (clamped: rounding may put a point on the domain's far face just outside).
+  const T q[3] = {lr.cell.o.x, lr.cell.o.y, lr.cell.o.z};
   int cell[3];
   T u[3];
-  for (int ax = 0; ax < 3; ++ax) {
-    const T q = lr.cell.o[ax];
-    int i = static_cast<int>(q);
-    i = q < T(i) ? i - 1 : i;
-    i = i < 0 ? 0 : (i > v.ncells[ax] - 1 ? v.ncells[ax] - 1 : i);
-    cell[ax] = i;
-    u[ax] = q - T(i);
-  }
+  locate_cell<T>(q, v.ncells, cell, u);
   T c[(D + 1) * (D + 1) * (D + 1)];
   gather_cell<T, D>(v, cell[0], cell[1], cell[2], c);
   const T f = cell_value<T, D>(c, u);
@@ -428,8 +427,8 @@ ISO_HD_INLINE bool trace_cap(const LevelView& v, const TraceParams<T>& p, const 
   T shown = f;
   if (p.color.by == kColorSecond) {
     // The cut shows the second dataset there (a dose over the section), through the surfaces' map.
-    const T idx[3] = {T(v.cell_lo[0]) + T(v.h) * lr.cell.o.x, T(v.cell_lo[1]) + T(v.h) * lr.cell.o.y,
-                      T(v.cell_lo[2]) + T(v.h) * lr.cell.o.z};
+    T idx[3];
+    level_to_index(v, lr.cell.o, idx);
     shown = sample_field_out_of_line<T>(p.color.second, idx);
   }
   colormap_rgb<T>(p.color.cap_map, (shown - p.color.cap_lo) * p.color.cap_inv_range, st.color);

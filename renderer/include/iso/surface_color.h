@@ -31,23 +31,12 @@ struct SampleView {
 /// The field of `s` at level-0 index-space point p (clamped into its domain's cells, as the per-ray code's own).
 template <class T, int D>
 ISO_HD_INLINE T sample_field_degree(const SampleView& s, const T* p) {
+  T q[3], u[3];
   int cell[3];
-  T u[3];
-  for (int ax = 0; ax < 3; ++ax) {
-    const T q = p[ax] - T(s.cell_lo[ax]);
-    int i = static_cast<int>(q);
-    i = q < T(i) ? i - 1 : i;
-    i = i < 0 ? 0 : (i > s.ncells[ax] - 1 ? s.ncells[ax] - 1 : i);
-    cell[ax] = i;
-    u[ax] = q - T(i);
-  }
-  const long sy = s.dims[0], sz = static_cast<long>(s.dims[0]) * s.dims[1];
-  const float* base = s.coef + cell[0] + cell[1] * sy + cell[2] * sz;
+  for (int ax = 0; ax < 3; ++ax) q[ax] = p[ax] - T(s.cell_lo[ax]);  // level 0: h = 1
+  locate_cell<T>(q, s.ncells, cell, u);
   T c[(D + 1) * (D + 1) * (D + 1)];
-  int n = 0;
-  for (int cz = 0; cz <= D; ++cz)
-    for (int cy = 0; cy <= D; ++cy)
-      for (int cx = 0; cx <= D; ++cx) c[n++] = static_cast<T>(base[cx + cy * sy + cz * sz]);
+  gather_cell<T, D>(s.coef, s.dims, cell[0], cell[1], cell[2], c);
   return cell_value<T, D>(c, u);
 }
 
