@@ -44,12 +44,10 @@ class LookInsideTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.server = Server(datasets=(SPHERE,))
+        # A class cleanup, not tearDownClass: it also runs when the rest of setUpClass fails.
+        cls.addClassCleanup(cls.server.stop)
         cls.client = isowave_client.Client(f"http://127.0.0.1:{cls.server.port}", timeout=60)
         cls.info = cls.client.dataset("sphere")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.server.stop()
 
     def session(self):
         return self.client.ws_session("sphere", timeout=60, reconnect_for=0)
@@ -164,12 +162,10 @@ class SecondDatasetTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.server = Server(datasets=(SPHERE, RAMP, SMALL_RAMP, MISSING_FILE))
+        # A class cleanup, not tearDownClass: it also runs when the rest of setUpClass fails.
+        cls.addClassCleanup(cls.server.stop)
         cls.client = isowave_client.Client(f"http://127.0.0.1:{cls.server.port}", timeout=60)
         cls.ramp = cls.client.dataset("ramp")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.server.stop()
 
     def session(self):
         return self.client.ws_session("sphere", timeout=60, reconnect_for=0)
