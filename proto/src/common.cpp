@@ -1,5 +1,8 @@
-// Names of the protocol's enums, dataset names, the binary frame envelope, the frame legend's presence and the
-// field of a renderer's validation message.
+// Names of the protocol's enums, dataset names, the binary frame envelope, the frame legend's presence, the frame's
+// level-of-detail report and the field of a renderer's validation message.
+#include <algorithm>
+#include <cmath>
+
 #include "iso/proto/messages.h"
 
 namespace iso::proto {
@@ -80,6 +83,20 @@ std::optional<ColorLegend> frame_legend(const RenderTree& tree, const FrameReque
   ColorLegend g = color_legend(tree, request);
   if (g.by == ColorBy::fixed && !g.caps) return std::nullopt;
   return g;
+}
+
+LodReport frame_lod(const FrameRequest& request, const LodErrorStats& stats, int level_count) {
+  LodReport r;
+  // A bound against level 0 exists for level 0 itself and for auto with a finite budget; "fastest" and a fixed
+  // coarser level count their hits by level but measure no error.
+  r.bounded = request.level == 0 || (request.level == kAutoLevel && std::isfinite(request.lod_pixels));
+  if (r.bounded && request.level != 0) {
+    r.max_px = stats.max_px;
+    r.p99_px = stats.quantile_px(0.99);
+  }
+  const int n = std::clamp(level_count, 1, LodErrorStats::kLevels);
+  r.levels.assign(stats.level_pixels.begin(), stats.level_pixels.begin() + n);
+  return r;
 }
 
 std::vector<std::uint8_t> pack_frame(const FrameHeader& header, std::span<const std::uint8_t> jpeg) {

@@ -236,6 +236,17 @@ RenderRequest read_render(const json& o, Reader& r, bool http, bool dataset_requ
   }
   if (const json* v = Reader::find(o, "culling")) f.culling = r.boolean(*v, "culling");
   if (const json* v = Reader::find(o, "lod_bias")) f.lod_bias = r.number_in(*v, "lod_bias", 0, 100, true, false);
+  // The auto level's error budget: JSON has no infinity, so "no bound" is the string "fastest".
+  if (const json* v = Reader::find(o, "lod_pixels")) {
+    if (v->is_string()) {
+      if (v->get<std::string>() != "fastest")
+        r.fail("lod_pixels", "must be a number in (0, 64] (pixels) or \"fastest\" (no error bound)");
+      f.lod_pixels = HUGE_VAL;
+    } else {
+      if (!v->is_number()) r.fail("lod_pixels", "must be a number in (0, 64] (pixels) or \"fastest\" (no error bound)");
+      f.lod_pixels = r.number_in(*v, "lod_pixels", 0, kMaxLodPixels, true, false);
+    }
+  }
   if (const json* v = Reader::find(o, "march_step")) {
     f.march_step_voxels = r.number_in(*v, "march_step", 0, kMaxMarchStepVoxels, true, false);
     if (f.march_step_voxels < kMinServedMarchStepVoxels)

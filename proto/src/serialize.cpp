@@ -69,6 +69,38 @@ ColorLegend parse_legend(const json& j) {
   return g;
 }
 
+/// The header's "lod": the error in pixels against level 0, null where the frame has no bound.
+json lod_json(const LodReport& r) {
+  json j{{"max_px", nullptr}, {"p99_px", nullptr}, {"levels", r.levels}, {"bounded", r.bounded}};
+  if (r.bounded) {
+    j["max_px"] = finite(r.max_px);
+    j["p99_px"] = finite(r.p99_px);
+  }
+  return j;
+}
+
+LodReport parse_lod(const json& j) {
+  if (!j.is_object()) bad_header("lod", "is not an object");
+  LodReport r;
+  auto bounded = j.find("bounded");
+  if (bounded == j.end() || !bounded->is_boolean()) bad_header("lod.bounded", "is not true or false");
+  r.bounded = bounded->get<bool>();
+  for (const char* key : {"max_px", "p99_px"}) {
+    auto it = j.find(key);
+    if (it == j.end()) bad_header(std::string("lod.") + key, "is missing");
+    if (r.bounded ? !it->is_number() : !it->is_null())
+      bad_header(std::string("lod.") + key, r.bounded ? "is not a number" : "is not null (the frame has no bound)");
+    if (r.bounded) (std::string(key) == "max_px" ? r.max_px : r.p99_px) = it->get<double>();
+  }
+  auto levels = j.find("levels");
+  if (levels == j.end() || !levels->is_array()) bad_header("lod.levels", "is not an array");
+  for (const json& n : *levels) {
+    if (!n.is_number_unsigned()) bad_header("lod.levels", "holds something else than pixel counts");
+    r.levels.push_back(n.get<std::uint64_t>());
+  }
+  return r;
+}
+
 }  // namespace
 
 std::string frame_header_json(const FrameHeader& h) {
@@ -93,6 +125,7 @@ std::string frame_header_json(const FrameHeader& h) {
          {"jpeg_quality", h.jpeg_quality}};
   if (!h.instance.empty()) j["instance"] = h.instance;
   if (h.legend) j["legend"] = legend_json(*h.legend);
+  if (h.lod) j["lod"] = lod_json(*h.lod);
   return dump(j);
 }
 
@@ -133,6 +166,7 @@ FrameHeader parse_frame_header(std::string_view text) {
   if (auto it = j.find("dataset"); it != j.end() && it->is_string()) h.dataset = it->get<std::string>();
   if (auto it = j.find("instance"); it != j.end() && it->is_string()) h.instance = it->get<std::string>();
   if (auto it = j.find("legend"); it != j.end()) h.legend = parse_legend(*it);
+  if (auto it = j.find("lod"); it != j.end()) h.lod = parse_lod(*it);
   if (auto it = j.find("quality"); it != j.end())
     h.quality = (it->is_string() && *it == "interactive") ? Quality::interactive : Quality::still;
   return h;

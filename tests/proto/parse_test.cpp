@@ -108,6 +108,15 @@ TEST(ProtoParse, BadInputsGiveTheirCodeFieldAndId) {
       {"precision half", render(R"("precision":"half")"), B, "precision", 7},
       {"culling yes", render(R"("culling":"yes")"), B, "culling", 7},
       {"lod_bias 0", render(R"("lod_bias":0)"), B, "lod_bias", 7},
+      {"lod_pixels 0", render(R"("lod_pixels":0)"), B, "lod_pixels", 7, "(0, 64]"},
+      {"lod_pixels negative", render(R"("lod_pixels":-0.5)"), B, "lod_pixels", 7, "(0, 64]"},
+      {"lod_pixels over 64", render(R"("lod_pixels":64.5)"), B, "lod_pixels", 7, "(0, 64]"},
+      {"lod_pixels 1e400", render(R"("lod_pixels":1e400)"), B, "lod_pixels", 7, "finite"},
+      {"lod_pixels another word", render(R"("lod_pixels":"fast")"), B, "lod_pixels", 7, "\"fastest\""},
+      {"lod_pixels Fastest", render(R"("lod_pixels":"Fastest")"), B, "lod_pixels", 7, "\"fastest\""},
+      {"lod_pixels null", render(R"("lod_pixels":null)"), B, "lod_pixels", 7, "\"fastest\""},
+      {"lod_pixels true", render(R"("lod_pixels":true)"), B, "lod_pixels", 7, "\"fastest\""},
+      {"lod_pixels an array", render(R"("lod_pixels":[0.5])"), B, "lod_pixels", 7, "\"fastest\""},
       {"march_step 17", render(R"("march_step":17)"), B, "march_step", 7},
       {"march_step under 1/64 voxel", render(R"("march_step":0.001)"), ErrorCode::too_large, "march_step", 7},
       {"depth output over WebSocket", render(R"("output":"depth")"), B, "output", 7},
@@ -151,6 +160,8 @@ TEST(ProtoParse, MinimalRenderTakesTheDefaults) {
   EXPECT_EQ(r.frame.precision, iso::Precision::f32);
   EXPECT_TRUE(r.frame.culling);
   EXPECT_EQ(r.frame.lod_bias, 1.0);
+  EXPECT_EQ(r.frame.lod_pixels, 0.5);
+  EXPECT_EQ(r.frame.lod_pixels, iso::kDefaultLodPixels);
   EXPECT_EQ(r.frame.march_step_voxels, 0.25);
   EXPECT_TRUE(r.frame.isos.empty());
   EXPECT_EQ(r.output, Output::jpeg);
@@ -189,6 +200,24 @@ TEST(ProtoParse, ConventionsExampleIsReadExactly) {
   EXPECT_EQ(r.frame.precision, iso::Precision::f64);
   EXPECT_FALSE(r.frame.culling);
   EXPECT_EQ(r.frame.lod_bias, 2.5);
+}
+
+TEST(ProtoParse, LodPixelsTakesABudgetInPixelsOrFastest) {
+  auto lod_pixels = [](const std::string& value) {
+    return parse_client_message(render(R"("lod_pixels":)" + value), {}).render.frame.lod_pixels;
+  };
+  EXPECT_EQ(lod_pixels("2"), 2.0);
+  EXPECT_EQ(lod_pixels("0.125"), 0.125);
+  EXPECT_EQ(lod_pixels("64"), 64.0);      // the largest finite budget (iso::kMaxLodPixels)
+  EXPECT_EQ(lod_pixels("1e-6"), 1e-6);    // any positive budget
+  EXPECT_EQ(lod_pixels(R"("fastest")"), HUGE_VAL);
+  // Over HTTP the same, and the level is left alone (a fixed level ignores the budget, the renderer checks it).
+  const RenderRequest h = parse_render_body(R"({"dataset":"foot","level":0,"lod_pixels":"fastest",)" + kCam + "}", {});
+  EXPECT_EQ(h.frame.lod_pixels, HUGE_VAL);
+  EXPECT_EQ(h.frame.level, 0);
+  const RenderRequest a = parse_render_body(R"({"dataset":"foot","lod_pixels":3,)" + kCam + "}", {});
+  EXPECT_EQ(a.frame.lod_pixels, 3.0);
+  EXPECT_EQ(a.frame.level, iso::kAutoLevel);
 }
 
 TEST(ProtoParse, OrthographicCameraAndLimitsBoundaries) {

@@ -458,3 +458,94 @@ TEST(ProtoSerializeLookInside, PickCarriesCapAndCurvature) {
   EXPECT_FALSE(json::parse(pick_json(p)).contains("cap"));  // a miss says only that
   EXPECT_FALSE(json::parse(pick_json(p)).contains("second_value"));
 }
+
+// ---- Level of detail: the frame header's lod ----
+
+namespace {
+iso::LodErrorStats some_lod_stats() {
+  iso::LodErrorStats s;
+  s.bins[0] = 900;  // exact
+  s.bins[8] = 95;   // (0.25, 0.5] px
+  s.bins[9] = 5;    // (0.5, 1] px: the worst 0.5 %, up to max_px
+  s.level_pixels = {700, 250, 50, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+  s.max_px = 0.75;
+  return s;
+}
+}  // namespace
+
+TEST(ProtoSerializeLod, FrameLodBoundsLevelZeroAndFiniteBudgetsOnly) {
+  const iso::LodErrorStats stats = some_lod_stats();
+  iso::FrameRequest r;
+  r.level = iso::kAutoLevel;
+  r.lod_pixels = 1.0;
+  const LodReport bounded = frame_lod(r, stats, 3);
+  EXPECT_TRUE(bounded.bounded);
+  EXPECT_EQ(bounded.max_px, 0.75);
+  EXPECT_EQ(bounded.p99_px, 0.5);  // 995 of 1000 hit pixels are within bin 8, whose edge is 0.5 px
+  EXPECT_EQ(bounded.levels, (std::vector<std::uint64_t>{700, 250, 50}));  // the tree's 3 levels, not 16
+  r.lod_pixels = HUGE_VAL;  // "fastest"
+  const LodReport fastest = frame_lod(r, stats, 3);
+  EXPECT_FALSE(fastest.bounded);
+  EXPECT_EQ(fastest.levels.size(), 3u);
+  r.level = 0;  // exact, whatever the budget says
+  const LodReport exact = frame_lod(r, stats, 3);
+  EXPECT_TRUE(exact.bounded);
+  EXPECT_EQ(exact.max_px, 0.0);
+  EXPECT_EQ(exact.p99_px, 0.0);
+  r.level = 2;  // a fixed coarser level: counted, not measured
+  r.lod_pixels = 0.5;
+  EXPECT_FALSE(frame_lod(r, stats, 3).bounded);
+  EXPECT_EQ(frame_lod(r, stats, 40).levels.size(), static_cast<std::size_t>(iso::LodErrorStats::kLevels));
+}
+
+TEST(ProtoSerializeLod, LodIsWrittenWithEveryKeyNullWhenUnboundedAndReadBack) {
+  FrameHeader h = sample_header();
+  EXPECT_FALSE(json::parse(frame_header_json(h)).contains("lod"));
+  LodReport r;
+  r.bounded = true;
+  r.max_px = 0.37;
+  r.p99_px = 0.25;
+  r.levels = {51020, 3310, 12};
+  h.lod = r;
+  const json j = json::parse(frame_header_json(h));
+  ASSERT_TRUE(j.contains("lod"));
+  EXPECT_EQ(j["lod"], json::parse(R"({"max_px":0.37,"p99_px":0.25,"levels":[51020,3310,12],"bounded":true})"));
+  expect_matches_schema(j, "server/frame");
+  const json ls = schema("common")["$defs"]["lod"];
+  for (const auto& k : ls["required"]) EXPECT_TRUE(j["lod"].contains(k.get<std::string>())) << k;
+  for (const auto& [k, v] : j["lod"].items()) EXPECT_TRUE(ls["properties"].contains(k)) << k;
+  const FrameHeader back = parse_frame_header(frame_header_json(h));
+  ASSERT_TRUE(back.lod.has_value());
+  EXPECT_TRUE(back.lod->bounded);
+  EXPECT_EQ(back.lod->max_px, 0.37);
+  EXPECT_EQ(back.lod->p99_px, 0.25);
+  EXPECT_EQ(back.lod->levels, r.levels);
+
+  // No bound: null, never 0 (which would read as exact) and never a made-up number.
+  h.lod->bounded = false;
+  const json u = json::parse(frame_header_json(h))["lod"];
+  EXPECT_TRUE(u["max_px"].is_null());
+  EXPECT_TRUE(u["p99_px"].is_null());
+  EXPECT_EQ(u["bounded"], false);
+  EXPECT_EQ(u["levels"].size(), 3u);
+  EXPECT_FALSE(parse_frame_header(frame_header_json(h)).lod->bounded);
+
+  // A malformed lod is refused naming its key.
+  auto field_of = [](const json& bad) {
+    try {
+      parse_frame_header(bad.dump());
+    } catch (const ProtocolError& e) {
+      return e.field;
+    }
+    return std::string("<read>");
+  };
+  json bad = j;
+  bad["lod"]["max_px"] = nullptr;  // bounded with no number
+  EXPECT_EQ(field_of(bad), "lod.max_px");
+  bad = j;
+  bad["lod"].erase("bounded");
+  EXPECT_EQ(field_of(bad), "lod.bounded");
+  bad = j;
+  bad["lod"]["levels"] = json::array({1, -2});
+  EXPECT_EQ(field_of(bad), "lod.levels");
+}

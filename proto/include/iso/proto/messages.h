@@ -112,6 +112,17 @@ bool is_valid_dataset_name(std::string_view name);
 
 // ---- Server messages ----
 
+/// The frame header's "lod" (protocol.md "frame"): the frame's geometric error against level 0, in pixels.
+struct LodReport {
+  /// max_px and p99_px bound the error (level 0, or level auto with a finite lod_pixels); false for "fastest"
+  /// and for a fixed coarser level, whose error nobody measured (then max_px/p99_px are written as null).
+  bool bounded = true;
+  double max_px = 0, p99_px = 0;
+  std::vector<std::uint64_t> levels;  ///< hit pixels by the level of their first hit, levels 0..level_count-1
+};
+/// The report of a frame rendered for `request` over a tree of `level_count` levels with these stats.
+LodReport frame_lod(const FrameRequest& request, const LodErrorStats& stats, int level_count);
+
 /// The binary frame message's header (CONVENTIONS §6).
 struct FrameHeader {
   std::int64_t id = 0;
@@ -130,6 +141,8 @@ struct FrameHeader {
   /// What the frame's colours mean (look_inside.h, from the tree the frame was rendered with): sent as "legend"
   /// when the surfaces are coloured by a field or some plane or the crop box may draw caps (frame_legend).
   std::optional<ColorLegend> legend;
+  /// The frame's level-of-detail error ("lod"); every frame the server sends has it.
+  std::optional<LodReport> lod;
 };
 /// The legend a frame of `request` over `tree` carries in its header, or nothing for a plain frame (colour
 /// fixed, no cut that draws caps), whose header then stays as it was before looking inside existed.
