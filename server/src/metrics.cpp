@@ -14,12 +14,12 @@ void header(std::string& out, const std::string& name, const char* type, const c
 }
 }  // namespace
 
-void Histogram::observe(double seconds) {
+void Histogram::observe(double value) {
   std::lock_guard<std::mutex> lock(mutex_);
   std::size_t b = 0;
-  while (b < kBounds.size() && seconds > kBounds[b]) ++b;
+  while (b < bounds_.size() && value > bounds_[b]) ++b;
   ++counts_[b];
-  sum_ += seconds;
+  sum_ += value;
   ++count_;
 }
 
@@ -27,11 +27,11 @@ void Histogram::write(std::string& out, const std::string& name, const std::stri
   std::lock_guard<std::mutex> lock(mutex_);
   const std::string sep = labels.empty() ? "" : labels + ",";
   std::uint64_t cumulative = 0;
-  for (std::size_t b = 0; b < kBounds.size(); ++b) {
+  for (std::size_t b = 0; b < bounds_.size(); ++b) {
     cumulative += counts_[b];
-    out += name + "_bucket{" + sep + "le=\"" + number(kBounds[b]) + "\"} " + std::to_string(cumulative) + "\n";
+    out += name + "_bucket{" + sep + "le=\"" + number(bounds_[b]) + "\"} " + std::to_string(cumulative) + "\n";
   }
-  cumulative += counts_[kBounds.size()];
+  cumulative += counts_[bounds_.size()];
   out += name + "_bucket{" + sep + "le=\"+Inf\"} " + std::to_string(cumulative) + "\n";
   const std::string braces = labels.empty() ? "" : "{" + labels + "}";
   out += name + "_sum" + braces + " " + number(sum_) + "\n";
@@ -48,6 +48,18 @@ void Metrics::frame(const std::string& quality, double render_s, double encode_s
   render_[quality].observe(render_s);
   encode_[quality].observe(encode_s);
   queue_[quality].observe(queue_s);
+}
+
+void Metrics::frame_lod(bool bounded, double max_px, double p99_px, const std::vector<std::uint64_t>& level_pixels) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (bounded) {
+    lod_max_.observe(max_px);
+    lod_p99_.observe(p99_px);
+  } else {
+    ++lod_unbounded_;
+  }
+  if (lod_level_pixels_.size() < level_pixels.size()) lod_level_pixels_.resize(level_pixels.size());
+  for (std::size_t l = 0; l < level_pixels.size(); ++l) lod_level_pixels_[l] += level_pixels[l];
 }
 
 void Metrics::error(const std::string& code) {
@@ -83,6 +95,20 @@ std::string Metrics::render_text(const Gauges& g) const {
     header(out, name, "histogram", "Per-frame time, by quality.");
     for (const auto& [q, h] : *map) h.write(out, name, "quality=\"" + q + "\"");
   }
+  // The auto level's error (protocol.md "frame", lod): bounded frames' worst and 99th-percentile pixel.
+  header(out, "isowave_frame_lod_max_pixels", "histogram",
+         "Per-frame largest level-of-detail error against level 0, in pixels (frames with a bound).");
+  lod_max_.write(out, "isowave_frame_lod_max_pixels", "");
+  header(out, "isowave_frame_lod_p99_pixels", "histogram",
+         "Per-frame 99th-percentile level-of-detail error against level 0, in pixels (frames with a bound).");
+  lod_p99_.write(out, "isowave_frame_lod_p99_pixels", "");
+  header(out, "isowave_frames_lod_unbounded_total", "counter",
+         "Frames without an error bound (lod_pixels \"fastest\", or a fixed level other than 0).");
+  out += "isowave_frames_lod_unbounded_total " + std::to_string(lod_unbounded_) + "\n";
+  header(out, "isowave_hit_pixels_by_level_total", "counter", "Hit pixels by the level of their first hit.");
+  for (std::size_t l = 0; l < lod_level_pixels_.size(); ++l)
+    out += "isowave_hit_pixels_by_level_total{level=\"" + std::to_string(l) + "\"} " +
+           std::to_string(lod_level_pixels_[l]) + "\n";
   header(out, "isowave_bytes_sent_total", "counter", "Frame and response bytes sent.");
   out += "isowave_bytes_sent_total " + std::to_string(bytes_sent_.load()) + "\n";
   header(out, "isowave_requests_dropped_total", "counter", "Pending render requests replaced by newer ones.");

@@ -232,7 +232,8 @@ RenderScheduler::EncodeTask RenderScheduler::frame_rendered(Session& s, std::uin
   }
   const double queue_ms = ms_between(f.job.submitted, f.started);
   std::optional<ColorLegend> legend = proto::frame_legend(*f.tree, f.request);
-  return EncodeTask{key, std::move(f.job), std::move(f.frame), f.stats, queue_ms, f.ratio, legend};
+  proto::LodReport lod = proto::frame_lod(f.request, f.stats.lod, f.tree->level_count());
+  return EncodeTask{key, std::move(f.job), std::move(f.frame), f.stats, queue_ms, f.ratio, legend, std::move(lod)};
 }
 
 void RenderScheduler::encode_loop() {
@@ -303,6 +304,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
   h.queue_ms = t.queue_ms;
   h.hit_pixels = t.stats.hit_pixels;
   h.legend = t.legend;
+  h.lod = t.lod;
   const auto e0 = Clock::now();
   if (rq.output == proto::Output::depth) {
     out.depth.assign(f.depth.begin(), f.depth.end());
@@ -335,6 +337,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
     deliver = s.deliver;
   }
   metrics_.frame(proto::to_string(rq.quality), h.render_ms / 1e3, h.encode_ms / 1e3, h.queue_ms / 1e3);
+  metrics_.frame_lod(t.lod.bounded, t.lod.max_px, t.lod.p99_px, t.lod.levels);
   deliver(std::move(out));
   return true;
 }

@@ -72,4 +72,7 @@ if(TARGET isowave)
   # Looking inside: clip/crop/colour errors naming their field (WebSocket and HTTP), the frame header's legend
   # (also the still follow-up's and X-Isowave-Legend), a pick's cap (the reference Python client).
   iso_python_server_test(look_inside tests/server/test_look_inside.py)
+  # The error-bounded level of detail: lod_pixels taken and refused naming it, every header's lod (level 0 exact,
+  # auto within its budget, fastest unbounded; the still follow-up's and X-Isowave-Lod), /metrics' lod figures.
+  iso_python_server_test(lod tests/server/test_lod.py)
 endif()

@@ -14,15 +14,20 @@
 
 namespace iso::server {
 
-/// A fixed-bucket histogram of seconds.
+/// A fixed-bucket histogram: of seconds (kBounds) unless given other upper bounds.
 class Histogram {
  public:
   static constexpr std::array<double, 12> kBounds{0.001, 0.0025, 0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28, 5.0};
-  void observe(double seconds);
+  /// A frame's level-of-detail error in pixels: le="0" counts the exact frames; 0.5 is the default budget.
+  static constexpr std::array<double, 12> kPixelBounds{0, 0.0625, 0.125, 0.25, 0.5, 1, 2, 4, 8, 16, 32, 64};
+  Histogram() : Histogram(kBounds) {}
+  explicit Histogram(const std::array<double, 12>& bounds) : bounds_(bounds) {}
+  void observe(double value);
   void write(std::string& out, const std::string& name, const std::string& labels) const;
 
  private:
   mutable std::mutex mutex_;
+  std::array<double, 12> bounds_;
   std::array<std::uint64_t, kBounds.size() + 1> counts_{};
   double sum_ = 0;
   std::uint64_t count_ = 0;
@@ -34,6 +39,9 @@ class Metrics {
   void frame(const std::string& quality, double render_s, double encode_s, double queue_s);
   /// A frame written to its client (isowave_frames_total): one dropped unsent, replaced or stale, is not counted.
   void frame_sent(const std::string& quality);
+  /// A frame's level-of-detail report (proto::LodReport): its max and p99 error in pixels when bounded, else one
+  /// more unbounded frame; its hit pixels by level.
+  void frame_lod(bool bounded, double max_px, double p99_px, const std::vector<std::uint64_t>& level_pixels);
   void dropped_request() { dropped_.fetch_add(1, std::memory_order_relaxed); }
   void error(const std::string& code);
   void http_request(int status);
@@ -60,6 +68,9 @@ class Metrics {
   std::map<std::string, std::uint64_t> errors_;  ///< by code
   std::map<int, std::uint64_t> http_;            ///< by status
   std::map<std::string, Histogram> render_, encode_, queue_;
+  Histogram lod_max_{Histogram::kPixelBounds}, lod_p99_{Histogram::kPixelBounds};
+  std::uint64_t lod_unbounded_ = 0;
+  std::vector<std::uint64_t> lod_level_pixels_;  ///< by level
   struct Builds {
     std::uint64_t total = 0, cold = 0, failed = 0;
   };

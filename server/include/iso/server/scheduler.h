@@ -205,6 +205,8 @@ class RenderScheduler {
     /// The header's legend, from the tree the frame was rendered with (its value range and spacing give the
     /// auto ranges); the encoder no longer holds that tree.
     std::optional<ColorLegend> legend;
+    /// The header's lod report (its levels cut to that tree's level count).
+    proto::LodReport lod;
   };
 
   void render_loop();
