@@ -217,6 +217,27 @@ class SchemaTest(unittest.TestCase):
         self.assertEqual(validate(cap_hit, "server/pick.schema.json"), [])
         self.assertNotEqual(validate({k: v for k, v in cap_hit.items() if k != "cap"}, "server/pick.schema.json"), [])
 
+    def test_lod_fields_like_the_cpp_validation(self):
+        # ProtoParse's lod_pixels rows (tests/proto/parse_test.cpp), and the frame header's lod.
+        for good in (0.5, 2, 64, 1e-6, "fastest"):
+            self.assertEqual(validate({"type": "render", "camera": CAM, "lod_pixels": good}, "client/render.schema.json"),
+                             [], good)
+        for bad in (0, -0.5, 64.5, "fast", "Fastest", None, True, [0.5]):
+            self.assertNotEqual(validate({"type": "render", "camera": CAM, "lod_pixels": bad},
+                                         "client/render.schema.json"), [], bad)
+        header = {"type": "frame", "id": 1, "dataset": "d", "width": 1, "height": 1, "request_width": 1,
+                  "request_height": 1, "ratio": 1, "quality": "still", "degree": 3, "level": 0, "level_min": 0,
+                  "level_max": 0, "render_ms": 1, "encode_ms": 1, "queue_ms": 0, "hit_pixels": 3, "bytes": 0,
+                  "jpeg_quality": 90}
+        for lod in ({"max_px": 0.37, "p99_px": 0.25, "levels": [2, 1], "bounded": True},
+                    {"max_px": None, "p99_px": None, "levels": [0, 3], "bounded": False}):
+            self.assertEqual(validate(dict(header, lod=lod), "server/frame.schema.json"), [], lod)
+        for lod in ({"max_px": 0.37, "p99_px": 0.25, "levels": [2, 1]},                      # bounded missing
+                    {"max_px": "0.3", "p99_px": 0.25, "levels": [2, 1], "bounded": True},
+                    {"max_px": 0, "p99_px": 0, "levels": [-1], "bounded": True},
+                    {"max_px": 0, "p99_px": 0, "levels": [], "bounded": True, "budget": 1}):  # an unknown key
+            self.assertNotEqual(validate(dict(header, lod=lod), "server/frame.schema.json"), [], lod)
+
     def test_server_message_samples(self):
         self.assertEqual(validate({"type": "error", "id": 7, "code": "bad_request", "message": "m", "field": "camera"},
                                   "server/error.schema.json"), [])
@@ -438,6 +459,25 @@ class OfflineTest(unittest.TestCase):
         self.assertEqual(ic.look_inside(color_by="second_dataset", second_dataset="dose"),
                          {"color_by": "second_dataset", "second_dataset": "dose"})
         self.assertNotIn("second_dataset", ic.look_inside(color_by="value"))
+
+    def test_lod_pixels_and_the_lod_header(self):
+        self.assertEqual(ic.lod_fields(), {})
+        self.assertEqual(ic.lod_fields(2), {"lod_pixels": 2})
+        self.assertEqual(ic.lod_fields("fastest"), {"lod_pixels": "fastest"})
+        self.assertEqual(ic.lod_fields(float("inf")), {"lod_pixels": "fastest"}, "JSON has no infinity")
+        self.assertEqual(ic.lod_fields("slow"), {"lod_pixels": "slow"}, "the server judges, naming the field")
+        lod = {"max_px": 0.37, "p99_px": 0.25, "levels": [10, 2], "bounded": True}
+        self.route("/api/render", 200, "image/jpeg", jpeg_bytes(64, 48), **{"X-Isowave-Lod": json.dumps(lod)})
+        self.client.render("foot", CAM, None, 64, 48, lod_pixels=float("inf"))
+        self.assertEqual(json.loads(self.server.seen[-1][3])["lod_pixels"], "fastest")
+        self.assertEqual(self.client.last_lod, lod)
+        self.route("/api/pick", 200, "application/json", b'{"type":"pick","id":0,"hit":false}')
+        self.client.pick("foot", CAM, None, 64, 48, lod_pixels=0.5)
+        self.assertEqual(json.loads(self.server.seen[-1][3])["lod_pixels"], 0.5)
+        self.route("/api/render", 200, "image/jpeg", jpeg_bytes(64, 48))
+        self.client.render("foot", CAM, None, 64, 48)
+        self.assertNotIn("lod_pixels", json.loads(self.server.seen[-1][3]), "left out: the server's default")
+        self.assertIsNone(self.client.last_lod)
 
 
 def _have_websockets():

@@ -183,6 +183,19 @@ def look_inside(clip=None, crop=None, inside=None, color_by=None, colormap=None,
     return fields
 
 
+def lod_fields(lod_pixels=None):
+    """The auto level's error budget as a render field (protocol.md "Level of detail"): lod_pixels a number of
+    pixels in (0, 64], or "fastest" (also float("inf")) for no error bound; None leaves it out (the server's 0.5).
+    It applies to level "auto" only. Every frame's header reports what it got as "lod": {"max_px", "p99_px",
+    "levels", "bounded"} (max_px/p99_px None when bounded is False); over HTTP see Client.last_lod."""
+    if lod_pixels is None:
+        return {}
+    # JSON has no infinity; anything else goes as it is, for the server to judge (bad_request naming lod_pixels).
+    if isinstance(lod_pixels, float) and lod_pixels == math.inf:
+        return {"lod_pixels": "fastest"}
+    return {"lod_pixels": lod_pixels}
+
+
 def _error_from_body(status, body):
     try:
         e = json.loads(body.decode("utf-8"))["error"]
@@ -204,6 +217,13 @@ class Client:
         self.timeout = timeout
         self.ssl_context = ssl_context
         self.last_headers = {}  # the x-isowave-* headers of the last answer, lower-case names
+
+    @property
+    def last_lod(self):
+        """The last render's level-of-detail report (X-Isowave-Lod) as a dict, as a frame header's "lod"; None
+        when the last answer had none."""
+        text = self.last_headers.get("x-isowave-lod")
+        return json.loads(text) if text else None
 
     def _request(self, method, path, body=None):
         headers = {"Accept": "*/*"}
@@ -271,26 +291,28 @@ class Client:
         return f"{path}?{urllib.parse.urlencode({'dataset': dataset})}" if dataset else path
 
     @staticmethod
-    def _body(dataset, camera, iso, width, height, opts, look=None):
+    def _body(dataset, camera, iso, width, height, opts, look=None, lod_pixels=None):
         body = {"dataset": dataset, "camera": camera, "width": width, "height": height}
         iso = normalize_iso(iso)
         if iso is not None:
             body["iso"] = iso
         body.update(look_inside(**(look or {})))
+        body.update(lod_fields(lod_pixels))
         body.update(opts)
         return body
 
-    def render(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
+    def render(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, lod_pixels=None, **opts):
         """JPEG bytes. camera None: orbit_camera() of the dataset. opts: any render field (level, degree, ...).
 
         clip, crop, inside, color_by, colormap, color_range, second_dataset look inside the volume: see look_inside(). The
         response headers (last_headers) then carry X-Isowave-Legend, the JSON legend of the frame's colours.
+        lod_pixels: level auto's error budget, pixels or "fastest" (see lod_fields()); the frame's error is last_lod.
         """
         camera = camera or self.default_camera(dataset)
         look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
                     second_dataset=second_dataset)
         ctype, payload = self._request("POST", self._routed("/api/render", dataset),
-                                       self._body(dataset, camera, iso, width, height, opts, look))
+                                       self._body(dataset, camera, iso, width, height, opts, look, lod_pixels))
         if not ctype.startswith("image/jpeg"):
             raise IsowaveError("bad_response", f"/api/render answered {ctype!r}, not image/jpeg")
         return payload
@@ -302,20 +324,20 @@ class Client:
             f.write(data)
         return len(data)
 
-    def depth(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
+    def depth(self, dataset, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, lod_pixels=None, **opts):
         """numpy float32 (height, width): distance along each ray, +inf where nothing was hit (a cap's depth is
-        the cut's). clip= etc. as render()."""
+        the cut's). clip= etc. and lod_pixels= as render()."""
         camera = camera or self.default_camera(dataset)
         opts = dict(opts, output="depth")
         look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
                     second_dataset=second_dataset)
         ctype, payload = self._request("POST", self._routed("/api/render", dataset),
-                                       self._body(dataset, camera, iso, width, height, opts, look))
+                                       self._body(dataset, camera, iso, width, height, opts, look, lod_pixels))
         if not ctype.startswith("application/x-npy"):
             raise IsowaveError("bad_response", f"depth answered {ctype!r}, not application/x-npy")
         return parse_npy(payload)
 
-    def pick(self, dataset, camera=None, iso=None, width=800, height=600, x=None, y=None, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
+    def pick(self, dataset, camera=None, iso=None, width=800, height=600, x=None, y=None, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, lod_pixels=None, **opts):
         """What lies under pixel (x, y) (default: the centre) of that render: the pick message as a dict.
 
         With clip= etc. (as render()) the ray is cut the same way: "cap" says whether the hit is a cap (the cut
@@ -326,7 +348,7 @@ class Client:
         camera = camera or self.default_camera(dataset)
         look = dict(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
                     second_dataset=second_dataset)
-        body = self._body(dataset, camera, iso, width, height, opts, look)
+        body = self._body(dataset, camera, iso, width, height, opts, look, lod_pixels)
         body["x"] = width // 2 if x is None else x
         body["y"] = height // 2 if y is None else y
         return self._json("POST", self._routed("/api/pick", dataset), body)
@@ -519,14 +541,15 @@ class WsSession:
         finally:
             self._awaited = None
 
-    def render(self, dataset=None, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, **opts):
+    def render(self, dataset=None, camera=None, iso=None, width=800, height=600, *, clip=None, crop=None, inside=None, color_by=None, colormap=None, color_range=None, second_dataset=None, lod_pixels=None, **opts):
         """Sends a render request and returns its first frame as (header dict, JPEG bytes).
 
         quality="interactive" returns the interactive frame; the still that follows it (same id) is returned by
         ``next_frame()``. camera is required (the session knows no dataset geometry). clip, crop, inside,
         color_by, colormap, color_range, second_dataset: see look_inside(); the header then carries "legend" when the colours
         mean something (color_by not "fixed", or caps). A later ``pick()`` picks in this request's view, cuts
-        included.
+        included. lod_pixels: level auto's error budget in pixels, or "fastest" (lod_fields()); every header
+        carries "lod": {"max_px", "p99_px", "levels", "bounded"}, the frame's error against level 0.
         """
         if camera is None:
             raise ValueError("render over the WebSocket needs a camera (see Client.default_camera)")
@@ -538,6 +561,7 @@ class WsSession:
             msg["iso"] = iso
         msg.update(look_inside(clip=clip, crop=crop, inside=inside, color_by=color_by, colormap=colormap, color_range=color_range,
                     second_dataset=second_dataset))
+        msg.update(lod_fields(lod_pixels))
         msg.update(opts)
         rid = self.send(msg)
         self.last_id = rid
@@ -589,6 +613,15 @@ def _level(text):
     return level
 
 
+def _lod_pixels(text):
+    if text == "fastest":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of pixels or 'fastest'") from None
+
+
 def _iso(text):
     """V[:r,g,b[:opacity]], as the isowave CLI's --iso: 60, 60:1,0.8,0.6 or 60:1,0.8,0.6:0.4."""
     parts = text.split(":")
@@ -634,6 +667,8 @@ def main(argv=None):
         s.add_argument("--up", type=_vec)
         s.add_argument("--fovy", type=float, default=40.0)
         s.add_argument("--level", type=_level, default="auto", help="'auto' or a level (0 = finest)")
+        s.add_argument("--lod-pixels", type=_lod_pixels,
+                       help="level auto's error budget: pixels in (0, 64] or 'fastest' (default: the server's 0.5)")
         s.add_argument("--degree", type=int, default=3)
         if name == "render":
             s.add_argument("--jpeg-quality", type=int, default=90)
@@ -658,10 +693,11 @@ def main(argv=None):
             return 0
         cam = _camera_args(c, args)
         w, h = args.size
-        opts = {"level": args.level, "degree": args.degree}
+        opts = {"level": args.level, "degree": args.degree, "lod_pixels": args.lod_pixels}
         if args.cmd == "render":
             n = c.render_to_file(args.out, args.dataset, cam, args.iso, w, h, jpeg_quality=args.jpeg_quality, **opts)
-            print(f"{args.out}: {n} bytes, render {c.last_headers.get('x-isowave-render-ms', '?')} ms")
+            print(f"{args.out}: {n} bytes, render {c.last_headers.get('x-isowave-render-ms', '?')} ms, "
+                  f"lod {json.dumps(c.last_lod)}")
         elif args.cmd == "depth":
             import numpy
             d = c.depth(args.dataset, cam, args.iso, w, h, **opts)
