@@ -45,7 +45,7 @@ test('the page loads without console errors and draws the first frame', async ()
     assert.equal(canvas.w, Math.round(canvas.cw * canvas.dpr), 'canvas width follows its box × devicePixelRatio');
     const header = await page.evaluate(() => window.isowave.stats);
     assert.equal(header.width, canvas.w, 'the still frame comes at the canvas pixel size');
-    assert.match(await page.locator('#overlay').innerText(), /fps[\s\S]*latency[\s\S]*render[\s\S]*encode[\s\S]*level[\s\S]*ratio[\s\S]*KB/);
+    assert.match(await page.locator('#overlay').innerText(), /fps[\s\S]*latency[\s\S]*render[\s\S]*encode[\s\S]*error[\s\S]*ratio[\s\S]*KB/);
     assert.match(await page.locator('#status').innerText(), /Connected/);
     assert.deepEqual(page.consoleErrors, [], 'no console errors');
     await h.screenshot(page, 'load');

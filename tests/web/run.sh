@@ -22,7 +22,7 @@ if [[ "$want" != "$have" ]]; then
 fi
 
 files=("$@")
-if [[ ${#files[@]} -eq 0 ]]; then files=(page.test.js patient.test.js upload.test.js look.test.js second.test.js perf.test.js); fi
+if [[ ${#files[@]} -eq 0 ]]; then files=(page.test.js patient.test.js upload.test.js look.test.js second.test.js detail.test.js perf.test.js); fi
 # One file at a time (node 18 has no --test-concurrency): each test starts its own server and browser, and the
 # renders share the machine's cores.
 status=0

@@ -53,8 +53,7 @@ export class Controls {
     this.presetBox = $('ct-presets');
     this.presetBox.querySelectorAll('[data-preset]').forEach((b) => b.addEventListener('click', () => this.applyPreset(b.dataset.preset)));
     this.addButton.addEventListener('click', () => this.addSurface());
-    for (const [key, parse] of [['degree', Number], ['level', (v) => (v === 'auto' ? 'auto' : Number(v))],
-      ['roots', String], ['precision', String], ['orbit', String]]) {
+    for (const [key, parse] of [['degree', Number], ['detail', String], ['roots', String], ['precision', String], ['orbit', String]]) {
       $(key).addEventListener('change', (e) => host.update((s) => { s[key] = parse(e.target.value); }));
     }
     addEventListener('resize', () => this.redrawHistograms());
@@ -76,13 +75,7 @@ export class Controls {
     this.datasetSelect.value = s.dataset;
     $('dataset-info').textContent = describeDataset(d);
     $('degree').value = String(s.degree);
-    const levelCount = Math.max(1, d.levels || 1);
-    const levelOptions = [new Option('auto (by distance)', 'auto')];
-    for (let l = 0; l < levelCount; l++) {
-      levelOptions.push(new Option(l === 0 ? '0 (finest)' : l === levelCount - 1 ? `${l} (coarsest)` : String(l), String(l)));
-    }
-    $('level').replaceChildren(...levelOptions);
-    $('level').value = String(s.level);
+    $('detail').value = s.detail;
     $('roots').value = s.roots;
     $('precision').value = s.precision;
     $('orbit').value = s.orbit;

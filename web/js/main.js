@@ -36,7 +36,7 @@ const triad = new OrientationTriad(document.querySelector('main.view'));
 const legend = new Legend($('legend'));
 
 let datasets = [];
-let state = null; // {dataset, camera, iso, degree, level, roots, precision, orbit, clip, crop, ...}; null until datasets arrive
+let state = null; // {dataset, camera, iso, degree, detail, roots, precision, orbit, clip, crop, ...}; null until datasets arrive
 let gestureTimer = null;
 let lastPick = null;
 let copiedLink = '';
@@ -54,9 +54,8 @@ const Z_UP = [0, 0, 1];
 const AXIS_SLOTS = [...document.querySelectorAll('[data-slot]')].map((b) => ({ name: b.dataset.view, label: b.textContent, title: b.title }));
 const aspect = () => frameView.pixelSize.width / frameView.pixelSize.height;
 
-function validLevel(level, dataset) {
-  return level === 'auto' || (Number.isInteger(level) && level >= 0 && level < Math.max(1, dataset.levels)) ? level : 'auto';
-}
+/** Level 0, or auto within an error budget (px). */
+const detailBody = (d) => (d === 'exact' ? { level: 0 } : { level: 'auto', lod_pixels: d === 'fastest' ? d : +d });
 
 /** The view a URL asks for, completed with the defaults of its dataset (or of the first one listed). */
 function stateFrom(wanted) {
@@ -67,7 +66,7 @@ function stateFrom(wanted) {
     camera: sameDataset && wanted.camera ? wanted.camera : defaultCamera(d.extent, aspect(), 40, orientationOf(d)),
     iso: sameDataset && wanted.iso && wanted.iso.length ? wanted.iso : [defaultSurface(d)],
     degree: wanted.degree ?? 3,
-    level: validLevel(wanted.level ?? 'auto', d),
+    detail: wanted.detail ?? '0.5',
     roots: wanted.roots ?? 'bernstein',
     precision: wanted.precision ?? 'float',
     orbit: wanted.orbit ?? 'turntable',
@@ -85,7 +84,7 @@ function renderBody() {
     dataset: state.dataset,
     camera: { eye: camera.eye, target: camera.target, up: camera.up, fovy: camera.fovy },
     iso: state.iso.map(({ value, color, opacity }) => ({ value, color, opacity })),
-    width, height, degree: state.degree, level: state.level, roots: state.roots, precision: state.precision,
+    width, height, degree: state.degree, ...detailBody(state.detail), roots: state.roots, precision: state.precision,
     ...lookBody(state),
   };
 }

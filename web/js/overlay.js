@@ -2,6 +2,15 @@
 // (window.isowave.stats) so tests and curious users can read them without parsing text.
 
 const WINDOW_MS = 1000;
+const px = (x) => +x.toPrecision(2);
+
+/** A header's lod in words: "≤ 0.37 px (p99 0.25) · levels 0–2", "exact", "unbounded". */
+export function describeLod(lod) {
+  if (!lod) return '–';
+  const used = lod.levels.flatMap((n, l) => (n ? [l] : []));
+  return (!lod.bounded ? 'unbounded' : lod.max_px ? `≤ ${px(lod.max_px)} px (p99 ${px(lod.p99_px)})` : 'exact') +
+    (used.length ? ` · levels ${[...new Set([used[0], used.at(-1)])].join('–')}` : '');
+}
 
 export class Overlay {
   constructor(element) {
@@ -23,7 +32,7 @@ export class Overlay {
       latencyMs: sent && !followUp ? shownAt - sent.sentAt : this.stats.latencyMs,
       eventLatencyMs: sent && !followUp ? shownAt - sent.eventAt : this.stats.eventLatencyMs,
       renderMs: header.render_ms, encodeMs: header.encode_ms, queueMs: header.queue_ms,
-      level: header.level_min === header.level_max ? `${header.level_min}` : `${header.level_min}–${header.level_max}`,
+      lod: header.lod, error: describeLod(header.lod),
       ratio: header.ratio, width: header.width, height: header.height, kb: bytes / 1024, quality: header.quality,
     });
     this.render();
@@ -41,7 +50,7 @@ export class Overlay {
       `latency   ${ms(s.latencyMs)}`,
       `render    ${ms(s.renderMs)}`,
       `encode    ${ms(s.encodeMs)}`,
-      `level     ${s.level}`,
+      `error     ${s.error}`,
       `ratio     ${s.ratio.toFixed(2)}  (${s.width}×${s.height})`,
       `frame     ${s.kb.toFixed(1)} KB  ${s.quality}`,
     ].join('\n');

@@ -1,6 +1,6 @@
 // The view state in the URL hash, so a link reopens the same view:
 //   #dataset=head&eye=x,y,z&target=x,y,z&up=x,y,z&fovy=40&iso=60:e6cc99:1;90:ff4040:0.4
-//    &degree=3&level=auto&roots=bernstein&precision=float&orbit=turntable
+//    &degree=3&detail=0.5&roots=bernstein&precision=float&orbit=turntable
 //    &clip=nx,ny,nz,offset,cap;...&crop=min,max,cap&inside=below&color=value&cmap=grey&crange=lo,hi&ruler=a,b
 //    &second=NAME (with color=second_dataset)
 // Written with history.replaceState (throttled) so dragging does not flood the back button's history.
@@ -9,6 +9,7 @@ const WRITE_INTERVAL_MS = 200;
 const ROOTS = ['bernstein', 'sturm', 'march'];
 const PRECISIONS = ['float', 'double'];
 const ORBITS = ['turntable', 'arcball'];
+const DETAILS = ['exact', '0.5', '2', 'fastest'];
 const COLOR_BY = ['fixed', 'value', 'mean_curvature', 'gaussian_curvature', 'second_dataset'];
 const COLORMAPS = ['viridis', 'grey', 'coolwarm'];
 
@@ -30,7 +31,7 @@ export function encodeViewState(s) {
     parts.push(`eye=${vec(s.camera.eye)}`, `target=${vec(s.camera.target)}`, `up=${vec(s.camera.up)}`, `fovy=${num(s.camera.fovy)}`);
   }
   parts.push(`iso=${s.iso.map((i) => `${num(i.value)}:${hex(i.color)}:${num(i.opacity)}`).join(';')}`);
-  parts.push(`degree=${s.degree}`, `level=${s.level}`, `roots=${s.roots}`, `precision=${s.precision}`, `orbit=${s.orbit}`);
+  parts.push(`degree=${s.degree}`, `detail=${s.detail}`, `roots=${s.roots}`, `precision=${s.precision}`, `orbit=${s.orbit}`);
   if (s.clip?.length) parts.push(`clip=${s.clip.map((p) => `${vec(p.normal)},${num(p.offset)},${+p.cap}`).join(';')}`);
   if (s.crop) parts.push(`crop=${vec(s.crop.min)},${vec(s.crop.max)},${+s.crop.cap}`);
   if (s.inside === 'below') parts.push('inside=below');
@@ -68,9 +69,8 @@ export function decodeViewState(hash) {
   }
   const degree = Number(params.get('degree'));
   if ([1, 2, 3].includes(degree)) out.degree = degree;
-  const level = params.get('level');
-  if (level === 'auto') out.level = 'auto';
-  else if (level !== null && /^\d+$/.test(level)) out.level = Number(level);
+  if (DETAILS.includes(params.get('detail'))) out.detail = params.get('detail');
+  else if (params.get('level') === '0') out.detail = 'exact'; // a link from before the error budget
   if (ROOTS.includes(params.get('roots'))) out.roots = params.get('roots');
   if (PRECISIONS.includes(params.get('precision'))) out.precision = params.get('precision');
   if (ORBITS.includes(params.get('orbit'))) out.orbit = params.get('orbit');
