@@ -2,6 +2,17 @@
 # the top-level CMakeLists.txt (ISOWAVE_CUDA=AUTO|ON|OFF), so the build works without nvcc: then iso_cuda is the
 # small no_cuda.cpp whose entry points say why there is no GPU backend, and the rest of the build is unchanged.
 # Only the runtime API is used, linked statically (CUDA::cudart_static); never libcuda (-lcuda).
+
+# The resident-tree logic (budget, LRU eviction, holds) is plain C++ behind TreeDevice (src/tree_device.h), so it
+# builds in every build and is tested on a fake device without CUDA (tests/cuda); the backend hands it the
+# runtime (src/cuda_tree_device.cpp).
+add_library(iso_cuda_residency STATIC src/resident_trees.cpp)
+add_library(iso::cuda_residency ALIAS iso_cuda_residency)
+target_include_directories(iso_cuda_residency PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(iso_cuda_residency PUBLIC iso::renderer)
+iso_set_warnings(iso_cuda_residency)
+iso_enable_sanitizers(iso_cuda_residency)
+
 if(NOT ISO_HAVE_CUDA)
   add_library(iso_cuda STATIC src/no_cuda.cpp)
   add_library(iso::cuda ALIAS iso_cuda)
@@ -31,10 +42,10 @@ function(iso_add_cuda_backend name)
   if(arg_EXCLUDE_FROM_ALL)
     set(exclude EXCLUDE_FROM_ALL)
   endif()
-  add_library(${name} STATIC ${exclude} src/cuda_backend.cu src/resident_trees.cpp)
+  add_library(${name} STATIC ${exclude} src/cuda_backend.cu src/cuda_tree_device.cpp)
   set_target_properties(${name} PROPERTIES CUDA_ARCHITECTURES "${ISO_CUDA_ARCHITECTURES}")
   target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-  target_link_libraries(${name} PUBLIC iso::renderer PRIVATE CUDA::cudart_static)
+  target_link_libraries(${name} PUBLIC iso::renderer PRIVATE iso::cuda_residency CUDA::cudart_static)
   target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr>)
   if(ISO_CUDA_LINEINFO)
     target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-lineinfo>)
@@ -62,7 +73,8 @@ add_custom_command(
           "-DINCLUDES=${iso_renderer_includes};${CMAKE_CURRENT_SOURCE_DIR}/include;${CMAKE_CURRENT_SOURCE_DIR}/src"
           -DWORK=${CMAKE_CURRENT_BINARY_DIR} -DSTAMP=${iso_stamp} -P ${CMAKE_CURRENT_SOURCE_DIR}/resource_budget.cmake
   # iso_cuda: re-run whenever the backend is recompiled (any per-ray header it includes changed).
-  DEPENDS iso_cuda src/cuda_backend.cu src/device_memory.h src/resident_trees.h resource_budget.cmake
+  DEPENDS iso_cuda src/cuda_backend.cu src/device_memory.h src/resident_trees.h src/tree_device.h
+          resource_budget.cmake
   COMMENT "ptxas resource usage of the CUDA kernels (sm_${iso_cuda_check_arch}) against the budget"
   VERBATIM)
 add_custom_target(iso_cuda_resource_check ALL DEPENDS ${iso_stamp})

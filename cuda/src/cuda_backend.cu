@@ -182,7 +182,7 @@ class CudaBackend final : public Backend {
                                info.name + " has " + std::to_string(free_after >> 20) + " MiB free once the " +
                                "kernels' stack took " + std::to_string(local_reserve_ >> 20) + " MiB, and " +
                                std::to_string(slots_allowance >> 20) + " MiB of that go to the frames in flight");
-    trees_ = std::make_unique<ResidentTrees>(o.memory_budget ? o.memory_budget : usable / 10 * 8);
+    trees_ = std::make_unique<ResidentTrees>(o.memory_budget ? o.memory_budget : usable / 10 * 8, cuda_tree_device());
     for (int i = 0; i < kFramesInFlight; ++i) {
       auto slot = std::make_unique<FrameSlot>();
       free_slots_.push_back(slot.get());
@@ -229,29 +229,19 @@ class CudaBackend final : public Backend {
     auto elapsed_ms = [&] {
       return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     };
+    // A second dataset (coloured by, or sampled for picks) is held at level 0 for the frame too, in the same
+    // hold: a frame that held its own tree while it waited for room for the second could wait on a frame
+    // waiting on it.
     std::optional<ResidentTrees::Hold> use;
     try {
-      use.emplace(*trees_, tree_ptr, r.level, fs.stream, control);
+      use.emplace(*trees_, tree_ptr, r.level, r.second_tree, 0, fs.stream, control);
     } catch (const FrameCancelled&) {  // stopped while waiting for device memory: nothing rendered
       st.cancelled = true;
       st.next_tile = control.first_tile;
       st.render_ms = elapsed_ms();
       return st;
     }
-    // A second dataset (coloured by, or sampled for picks) is held at level 0 for the frame too. Taken after the
-    // frame's own tree, which this frame's hold keeps from being evicted to make room for it.
-    std::optional<ResidentTrees::Hold> second;
-    if (r.second_tree) {
-      try {
-        second.emplace(*trees_, r.second_tree, 0, fs.stream, control);
-      } catch (const FrameCancelled&) {
-        st.cancelled = true;
-        st.next_tile = control.first_tile;
-        st.render_ms = elapsed_ms();
-        return st;
-      }
-    }
-    const LevelView* second_view = second ? &second->level_view(0) : nullptr;
+    const LevelView* second_view = use->second_level_view(0);
     const StreamDrain drain{fs.stream};
     out.use_memory(pinned_frame_memory());  // once per frame object: pooled frames stay pinned
     prepare_frame(r, out);

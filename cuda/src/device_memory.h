@@ -1,12 +1,15 @@
 #pragma once
 // Owning handles for device and pinned host memory (grow-only reuse across frames: first-touch and allocation
-// costs are paid once), and the one CUDA error check, which throws with the error's name and text.
+// costs are paid once), the one CUDA error check, which throws with the error's name and text, and the CUDA
+// runtime as the resident trees' TreeDevice.
 #include <cuda_runtime.h>
 
 #include <cstddef>
 #include <stdexcept>
 #include <string>
 #include <utility>
+
+#include "tree_device.h"
 
 namespace iso::cuda {
 
@@ -71,5 +74,9 @@ class CudaMemory {
 
 using DeviceBuffer = CudaMemory<false>;
 using PinnedBuffer = CudaMemory<true>;
+
+/// The runtime on the calling thread's current device (cudaMalloc, cudaMemsetAsync, cudaMemcpyAsync, each
+/// through check()) as the resident trees' device: stateless, one for the process (cuda_tree_device.cpp).
+TreeDevice& cuda_tree_device();
 
 }  // namespace iso::cuda
