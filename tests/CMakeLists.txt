@@ -58,7 +58,7 @@ if(TARGET iso::image_io)
   gtest_discover_tests(iso_tool_tests PROPERTIES LABELS "unit" TIMEOUT 60 DISCOVERY_TIMEOUT 60)
 endif()
 
-# The wire protocol and the service have their own suites, one folder each.
+# The wire protocol, the service and the GPU's tree residency have their own suites, one folder each.
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(web)
@@ -66,4 +66,5 @@ add_subdirectory(reliability)
 add_subdirectory(deploy)
 add_subdirectory(fuzz)
 add_subdirectory(dicom)
+add_subdirectory(cuda)
 add_subdirectory(gpu)
