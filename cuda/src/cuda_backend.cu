@@ -8,6 +8,7 @@
 #include <atomic>
 #include <chrono>
 #include <climits>
+#include <cstring>
 #include <condition_variable>
 #include <memory>
 #include <map>
@@ -31,12 +32,21 @@ namespace {
 struct DeviceCounters {
   unsigned long long hits, nodes, cells, polys, roots, tiles_done;
   int level_min, level_max;
+  /// The error-bounded auto level's report (TileLodCounts summed; the error's maximum as float bits: positive
+  /// floats order as their bits do, so atomicMax on them is a float maximum).
+  unsigned long long lod_bins[TileLodCounts::kBins], lod_levels[TileLodCounts::kLevels];
+  unsigned int lod_max_bits;
 };
 
-template <class T, int D>
-__global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_row0, DeviceCounters* counters) {
+/// One tile per block: the tile's level, each thread's pixel, the block's counters added to the frame's. `Lod`:
+/// the error-bounded auto level (trace_ray_lod from the tile's level), a kernel of its own so that the exact
+/// kernels keep their registers and stack (cuda/resource_budget.cmake budgets each).
+template <class T, int D, bool Lod>
+__device__ __forceinline__ void band_tile(const PixelKernel<T>& k, const LevelView* views, int tile_row0,
+                                          DeviceCounters* counters) {
   __shared__ int level;
   __shared__ unsigned long long sums[5];
+  __shared__ unsigned int lod_bins[TileLodCounts::kBins], lod_levels[TileLodCounts::kLevels], lod_max;
   const int x0 = static_cast<int>(blockIdx.x) * kPixelTile;
   const int y0 = (tile_row0 + static_cast<int>(blockIdx.y)) * kPixelTile;
   const int x1 = min(k.width, x0 + kPixelTile), y1 = min(k.height, y0 + kPixelTile);
@@ -44,13 +54,33 @@ __global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_r
   if (first) {
     level = k.tile_level(x0, y0, x1, y1);
     for (int i = 0; i < 5; ++i) sums[i] = 0;
+    for (int i = 0; i < TileLodCounts::kBins; ++i) lod_bins[i] = 0;
+    for (int i = 0; i < TileLodCounts::kLevels; ++i) lod_levels[i] = 0;
+    lod_max = 0;
   }
   __syncthreads();
   const int px = x0 + static_cast<int>(threadIdx.x), py = y0 + static_cast<int>(threadIdx.y);
   if (px < x1 && py < y1) {
     PixelCounts c;
     // The plain-stack traversal: the CPU's nearest-child shortcut costs registers here (traverse.h).
-    k.template shade<D, TraversalOrder::plain_stack>(views[level], px, py, c);
+    if constexpr (Lod) {
+      TileLodCounts mine;  // this pixel's: one hit at most, added to the tile's
+      k.template shade_lod<D, TraversalOrder::plain_stack>(views, level, px, py, c, mine);
+      if (c.hits) {
+        int b = 0, j = 0;
+        while (b < TileLodCounts::kBins - 1 && mine.bins[b] == 0) ++b;
+        while (j < TileLodCounts::kLevels - 1 && mine.levels[j] == 0) ++j;
+        atomicAdd(&lod_bins[b], 1u);
+        atomicAdd(&lod_levels[j], 1u);
+        atomicMax(&lod_max, __float_as_uint(mine.max_px));
+      }
+    } else {
+      k.template shade<D, TraversalOrder::plain_stack>(views[level], px, py, c);
+      if (c.hits) {
+        atomicAdd(&lod_bins[0], 1u);  // a fixed (or "fastest") level: the tile's level, bin 0 (as the CPU's)
+        atomicAdd(&lod_levels[level < TileLodCounts::kLevels ? level : TileLodCounts::kLevels - 1], 1u);
+      }
+    }
     atomicAdd(&sums[0], static_cast<unsigned long long>(c.hits));
     atomicAdd(&sums[1], static_cast<unsigned long long>(c.nodes));
     atomicAdd(&sums[2], static_cast<unsigned long long>(c.cells));
@@ -67,7 +97,22 @@ __global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_r
     atomicAdd(&counters->tiles_done, 1ULL);
     atomicMin(&counters->level_min, level);
     atomicMax(&counters->level_max, level);
+    for (int i = 0; i < TileLodCounts::kBins; ++i)
+      if (lod_bins[i]) atomicAdd(&counters->lod_bins[i], static_cast<unsigned long long>(lod_bins[i]));
+    for (int i = 0; i < TileLodCounts::kLevels; ++i)
+      if (lod_levels[i]) atomicAdd(&counters->lod_levels[i], static_cast<unsigned long long>(lod_levels[i]));
+    atomicMax(&counters->lod_max_bits, lod_max);
   }
+}
+
+template <class T, int D>
+__global__ void render_band(PixelKernel<T> k, const LevelView* views, int tile_row0, DeviceCounters* counters) {
+  band_tile<T, D, false>(k, views, tile_row0, counters);
+}
+
+template <class T, int D>
+__global__ void render_band_lod(PixelKernel<T> k, const LevelView* views, int tile_row0, DeviceCounters* counters) {
+  band_tile<T, D, true>(k, views, tile_row0, counters);
 }
 
 /// The kernels' local memory per thread (spilled registers, the traversal and root-finder stacks): the largest
@@ -79,7 +124,13 @@ cudaError_t kernel_local_bytes_per_thread(std::size_t& per_thread) {
                            reinterpret_cast<const void*>(&render_band<float, 3>),
                            reinterpret_cast<const void*>(&render_band<double, 1>),
                            reinterpret_cast<const void*>(&render_band<double, 2>),
-                           reinterpret_cast<const void*>(&render_band<double, 3>)};
+                           reinterpret_cast<const void*>(&render_band<double, 3>),
+                           reinterpret_cast<const void*>(&render_band_lod<float, 1>),
+                           reinterpret_cast<const void*>(&render_band_lod<float, 2>),
+                           reinterpret_cast<const void*>(&render_band_lod<float, 3>),
+                           reinterpret_cast<const void*>(&render_band_lod<double, 1>),
+                           reinterpret_cast<const void*>(&render_band_lod<double, 2>),
+                           reinterpret_cast<const void*>(&render_band_lod<double, 3>)};
   for (const void* kernel : kernels) {
     cudaFuncAttributes a{};
     if (const cudaError_t e = cudaFuncGetAttributes(&a, kernel); e != cudaSuccess) return e;
@@ -293,6 +344,11 @@ class CudaBackend final : public Backend {
     st.tiles_done = counters->tiles_done;
     st.level_min = st.tiles_done ? counters->level_min : 0;
     st.level_max = counters->level_max;
+    for (int i = 0; i < TileLodCounts::kBins; ++i) st.lod.bins[static_cast<std::size_t>(i)] = counters->lod_bins[i];
+    for (int i = 0; i < TileLodCounts::kLevels; ++i) st.lod.level_pixels[static_cast<std::size_t>(i)] = counters->lod_levels[i];
+    float lod_max = 0;
+    std::memcpy(&lod_max, &counters->lod_max_bits, sizeof lod_max);
+    st.lod.max_px = lod_max;
     st.next_tile = std::min(st.tiles_total, static_cast<std::size_t>(row_end) * static_cast<std::size_t>(tiles_x));
     st.cancelled = !st.complete() && control.should_stop();
     st.render_ms = elapsed_ms();
@@ -347,7 +403,9 @@ class CudaBackend final : public Backend {
       const int rows = std::min(kBandTileRows, tiles_y - row0);
       const dim3 grid(static_cast<unsigned>(tiles_x), static_cast<unsigned>(rows));
       cudaGetLastError();  // so that the check below reports this launch only
-      render_band<T, D><<<grid, block, 0, fs.stream>>>(k, views, row0, static_cast<DeviceCounters*>(fs.counters.get()));
+      auto* counters = static_cast<DeviceCounters*>(fs.counters.get());
+      if (k.error_bounded()) render_band_lod<T, D><<<grid, block, 0, fs.stream>>>(k, views, row0, counters);
+      else render_band<T, D><<<grid, block, 0, fs.stream>>>(k, views, row0, counters);
       check(cudaGetLastError(), "render kernel launch");
       check(cudaStreamSynchronize(fs.stream), "render kernel");
     }

@@ -85,6 +85,9 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
     st.roots += t.counts.roots;
     st.level_min = std::min(st.level_min, t.level);
     st.level_max = std::max(st.level_max, t.level);
+    for (int b = 0; b < TileLodCounts::kBins; ++b) st.lod.bins[static_cast<std::size_t>(b)] += t.lod.bins[b];
+    for (int j = 0; j < TileLodCounts::kLevels; ++j) st.lod.level_pixels[static_cast<std::size_t>(j)] += t.lod.levels[j];
+    st.lod.max_px = std::max(st.lod.max_px, static_cast<double>(t.lod.max_px));
   }
   if (st.tiles_done == 0) st.level_min = 0;
   st.cancelled = !st.complete() && control.should_stop();
@@ -156,7 +159,19 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
     const int level = kernel.tile_level(x0, y0, x1, y1);
     const LevelView& view = views_[static_cast<std::size_t>(level)];
     TileStats ts;
-    if (order_ == TraversalOrder::plain_stack) {  // the CUDA kernel's path (cuda_backend.cu, render_band)
+    const bool per_ray_levels = kernel.error_bounded() && level > 0;  // from level 0 it is level 0's frame
+    if (per_ray_levels) {
+      // One ray at a time (no packets): each ray chooses its own levels.
+      for (int py = y0; py < y1; ++py) {
+        if (py > y0 && control.should_stop()) return;
+        for (int px = x0; px < x1; ++px) {
+          if (order_ == TraversalOrder::plain_stack)
+            kernel.template shade_lod<D, TraversalOrder::plain_stack>(views_.data(), level, px, py, ts.counts, ts.lod);
+          else
+            kernel.template shade_lod<D>(views_.data(), level, px, py, ts.counts, ts.lod);
+        }
+      }
+    } else if (order_ == TraversalOrder::plain_stack) {  // the CUDA kernel's path (cuda_backend.cu, render_band)
       for (int py = y0; py < y1; ++py) {
         if (py > y0 && control.should_stop()) return;
         for (int px = x0; px < x1; ++px)
@@ -172,6 +187,12 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
         if (py > y0 && control.should_stop()) return;
         for (int px = x0; px < x1; ++px) kernel.template shade<D>(view, px, py, ts.counts);
       }
+    }
+    if (!per_ray_levels) {
+      // A fixed (or "fastest") level: every hit is the tile's level's, its error not bounded here (0: exact only
+      // at level 0; the report counts coarse "fastest" hits as level-j hits of unknown error, bin 0).
+      ts.lod.levels[std::min(level, TileLodCounts::kLevels - 1)] = static_cast<std::uint16_t>(ts.counts.hits);
+      ts.lod.bins[0] = static_cast<std::uint16_t>(ts.counts.hits);
     }
     ts.level = level;
     ts.stamp = stamp;

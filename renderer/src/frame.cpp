@@ -70,6 +70,9 @@ void validate_request(const FrameRequest& r, const RenderTree& tree) {
   if (r.level != kAutoLevel && (r.level < 0 || r.level >= tree.level_count()))
     fail("level " + std::to_string(r.level) + " is outside 0.." + std::to_string(tree.level_count() - 1));
   if (!(r.lod_bias > 0) || !std::isfinite(r.lod_bias)) fail("lod bias must be positive");
+  if (!(r.lod_pixels > 0 && (r.lod_pixels <= kMaxLodPixels || r.lod_pixels == HUGE_VAL)))
+    fail("lod pixels (the auto level's error budget) must be in (0, " + std::to_string(static_cast<int>(kMaxLodPixels)) +
+         "] or +inf (fastest)");
   if (!(r.march_step_voxels > 0) || r.march_step_voxels > kMaxMarchStepVoxels)
     fail("march step must be in (0, 16] voxels");
   auto finite3 = [](const Vec3<double>& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); };
@@ -100,6 +103,39 @@ void Frame::use_memory(std::pmr::memory_resource* memory) {
   renew(normals);
 }
 
+double LodErrorStats::bin_upper_px(int b) {
+  if (b <= 0) return 0.0;
+  if (b >= kBins - 1) return HUGE_VAL;
+  return std::ldexp(1.0, b - 9);
+}
+
+int LodErrorStats::bin_of(double px) {
+  if (!(px > 0)) return 0;
+  for (int b = 1; b < kBins - 1; ++b)
+    if (px <= bin_upper_px(b)) return b;
+  return kBins - 1;
+}
+
+double LodErrorStats::quantile_px(double p) const {
+  std::uint64_t total = 0;
+  for (std::uint64_t n : bins) total += n;
+  if (total == 0) return 0.0;
+  // The smallest bin whose cumulative count reaches p of the total.
+  const double need = p * static_cast<double>(total);
+  std::uint64_t seen = 0;
+  for (int b = 0; b < kBins; ++b) {
+    seen += bins[static_cast<std::size_t>(b)];
+    if (static_cast<double>(seen) >= need && seen > 0) return std::min(bin_upper_px(b), max_px);
+  }
+  return max_px;
+}
+
+void LodErrorStats::add(const LodErrorStats& o) {
+  for (int b = 0; b < kBins; ++b) bins[static_cast<std::size_t>(b)] += o.bins[static_cast<std::size_t>(b)];
+  for (int j = 0; j < kLevels; ++j) level_pixels[static_cast<std::size_t>(j)] += o.level_pixels[static_cast<std::size_t>(j)];
+  max_px = std::max(max_px, o.max_px);
+}
+
 void add_slice(FrameStats& total, const FrameStats& slice) {
   if (slice.tiles_done > 0) {
     total.level_min = total.tiles_done > 0 ? std::min(total.level_min, slice.level_min) : slice.level_min;
@@ -112,6 +148,7 @@ void add_slice(FrameStats& total, const FrameStats& slice) {
   total.cells += slice.cells;
   total.polys += slice.polys;
   total.roots += slice.roots;
+  total.lod.add(slice.lod);
   total.tiles_done += slice.tiles_done;
   total.tiles_total = slice.tiles_total;
   total.next_tile = slice.next_tile;

@@ -28,7 +28,7 @@ std::vector<std::array<int, 3>> mip_pyramid(const std::array<int, 3>& ncells) {
 }
 
 PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vector<std::array<int, 3>>& mips,
-                                bool cell_ranges) {
+                                bool cell_ranges, bool error_bounds, int coef_bits) {
   if (mips.empty() || mips.size() > static_cast<std::size_t>(kMaxMips))
     throw std::length_error("a level needs 1 to " + std::to_string(kMaxMips) + " mips, not " +
                             std::to_string(mips.size()));
@@ -36,7 +36,9 @@ PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vecto
   p.mip_count = static_cast<int>(mips.size());
   p.coef = 0;
   p.coef_count = count(dims);
-  std::size_t at = padded(p.coef_count);
+  p.coef_bits = coef_bits;
+  // Fixed-point coefficients take 2 or 1 bytes each: their region is counted in whole floats.
+  std::size_t at = padded((p.coef_count * static_cast<std::size_t>(coef_bits) + 31) / 32);
   for (int m = 0; m < p.mip_count; ++m) {
     p.mip_count_of[m] = count(mips[static_cast<std::size_t>(m)]);
     p.mip_min[m] = at;
@@ -50,18 +52,27 @@ PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vecto
     p.cell_range_bytes = 8 * p.mip_count_of[0];
     at += padded((p.cell_range_bytes + sizeof(float) - 1) / sizeof(float));
   }
+  p.has_error = error_bounds;
+  if (error_bounds)
+    for (int m = 0; m < p.mip_count; ++m) {
+      p.mip_err[m] = at;
+      at += padded(p.mip_count_of[m]);
+    }
   p.total_floats = at;
   return p;
 }
 
 LevelView packed_view(const LevelView& view, const PackedLevelLayout& p, const float* base) {
   LevelView v = view;
-  v.coef = base + p.coef;
+  v.coef = p.coef_bits == 32 ? base + p.coef : nullptr;
+  v.coef16 = p.coef_bits == 16 ? reinterpret_cast<const std::uint16_t*>(base + p.coef) : nullptr;
+  v.coef8 = p.coef_bits == 8 ? reinterpret_cast<const std::uint8_t*>(base + p.coef) : nullptr;
   for (int m = 0; m < p.mip_count; ++m) {
     v.mip_min[m] = base + p.mip_min[m];
     v.mip_max[m] = base + p.mip_max[m];
   }
   v.cell_range = p.has_cell_range ? reinterpret_cast<const std::uint8_t*>(base + p.cell_range) : nullptr;
+  for (int m = 0; m < kMaxMips; ++m) v.mip_err[m] = p.has_error && m < p.mip_count ? base + p.mip_err[m] : nullptr;
   return v;
 }
 

@@ -63,6 +63,10 @@ void set_look_inside(TraceParams<T>& params, const RenderTree& tree, const Frame
 SampleView sample_view(const LevelView& v) {
   SampleView s;
   s.coef = v.coef;
+  s.coef16 = v.coef16;
+  s.coef8 = v.coef8;
+  s.q_lo = v.q_lo;
+  s.q_step = v.q_step;
   for (int ax = 0; ax < 3; ++ax) {
     s.dims[ax] = v.dims[ax];
     s.ncells[ax] = v.ncells[ax];
@@ -99,6 +103,15 @@ PixelKernel<T> make_pixel_kernel(const RenderTree& tree, const FrameRequest& r) 
   set_look_inside(params, tree, r);
   k.level = r.level;
   k.lod = make_lod_params(tree, r);
+  if (r.level == kAutoLevel && std::isfinite(r.lod_pixels) && tree.level_count() > 1) {
+    // The error-bounded auto level's budget; +inf ("fastest") leaves it off: each tile's start level as it is.
+    LodBudget<T>& b = params.lod;
+    b.budget_px = static_cast<T>(r.lod_pixels);
+    const Camera& c = r.camera;
+    if (c.orthographic) b.pixel_world = static_cast<T>(c.ortho_height / c.height);
+    else b.pixel_per_dist = static_cast<T>(2.0 * std::tan(c.fovy_deg * kPi / 360.0) / c.height);
+    b.forward = k.camera.f;
+  }
   for (int ax = 0; ax < 3; ++ax) k.box_hi[ax] = (dims[ax] - 1) * sp[ax];
   k.width = r.camera.width;
   k.height = r.camera.height;

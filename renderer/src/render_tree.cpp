@@ -10,17 +10,25 @@
 
 namespace iso {
 
-void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& cells, bool cell_ranges) {
+void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& cells, bool cell_ranges,
+                     bool error_bounds, int bits) {
   dims = grid;
   ncells = cells;
   mip_dims = mip_pyramid(cells);
-  layout = packed_layout(grid, mip_dims, cell_ranges);
+  layout = packed_layout(grid, mip_dims, cell_ranges, error_bounds, bits);
+  coef_bits = bits;
   // Not zeroed (BigAllocator): the build writes every array in full, so only the padding is touched here.
   storage = BigVector<float>(layout.total_floats);
   float* base = storage.data();
   auto zero_to = [&](std::size_t from, std::size_t to) { std::fill(base + from, base + to, 0.0f); };
-  coef = {base + layout.coef, layout.coef_count};
-  std::size_t end = layout.coef + layout.coef_count;
+  coef = bits == 32 ? StoredArray<float>{base + layout.coef, layout.coef_count} : StoredArray<float>{};
+  coef16 = bits == 16 ? StoredArray<std::uint16_t>{reinterpret_cast<std::uint16_t*>(base + layout.coef), layout.coef_count}
+                      : StoredArray<std::uint16_t>{};
+  coef8 = bits == 8 ? StoredArray<std::uint8_t>{reinterpret_cast<std::uint8_t*>(base + layout.coef), layout.coef_count}
+                    : StoredArray<std::uint8_t>{};
+  // The coefficients' region's padding (its last float may hold only part of a 16- or 8-bit code).
+  std::size_t end = layout.coef + (layout.coef_count * static_cast<std::size_t>(bits) + 31) / 32;
+  if (bits < 32) zero_to(end - 1, end);
   mip_min.assign(static_cast<std::size_t>(layout.mip_count), {});
   mip_max.assign(static_cast<std::size_t>(layout.mip_count), {});
   for (int m = 0; m < layout.mip_count; ++m) {
@@ -34,17 +42,26 @@ void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& c
     zero_to(end, layout.cell_range);
     auto* bytes = reinterpret_cast<std::uint8_t*>(base + layout.cell_range);
     cell_range = {bytes, layout.cell_range_bytes};
-    std::fill(bytes + layout.cell_range_bytes, reinterpret_cast<std::uint8_t*>(base + layout.total_floats),
-              std::uint8_t{0});
+    const std::size_t range_end = layout.has_error ? layout.mip_err[0] : layout.total_floats;
+    std::fill(bytes + layout.cell_range_bytes, reinterpret_cast<std::uint8_t*>(base + range_end), std::uint8_t{0});
+    end = range_end;
   } else {
-    zero_to(end, layout.total_floats);
     cell_range = {};
   }
+  mip_err.clear();
+  if (layout.has_error)
+    for (int m = 0; m < layout.mip_count; ++m) {
+      zero_to(end, layout.mip_err[m]);
+      mip_err.push_back({base + layout.mip_err[m], layout.mip_count_of[m]});
+      end = layout.mip_err[m] + layout.mip_count_of[m];
+    }
+  zero_to(end, layout.total_floats);
 }
 
 std::size_t Level::bounds_bytes() const {
   std::size_t b = 0;
   for (std::size_t m = 0; m < mip_min.size(); ++m) b += (mip_min[m].size() + mip_max[m].size()) * sizeof(float);
+  for (const auto& e : mip_err) b += e.size() * sizeof(float);
   return b + cell_range.size();
 }
 
@@ -64,6 +81,8 @@ LevelView RenderTree::view(int j) const {
   }
   v.h = l.h;
   v.degree = degree_;
+  v.q_lo = l.q_lo;
+  v.q_step = l.q_step;
   v.mip_count = l.layout.mip_count;
   for (int m = 0; m < v.mip_count; ++m)
     for (int ax = 0; ax < 3; ++ax) v.mip_dims[m][ax] = l.mip_dims[static_cast<std::size_t>(m)][ax];

@@ -216,10 +216,14 @@ void reduce_mip(StoredArray<const float> mn, StoredArray<const float> mx, std::a
 
 }  // namespace
 
-void build_bounds(Level& level, int degree) {
+void build_leaf_bounds(Level& level, int degree) {
   dispatch_degree(degree, [&](auto deg) {
     leaf_bounds<decltype(deg)::value>(level, level.mip_dims[0], level.mip_min[0], level.mip_max[0]);
   });
+}
+
+void build_bounds(Level& level, int degree) {
+  build_leaf_bounds(level, degree);
   for (std::size_t m = 1; m < level.mip_dims.size(); ++m)
     reduce_mip(level.mip_min[m - 1], level.mip_max[m - 1], level.mip_dims[m - 1], level.mip_dims[m],
                level.mip_min[m], level.mip_max[m]);

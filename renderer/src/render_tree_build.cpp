@@ -71,7 +71,7 @@ Level empty_level(const StoredGeometry& g, int j, double h, int degree, bool cel
   out.level = j;
   out.h = h;
   out.cell_lo = g.cell_lo;
-  out.allocate(g.dims, g.ncells, cell_ranges && degree >= 2);
+  out.allocate(g.dims, g.ncells, cell_ranges && degree >= 2, /*error_bounds=*/j >= 1);
   return out;
 }
 
@@ -220,6 +220,8 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
   if (!(opt.threshold >= 0.0) || !std::isfinite(opt.threshold))
     throw std::invalid_argument("threshold must be a finite value ≥ 0");
   if (opt.levels < -1 || opt.levels > 12) throw std::invalid_argument("--levels must be in 0..12, or -1 for automatic, not " + std::to_string(opt.levels));
+  if (opt.coef_bits != 32 && opt.coef_bits != 16 && opt.coef_bits != 8)
+    throw std::invalid_argument("--coef-bits must be 32, 16 or 8, not " + std::to_string(opt.coef_bits));
   for (int ax = 0; ax < 3; ++ax)
     if (volume.dims[ax] < 2) throw std::invalid_argument("every axis needs at least 2 samples");
   if (volume.samples.size() != volume.voxel_count()) throw std::invalid_argument("volume sample count does not match its dims");
@@ -303,15 +305,25 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
     Level l = j == 0 && in_place ? std::move(level0)
                                  : store_level(raw[static_cast<std::size_t>(j)], j, opt.degree, opt.cell_ranges, volume.dims);
     raw[static_cast<std::size_t>(j)].coef = Array3<float>();  // release as we go
+    // Rounded before any bound is computed: the bounds are those of the stored field.
+    if (opt.coef_bits != 32) detail::quantize_in_place(l, opt.coef_bits);
     detail::build_bounds(l, opt.degree);
     tree->levels_.push_back(std::move(l));
   }
   st.bounds_ms = ms_since(t0);
+  t0 = Clock::now();
+  report("error bounds", 0.0);
+  detail::build_error_bounds(tree->levels_, opt.degree);
+  st.lod_error_ms = ms_since(t0);
   st.total_ms = ms_since(t_start);
   // The error report is not part of the build: it only reads what was built.
   t0 = Clock::now();
   st.error = sample_error(tree->levels_[0], opt.degree, volume, tree->value_range_);
   st.error_ms = ms_since(t0);
+  if (opt.coef_bits != 32) {
+    st.quantize_step = tree->levels_[0].q_step;
+    for (Level& l : tree->levels_) detail::pack_coefficients(l);
+  }
   report("done", 1.0);
   return tree;
 }

@@ -1,6 +1,7 @@
-// Automatic level of detail: CpuRenderer::auto_level picks the coarsest level whose cell (2^j of the finest
-// spacing) stays below lod_bias × the pixel footprint, clamped to the tree's levels; a kAutoLevel frame applies
-// it per tile and reports the levels it used in FrameStats.
+// Automatic level of detail's start level: CpuRenderer::auto_level picks the coarsest level whose cell (2^j of the
+// finest spacing) stays below lod_bias × the pixel footprint, clamped to the tree's levels; a kAutoLevel frame
+// applies it per tile and reports the levels it used in FrameStats. These frames are "fastest" (lod_pixels +inf:
+// the start level as it is, no refinement); the error-bounded auto level has its own tests (lod_budget_test.cpp).
 //
 // The distances below sit in the middle of a level's band (ratio 2^(j + ½)), never on a boundary, so the
 // expected levels do not hinge on the last bit of a tangent.
@@ -36,6 +37,7 @@ FrameRequest perspective(double fovy_deg, int width, int height, double lod_bias
   r.camera.up = {0, 0, 1};
   r.level = kAutoLevel;
   r.lod_bias = lod_bias;
+  r.lod_pixels = HUGE_VAL;  // fastest: the footprint's level as it is
   return r;
 }
 
@@ -147,6 +149,7 @@ FrameRequest face_on_ortho(double lod_bias, double eye_y) {
   r.camera.up = {0, 0, 1};
   r.level = kAutoLevel;
   r.lod_bias = lod_bias;
+  r.lod_pixels = HUGE_VAL;  // fastest: the footprint's level as it is
   return r;
 }
 
@@ -179,6 +182,24 @@ TEST(AutoLevelFrame, OrthographicFrameUsesOneLevelAndMatchesThatFixedLevel) {
   const FrameStats st = renderer.render(face_on_ortho(1e6, -40), f);
   EXPECT_EQ(st.level_min, 3);
   EXPECT_EQ(st.level_max, 3);
+}
+
+// Tiles whose corner and middle rays all miss the box (here: all but the middle ones of a view four times wider
+// than the box) take the level of the eye's distance to the box, not level 0. Orthographic: every tile's level is
+// the same, from the pixel size alone.
+TEST(AutoLevelFrame, TilesWhoseSampleRaysMissTheBoxKeepTheAutoLevel) {
+  auto tree = sphere_tree();
+  CpuRenderer renderer(tree);
+  for (int j = 1; j < 4; ++j) {
+    FrameRequest r = face_on_ortho(1.0, -40);
+    r.camera.ortho_height = 96;  // 1.5 voxels per pixel: most tiles see no box at all
+    r.lod_bias = std::exp2(j + 0.5) / 1.5;
+    Frame f;
+    const FrameStats st = renderer.render(r, f);
+    EXPECT_GT(st.hit_pixels, 0u);
+    EXPECT_EQ(st.level_min, j) << "a tile that misses the box fell back to another level";
+    EXPECT_EQ(st.level_max, j);
+  }
 }
 
 // Perspective: a far camera picks a coarser level than a near one. With lod_bias 8 the far camera at about

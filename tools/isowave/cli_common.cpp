@@ -80,6 +80,11 @@ void BuildArgs::add_to(CLI::App& app) {
   k->excludes(t);
   app.add_flag("--no-cell-ranges", no_cell_ranges,
                "Build without the per-cell ranges: ~19% less memory, 15-25% slower frames, the same images");
+  app.add_option("--coef-bits", coef_bits,
+                 "Coefficients as float32 (32) or 16- or 8-bit fixed point over each level's range (less memory; "
+                 "the rounding shows in info's error)")
+      ->check(CLI::IsMember({32, 16, 8}))
+      ->capture_default_str();
 }
 
 BuildOptions BuildArgs::build_options() const {
@@ -92,6 +97,7 @@ BuildOptions BuildArgs::build_options() const {
   if (keep) o.keep_fraction = *keep;
   if (threshold) o.threshold = *threshold;
   o.cell_ranges = !no_cell_ranges;
+  o.coef_bits = coef_bits;
   return o;
 }
 

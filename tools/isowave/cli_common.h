@@ -32,6 +32,7 @@ struct BuildArgs {
   std::string border = "mirror";
   std::optional<double> keep, threshold;
   bool no_cell_ranges = false;
+  int coef_bits = 32;  ///< --coef-bits 32|16|8
   void add_to(CLI::App& app);
   BuildOptions build_options() const;
 };

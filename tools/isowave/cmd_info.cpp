@@ -158,7 +158,8 @@ nlohmann::json info_json(const Loaded& l) {
     const Level& lv = t.level(k);
     levels.push_back({{"level", k}, {"cell_size", lv.h}, {"coef_dims", lv.dims}, {"cells", lv.ncells},
                       {"coef_bytes", lv.coef_bytes()}, {"bounds_bytes", lv.bounds_bytes()},
-                      {"pyramid_levels", lv.mip_min.size()}});
+                      {"pyramid_levels", lv.mip_min.size()}, {"max_error_vs_level0", lv.max_error},
+                      {"coef_bits", lv.coef_bits}, {"quantize_step", lv.q_step}});
   }
   j["levels"] = levels;
   const double volume_bytes = static_cast<double>(t.dims()[0]) * t.dims()[1] * t.dims()[2] * 4.0;
@@ -166,7 +167,7 @@ nlohmann::json info_json(const Loaded& l) {
   j["resident_ratio"] = static_cast<double>(t.resident_bytes()) / volume_bytes;
   j["load_ms"] = l.load_ms;
   j["build_ms"] = {{"total", st.total_ms}, {"prefilter", st.prefilter_ms}, {"wavelet", st.dwt_ms},
-                   {"compress", st.compress_ms}, {"bounds", st.bounds_ms}};
+                   {"compress", st.compress_ms}, {"bounds", st.bounds_ms}, {"lod_error_bounds", st.lod_error_ms}};
   j["compression"] = {{"compressed", st.compressed}, {"ratio", st.compression_ratio},
                       {"detail_coefficients", st.detail_coefficients}, {"kept_details", st.kept_details}};
   j["error"] = {{"rmse", st.error.rmse}, {"max_abs", st.error.max_abs},
@@ -202,22 +203,29 @@ void print_text(const Loaded& l) {
   else
     std::printf("orientation   none (index space)\n");
   std::printf("field         degree %d, %s, wavelet %s\n", t.degree(), to_string(t.mode()).c_str(), t.wavelet().name().c_str());
+  if (t.level(0).coef_bits < 32)
+    std::printf("coefficients  %d-bit fixed point (level 0 step %.4g: values within half a step)\n", t.level(0).coef_bits,
+                static_cast<double>(t.level(0).q_step));
+  else
+    std::printf("coefficients  float32\n");
   std::printf("levels        %d\n", t.level_count());
-  std::printf("  %-5s %-6s %-18s %-18s %-12s %-12s\n", "level", "cell", "coefficients", "cells", "coef bytes", "bounds bytes");
+  std::printf("  %-5s %-6s %-18s %-18s %-12s %-12s %s\n", "level", "cell", "coefficients", "cells", "coef bytes",
+              "bounds bytes", "|F_j - F_0| <=");
   for (int k = 0; k < t.level_count(); ++k) {
     const Level& lv = t.level(k);
     char cd[40], cc[40];
     std::snprintf(cd, sizeof cd, "%dx%dx%d", lv.dims[0], lv.dims[1], lv.dims[2]);
     std::snprintf(cc, sizeof cc, "%dx%dx%d", lv.ncells[0], lv.ncells[1], lv.ncells[2]);
-    std::printf("  %-5d %-6g %-18s %-18s %-12s %-12s\n", k, lv.h, cd, cc, bytes_text(static_cast<double>(lv.coef_bytes())).c_str(),
-                bytes_text(static_cast<double>(lv.bounds_bytes())).c_str());
+    std::printf("  %-5d %-6g %-18s %-18s %-12s %-12s %.4g\n", k, lv.h, cd, cc,
+                bytes_text(static_cast<double>(lv.coef_bytes())).c_str(),
+                bytes_text(static_cast<double>(lv.bounds_bytes())).c_str(), lv.max_error);
   }
   const double volume_bytes = static_cast<double>(d[0]) * d[1] * d[2] * 4.0;
   std::printf("resident      %s (%.3f x the float32 volume)\n", bytes_text(static_cast<double>(t.resident_bytes())).c_str(),
               static_cast<double>(t.resident_bytes()) / volume_bytes);
   std::printf("load          %.1f ms\n", l.load_ms);
-  std::printf("build         %.1f ms (prefilter %.1f, wavelet %.1f, compress %.1f, bounds %.1f)\n", st.total_ms,
-              st.prefilter_ms, st.dwt_ms, st.compress_ms, st.bounds_ms);
+  std::printf("build         %.1f ms (prefilter %.1f, wavelet %.1f, compress %.1f, bounds %.1f, error bounds %.1f)\n",
+              st.total_ms, st.prefilter_ms, st.dwt_ms, st.compress_ms, st.bounds_ms, st.lod_error_ms);
   if (st.compressed)
     std::printf("compression   ratio %.2f (%zu of %zu details kept)\n", st.compression_ratio, st.kept_details, st.detail_coefficients);
   else

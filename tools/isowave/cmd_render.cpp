@@ -28,6 +28,7 @@ struct RenderArgs {
   std::string size = "800x600";
   std::string level = "0";
   double lod_bias = 1.0;
+  std::string lod_pixels = "0.5";
   std::string roots = "bernstein";
   double step = 0.25;
   std::string precision = "float";
@@ -66,6 +67,16 @@ void check_outputs(const RenderArgs& a) {
   check_writable(a.stats, "--stats");
 }
 
+/// --lod-pixels: a budget in (0, 64] pixels, or "fastest" (+inf: no error bound).
+double parse_lod_pixels(const std::string& text) {
+  if (text == "fastest") return HUGE_VAL;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || !(v > 0 && v <= kMaxLodPixels))
+    throw CLI::ValidationError("--lod-pixels", "expected a pixel budget in (0, 64] or 'fastest', got '" + text + "'");
+  return v;
+}
+
 int parse_level(const std::string& text) {
   if (text == "auto") return kAutoLevel;
   // Digits only: "1.5", "-1" or "0x1" are mistakes, not levels.
@@ -99,6 +110,7 @@ FrameRequest parse_request(const RenderArgs& a, ViewArgs& view) {
   if (view.has_up) view.up = parse_vec3(a.up, "--up");
   req.level = parse_level(a.level);
   req.lod_bias = a.lod_bias;
+  req.lod_pixels = parse_lod_pixels(a.lod_pixels);
   req.roots = parse_root_method(a.roots);
   req.march_step_voxels = a.step;
   req.precision = parse_precision(a.precision);
@@ -185,12 +197,21 @@ void write_stats_json(const RenderArgs& a, const FrameRequest& req, const Loaded
   j["polynomials_solved"] = last.polys;
   j["roots_found"] = last.roots;
   j["level"] = {{"min", last.level_min}, {"max", last.level_max}};
+  // The auto level's error against level 0 (hit pixels; 0 where a hit is level 0's) and the levels used.
+  nlohmann::json levels = nlohmann::json::array();
+  for (int lv = 0; lv < l.tree->level_count() && lv < LodErrorStats::kLevels; ++lv)
+    levels.push_back(last.lod.level_pixels[static_cast<std::size_t>(lv)]);
+  const bool bounded = req.level == 0 || (req.level == kAutoLevel && std::isfinite(req.lod_pixels));
+  j["lod_error"] = {{"bounded", bounded},
+                    {"max_px", bounded ? nlohmann::json(last.lod.max_px) : nlohmann::json(nullptr)},
+                    {"p99_px", bounded ? nlohmann::json(last.lod.quantile_px(0.99)) : nlohmann::json(nullptr)},
+                    {"hit_pixels_by_level", levels}};
   j["build_ms"] = l.tree->stats().total_ms;
   j["load_ms"] = l.load_ms;
   j["resident_bytes"] = l.tree->resident_bytes();
   j["settings"] = {{"degree", l.tree->degree()}, {"mode", to_string(l.tree->mode())}, {"roots", to_string(req.roots)},
                    {"precision", to_string(req.precision)}, {"culling", req.culling}, {"packets", req.packets},
-                   {"level", a.level},
+                   {"level", a.level}, {"lod_pixels", a.lod_pixels},
                    {"isos", nlohmann::json::array()}};
   for (const auto& s : req.isos) j["settings"]["isos"].push_back({{"value", s.value}, {"color", s.color}, {"opacity", s.opacity}});
   // What the frame looked inside with, so that a stats file says which cut and colouring its figures are for.
@@ -252,8 +273,12 @@ void register_render(CLI::App& app) {
   sub->add_option("--ortho", a->ortho, "Orthographic camera with this image height in world units (default: perspective)")
       ->check(CLI::PositiveNumber);
   sub->add_option("--size", a->size, "Image size WxH")->capture_default_str();
-  sub->add_option("--level", a->level, "Resolution level, or 'auto' (per tile from the pixel footprint)")->capture_default_str();
-  sub->add_option("--lod-bias", a->lod_bias, "Auto level: use a level while its cell is below bias x the pixel footprint")
+  sub->add_option("--level", a->level, "Resolution level, or 'auto' (error-bounded: --lod-pixels)")->capture_default_str();
+  sub->add_option("--lod-pixels", a->lod_pixels,
+                  "Auto level: keep a coarse hit while its error against level 0 is within this many pixels; 'fastest': "
+                  "each tile's start level, no error bound")
+      ->capture_default_str();
+  sub->add_option("--lod-bias", a->lod_bias, "Auto level: start at the level whose cell is below bias x the pixel footprint")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   sub->add_option("--roots", a->roots, "Root finder")->check(CLI::IsMember({"bernstein", "sturm", "march"}))->capture_default_str();

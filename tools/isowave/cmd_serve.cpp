@@ -124,7 +124,7 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--config", a->config_file, "JSON config file (keys as the flags, '_' for '-'); flags override it");
   cmd->add_option("--dataset", a->datasets,
                   "NAME=PATH[,spacing=sx,sy,sz][,dims=X,Y,Z][,dtype=T][,endian=E][,downsample=F][,mode=M]"
-                  "[,levels=L][,cell_ranges=on|off][,preload=1,2,3][,series=N|UID] (repeatable; PATH may be a "
+                  "[,levels=L][,cell_ranges=on|off][,coef_bits=32|16|8][,preload=1,2,3][,series=N|UID] (repeatable; PATH may be a "
                   "DICOM folder, .zip or .dcm)");
   cmd->add_option("--data-dir", a->data_dir,
                   "Also serve every readable volume in this folder (each DICOM series of its sub-folders, .zip and "

@@ -27,10 +27,32 @@ ISO_HD_INLINE void gather_cell(const float* coef, const int* dims, int i, int j,
     }
 }
 
+/// The same from fixed-point coefficients (16 or 8 bits): each decoded as dequantize(lo, step, q), in float as
+/// the build rounded them, so float and double frames read the values the bounds were computed from.
+template <class T, int D, class Q>
+ISO_HD_INLINE void gather_cell(const Q* coef, const int* dims, float lo, float step, int i, int j, int k, T* c) {
+  const long sy = dims[0], sz = static_cast<long>(dims[0]) * dims[1];
+  const Q* base = coef + i + j * sy + k * sz;
+  int n = 0;
+  for (int cz = 0; cz <= D; ++cz)
+    for (int cy = 0; cy <= D; ++cy) {
+      const Q* row = base + cy * sy + cz * sz;
+      for (int cx = 0; cx <= D; ++cx) c[n++] = static_cast<T>(dequantize(lo, step, static_cast<float>(row[cx])));
+    }
+}
+
+/// Any coefficient grid (a level's or a second dataset's view): float, 16- or 8-bit.
+template <class T, int D, class Grid>
+ISO_HD_INLINE void gather_grid_cell(const Grid& g, int i, int j, int k, T* c) {
+  if (g.coef != nullptr) gather_cell<T, D>(g.coef, g.dims, i, j, k, c);
+  else if (g.coef16 != nullptr) gather_cell<T, D>(g.coef16, g.dims, g.q_lo, g.q_step, i, j, k, c);
+  else gather_cell<T, D>(g.coef8, g.dims, g.q_lo, g.q_step, i, j, k, c);
+}
+
 /// The same for cell (i, j, k) of a level.
 template <class T, int D>
 ISO_HD_INLINE void gather_cell(const LevelView& v, int i, int j, int k, T* c) {
-  gather_cell<T, D>(v.coef, v.dims, i, j, k, c);
+  gather_grid_cell<T, D>(v, i, j, k, c);
 }
 
 /// The cell holding cell coordinates q (per axis: floor(q), clamped to [0, ncells − 1], since rounding may put a
@@ -46,10 +68,35 @@ ISO_HD_INLINE void locate_cell(const T* q, const int* ncells, int* cell, T* u) {
   }
 }
 
+/// gather_cell_range's fixed-point form: the codes' min and max, decoded once (the decoding is monotonic).
+template <class T, int D, class Q>
+ISO_HD_INLINE void gather_cell_range_q(const LevelView& v, const Q* coef, int i, int j, int k, T* c, T& lo, T& hi) {
+  const long sy = v.dims[0], sz = static_cast<long>(v.dims[0]) * v.dims[1];
+  const Q* base = coef + i + j * sy + k * sz;
+  int mn = base[0], mx = base[0];
+  int n = 0;
+  for (int cz = 0; cz <= D; ++cz)
+    for (int cy = 0; cy <= D; ++cy, n += D + 1) {
+      const Q* row = base + cy * sy + cz * sz;
+      for (int cx = 0; cx <= D; ++cx) {
+        const int q = row[cx];
+        mn = q < mn ? q : mn;
+        mx = q > mx ? q : mx;
+        c[n + cx] = static_cast<T>(dequantize(v.q_lo, v.q_step, static_cast<float>(q)));
+      }
+    }
+  lo = static_cast<T>(dequantize(v.q_lo, v.q_step, static_cast<float>(mn)));
+  hi = static_cast<T>(dequantize(v.q_lo, v.q_step, static_cast<float>(mx)));
+}
+
 /// Gathers like gather_cell and returns the coefficients' min and max (a conservative range of the field over
 /// the cell, by the convex hull property) in the same pass.
 template <class T, int D>
 ISO_HD_INLINE void gather_cell_range(const LevelView& v, int i, int j, int k, T* c, T& lo, T& hi) {
+  if (v.coef == nullptr) {
+    if (v.coef16 != nullptr) return gather_cell_range_q<T, D>(v, v.coef16, i, j, k, c, lo, hi);
+    return gather_cell_range_q<T, D>(v, v.coef8, i, j, k, c, lo, hi);
+  }
   const long sy = v.dims[0], sz = static_cast<long>(v.dims[0]) * v.dims[1];
   const float* base = v.coef + i + j * sy + k * sz;
   // One running min/max per x offset: independent chains the compiler keeps in one vector register, instead

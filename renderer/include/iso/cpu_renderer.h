@@ -60,6 +60,7 @@ class CpuRenderer final : public Backend {
   TraversalOrder order_ = TraversalOrder::nearest_in_place;
   struct TileStats {
     PixelCounts counts;  ///< what the tile's pixels added (pixel_kernel.h)
+    TileLodCounts lod;   ///< its hit pixels' levels and errors
     int level = 0;
     std::uint64_t stamp = 0;  ///< the render call that finished it (0: none yet)
   };

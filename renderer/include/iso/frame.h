@@ -47,13 +47,22 @@ constexpr double kMaxMarchStepVoxels = 16.0;
 /// The finest march step a client may ask for (the CLI allows finer, for studies on one's own machine): below
 /// it a ray costs more samples than any picture needs (1/64 voxel is 16× finer than the default).
 constexpr double kMinServedMarchStepVoxels = 1.0 / 64.0;
+/// Auto level's default error budget (FrameRequest::lod_pixels) and the largest finite one.
+constexpr double kDefaultLodPixels = 0.5;
+constexpr double kMaxLodPixels = 64.0;
 
 /// Everything that changes per frame. Changing any of it costs one frame, never a rebuild.
 struct FrameRequest {
   Camera camera;
   std::vector<IsoSurface> isos;
-  int level = 0;            ///< a fixed level, or kAutoLevel (per tile, from the pixel footprint)
-  double lod_bias = 1.0;    ///< auto: a level is used while its cell is below bias × the pixel footprint
+  int level = 0;            ///< a fixed level, or kAutoLevel (error-bounded: lod_pixels)
+  double lod_bias = 1.0;    ///< auto: a tile starts at the coarsest level whose cell is below bias × its footprint
+  /// Auto level's error budget in pixels: a ray keeps a coarse level's hit only while the surface's possible
+  /// displacement against level 0 (the level's stored error bound over the gradient), projected to pixels at
+  /// the hit, stays within it; otherwise it goes on from that cell at the next finer level, down to level 0.
+  /// Coarse levels are traversed with their bounds widened by their error bound, so no surface of level 0 is
+  /// lost. +inf ("fastest"): each tile's start level as it is, no widening and no refinement (no error bound).
+  double lod_pixels = kDefaultLodPixels;
   RootMethod roots = RootMethod::bernstein;
   double march_step_voxels = 0.25;  ///< samples per voxel of the finest spacing (march only)
   Precision precision = Precision::f32;
@@ -121,11 +130,31 @@ struct Frame {
   void use_memory(std::pmr::memory_resource* memory);
 };
 
+/// Auto level's error report (FrameRequest::lod_pixels): per hit pixel, the largest projected displacement of
+/// its hits against level 0, in pixels (0 for hits at level 0), as a histogram, and the hit pixels per level of
+/// their first hit. Mergeable across slices and tiles.
+struct LodErrorStats {
+  /// Bin 0: exact (0 px). Bin b in 1..kBins−2: (2^(b−10), 2^(b−9)] px, so bin 9 ends at 1 px; the last bin is
+  /// everything above 2^(kBins−11) px.
+  static constexpr int kBins = 16;
+  static constexpr int kLevels = 16;
+  std::array<std::uint64_t, kBins> bins{};
+  std::array<std::uint64_t, kLevels> level_pixels{};  ///< hit pixels by the level of their first hit
+  double max_px = 0;
+  static double bin_upper_px(int b);  ///< the bin's upper edge (0 for bin 0, +inf for the last)
+  static int bin_of(double px);
+  /// The p-quantile (0..1) of the hit pixels' error, as the upper edge of its bin (so never below the true
+  /// quantile), capped by max_px; 0 without hit pixels.
+  double quantile_px(double p) const;
+  void add(const LodErrorStats& o);
+};
+
 /// What one frame cost and found.
 struct FrameStats {
   double render_ms = 0;
   std::size_t rays = 0, hit_pixels = 0, nodes = 0, cells = 0, polys = 0, roots = 0;
-  int level_min = 0, level_max = 0;
+  int level_min = 0, level_max = 0;  ///< the tiles' (start) levels
+  LodErrorStats lod;                  ///< hits by level and their error (every frame: fixed levels report theirs)
   /// The frame was stopped (cancel flag or deadline) before every tile was rendered; its pixels are partial.
   bool cancelled = false;
   /// Tiles this call rendered, of the frame's tiles_total. The frame is complete once next_tile == tiles_total:

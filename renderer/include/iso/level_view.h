@@ -21,7 +21,12 @@ constexpr int kCellRangeSteps = 15;
 /// In level-0 index space it spans cell_lo + [i, i+1]·h (per axis), with h = 2^level. Leaf bounds cover blocks
 /// of 2×2×2 cells; mip m covers 2^(m+1) cells per axis.
 struct LevelView {
+  /// The coefficients: float32 (coef), or fixed point over the level's range (coef16 or coef8, the others null):
+  /// coefficient = q_lo + q·q_step (BuildOptions::coef_bits; cell_poly.h's gathers decode them).
   const float* coef = nullptr;
+  const std::uint16_t* coef16 = nullptr;
+  const std::uint8_t* coef8 = nullptr;
+  float q_lo = 0, q_step = 0;
   int dims[3] = {0, 0, 0};     ///< coefficient grid size, x fastest
   int ncells[3] = {0, 0, 0};   ///< dims − degree
   double cell_lo[3] = {0, 0, 0};
@@ -37,7 +42,15 @@ struct LevelView {
   /// Tighter than the cell's B-spline coefficients (which the prefilter spreads): it rejects cells before the
   /// ray polynomial is built. Null for degree 1, whose coefficients are the Bernstein ones.
   const std::uint8_t* cell_range = nullptr;
+  /// Per node of every mip (levels ≥ 1; null at level 0, which is exact): a bound of |F_level − F_0| over the
+  /// node's region, so F_0 lies within [mip_min − mip_err, mip_max + mip_err] there. The error-bounded auto level
+  /// traverses coarse levels with their bounds widened by it (no surface of level 0 is culled) and projects it
+  /// through the gradient at a coarse hit to decide whether the hit is within its pixel budget.
+  const float* mip_err[kMaxMips] = {};
 };
+
+/// A quantized coefficient's value: the one decoding rule of the build and of every gather.
+ISO_HD_INLINE float dequantize(float lo, float step, float q) { return lo + step * q; }
 
 /// Where cell (i, j, k)'s range byte is in a level's cell ranges, for leaf blocks of `leaf_dims` (mip 0): its
 /// leaf block's 8 bytes, x fastest inside. The one definition of the layout, for the build and the per-ray code.

@@ -15,12 +15,15 @@ namespace iso {
 
 struct PackedLevelLayout {
   std::size_t coef = 0;                 ///< float offsets
+  int coef_bits = 32;                   ///< 32: floats; 16 or 8: fixed point (LevelView::coef16, coef8)
   std::size_t mip_min[kMaxMips] = {};
   std::size_t mip_max[kMaxMips] = {};
   std::size_t cell_range = 0;           ///< float offset of the per-cell nibbles (bytes), when the level has them
   bool has_cell_range = false;
+  std::size_t mip_err[kMaxMips] = {};   ///< float offsets of the error bounds (LevelView::mip_err), when present
+  bool has_error = false;
   int mip_count = 0;
-  std::size_t coef_count = 0;           ///< floats in each array (the offsets' padding excluded)
+  std::size_t coef_count = 0;           ///< coefficients, and elements in each array (the padding excluded)
   std::size_t mip_count_of[kMaxMips] = {};
   std::size_t cell_range_bytes = 0;
   std::size_t total_floats = 0;
@@ -32,9 +35,9 @@ struct PackedLevelLayout {
 std::vector<std::array<int, 3>> mip_pyramid(const std::array<int, 3>& ncells);
 
 /// The layout of a level with coefficient grid `dims` and the given mips; `cell_ranges` adds 8 bytes per leaf
-/// block (LevelView::cell_range).
+/// block (LevelView::cell_range), `error_bounds` one float per node of every mip (LevelView::mip_err).
 PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vector<std::array<int, 3>>& mips,
-                                bool cell_ranges);
+                                bool cell_ranges, bool error_bounds = false, int coef_bits = 32);
 
 /// `view` (a level's own) with its arrays at `base` + the layout's offsets; `base` may be a device pointer.
 LevelView packed_view(const LevelView& view, const PackedLevelLayout& layout, const float* base);

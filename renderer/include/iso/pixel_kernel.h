@@ -57,6 +57,32 @@ struct PixelCounts {
   }
 };
 
+/// What a tile's hit pixels add to the error-bounded auto level's report (FrameStats::lod): the error bin and
+/// the first hit's level per hit pixel (at most 256 per tile: 16-bit counts), and the largest error.
+struct TileLodCounts {
+  static constexpr int kBins = 16;    ///< LodErrorStats::kBins
+  static constexpr int kLevels = 16;  ///< LodErrorStats::kLevels
+  std::uint16_t bins[kBins] = {};
+  std::uint16_t levels[kLevels] = {};
+  float max_px = 0;
+  /// LodErrorStats::bin_of: bin 0 exact, bin b ≤ 2^(b−9) px, the last one above.
+  ISO_HD_INLINE static int bin_of(float px) {
+    if (!(px > 0.0f)) return 0;
+    int b = 1;
+    float edge = 1.0f / 256.0f;
+    while (b < kBins - 1 && px > edge) {
+      ++b;
+      edge *= 2.0f;
+    }
+    return b;
+  }
+  ISO_HD_INLINE void add_hit(int level, float px) {
+    ++bins[bin_of(px)];
+    ++levels[level < kLevels ? level : kLevels - 1];
+    max_px = px > max_px ? px : max_px;
+  }
+};
+
 /// The per-frame constants and output pointers of the pixel body (host or device pointers, owned elsewhere).
 template <class T>
 struct PixelKernel {
@@ -73,7 +99,12 @@ struct PixelKernel {
 
   static constexpr int kAutoLevelValue = -1;
 
-  /// The level of the tile [x0, x1) × [y0, y1).
+  /// Whether the frame is the error-bounded auto level (shade_lod per pixel from the tile's level).
+  ISO_HD_INLINE bool error_bounded() const { return level == kAutoLevelValue && params.lod.budget_px > T(0); }
+
+  /// The level of the tile [x0, x1) × [y0, y1): fixed, or auto's (the error-bounded auto level's start level).
+  /// Auto: from the nearest box entry of the tile's corner and middle rays; where they all miss the box (which
+  /// other rays of the tile may still hit), from the eye's distance to the box.
   ISO_HD int tile_level(int x0, int y0, int x1, int y1) const {
     if (level != kAutoLevelValue) return level;
     double nearest = infinity_value<double>();
@@ -87,7 +118,28 @@ struct PixelKernel {
                  infinity_value<double>(), ta, tb))
           nearest = ta < nearest ? ta : nearest;
       }
-    return nearest < infinity_value<double>() ? lod_level(lod, nearest) : 0;
+    if (!(nearest < infinity_value<double>())) {
+      double d2 = 0;
+      for (int ax = 0; ax < 3; ++ax) {
+        const double e = camera_d.eye[ax];
+        const double out = e < 0.0 ? -e : (e > box_hi[ax] ? e - box_hi[ax] : 0.0);
+        d2 += out * out;
+      }
+      nearest = std::sqrt(d2);
+    }
+    return lod_level(lod, nearest);
+  }
+
+  /// Traces pixel (px, py) with the error-bounded auto level from level `start` of `views` (every level), writes
+  /// its outputs and adds its error to `lod_counts`.
+  template <int D, TraversalOrder Order = TraversalOrder::nearest_in_place>
+  ISO_HD void shade_lod(const LevelView* views, int start, int px, int py, PixelCounts& counts,
+                        TileLodCounts& lod_counts) const {
+    const Ray<T> ray = pixel_ray(camera, T(px), T(py));
+    LodTrace<T> lt;
+    const TraceResult<T> res = trace_ray_lod<T, D, Order>(views, start, params, ray, lt);
+    write(px, py, res, counts);
+    if (res.hit) lod_counts.add_hit(lt.first_level, static_cast<float>(lt.err_px));
   }
 
   /// Traces pixel (px, py) through `view` (the tile's level) and writes its outputs.

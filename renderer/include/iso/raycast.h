@@ -30,6 +30,16 @@ struct Shading {
   T background[3] = {T(0.06), T(0.07), T(0.09)};
 };
 
+/// The error-bounded auto level's per-frame constants (FrameRequest::lod_pixels): a coarse hit is kept while its
+/// possible displacement against level 0, over the size of a pixel at the hit, stays within budget_px.
+template <class T>
+struct LodBudget {
+  T budget_px = T(0);        ///< 0: no error-bounded refinement (fixed levels, or "fastest")
+  T pixel_per_dist = T(0);   ///< perspective: a pixel spans s·this·cos²θ world units at distance s (θ off axis)
+  T pixel_world = T(0);      ///< orthographic: a pixel's world size
+  Vec3<T> forward{T(0), T(0), T(1)};  ///< the view direction, for cos θ
+};
+
 /// Everything one ray needs besides the level itself.
 template <class T>
 struct TraceParams {
@@ -43,6 +53,17 @@ struct TraceParams {
   Vec3<T> domain_hi{T(1), T(1), T(1)};  ///< (nx−1, ny−1, nz−1) in index space
   ClipParams<T> clip;   ///< planes and crop box (clip_ray.h); inactive by default
   ColorParams<T> color; ///< colouring and caps (surface_color.h); fixed colours by default
+  LodBudget<T> lod;     ///< the error-bounded auto level's budget (trace_ray_lod)
+};
+
+/// One ray's state in the error-bounded auto level (trace_ray_lod), kept by the cell visitor of a coarse level.
+template <class T>
+struct LodRayState {
+  T eps = T(0);        ///< the current cell's error bound (its leaf block's mip_err)
+  T cell_a = T(0);     ///< the current cell's interval start (local t)
+  T refine_at = T(-1); ///< ≥ 0: go on from this local t at the next finer level
+  T err_px = T(0);     ///< the largest projected error of the hits kept
+  T pixel_scale = T(0);  ///< world size of a pixel per unit of distance along this ray (perspective)
 };
 
 /// What a ray returns: the first hit (depth = s, +inf when none) with its world normal −∇F/|∇F|, the composited
@@ -92,8 +113,11 @@ ISO_HD_INLINE void level_to_index(const LevelView& v, const Vec3<T>& q, T* idx) 
 
 namespace detail {
 
-/// The visitor run on each candidate cell: finds the surfaces' hits in the cell's interval in order.
-template <class T, int D>
+/// The visitor run on each candidate cell: finds the surfaces' hits in the cell's interval in order. `Lod`: a
+/// coarse level of the error-bounded auto level (trace_ray_lod): cells are candidates by their bounds widened
+/// by their error bound, a hit is kept only within the pixel budget, and a cell where level 0 may have a surface
+/// the coarse level does not show sends the ray on at the next finer level (lod->refine_at).
+template <class T, int D, bool Lod = false>
 struct CellVisitor {
   const LevelView& v;
   const TraceParams<T>& p;
@@ -106,13 +130,20 @@ struct CellVisitor {
   /// Per isovalue: false right after a hit, until F − ℓ has been seen outside its rounding band again. Keeps a
   /// plateau or a grazing touch from compositing one transparent surface many times.
   bool armed[4] = {true, true, true, true};
+  LodRayState<T>* lod = nullptr;  ///< Lod only
 
-  ISO_HD_INLINE void record_hit(const T* c, const T* u, T t, int iso) {
+  /// Records a hit; false (Lod only) when the hit is beyond the pixel budget: nothing is recorded and the ray
+  /// goes on from this cell at the next finer level.
+  ISO_HD_INLINE bool record_hit(const T* c, const T* u, T t, int iso) {
     // Gradient: local → index space (÷h) → world space (÷spacing).
     T g[3];
     cell_gradient<T, D>(c, u, g);
     const T inv_h = T(1) / T(v.h);
     Vec3<T> grad{g[0] * inv_h / p.spacing.x, g[1] * inv_h / p.spacing.y, g[2] * inv_h / p.spacing.z};
+    if (Lod && lod->eps > T(0) && !within_budget(grad, t)) {
+      lod->refine_at = lod->cell_a;
+      return false;
+    }
     Vec3<T> n = normalize(-grad);
     if (!out.hit) {
       out.hit = true;
@@ -126,6 +157,24 @@ struct CellVisitor {
     }
     t_last = t;
     armed[iso] = false;
+    return true;
+  }
+
+  /// Lod: whether a coarse hit at local t with world gradient `grad` is within the pixel budget. The level-0
+  /// surface lies within eps / |∇F| of it (to first order), which a pixel at the hit's distance turns into pixels.
+  ISO_HD_INLINE bool within_budget(const Vec3<T>& grad, T t) const {
+    const T g = length(grad);
+    const T pixel = p.lod.pixel_world > T(0) ? p.lod.pixel_world : (t_origin + t) * lod->pixel_scale;
+    const T err = lod->eps / (g * pixel);  // +inf for a vanishing gradient or pixel: refined
+    if (!(err <= p.lod.budget_px)) return false;
+    lod->err_px = err > lod->err_px ? err : lod->err_px;
+    return true;
+  }
+
+  /// Lod: the ray must go on at the next finer level from this cell (level 0 may have a surface here).
+  ISO_HD_INLINE bool refine_here() const {
+    lod->refine_at = lod->cell_a;
+    return true;
   }
 
   /// Shades a hit whose colour comes from the colour map (out of line: ISO_HD_COLD).
@@ -159,6 +208,15 @@ struct CellVisitor {
   ISO_HD bool operator()(int ci, int cj, int ck, T t0, T t1) {
     T c[kCoefs];
     T lo, hi;
+    if (Lod) {
+      // The cell's bounds widened by its block's error bound: a cell level 0 has a surface in stays a candidate.
+      const T eps = T(v.mip_err[0][cell_range_index(v, ci, cj, ck) >> 3]);
+      lod->eps = eps;
+      if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(v, p, ci, cj, ck, eps)) return false;
+      gather_cell_range<T, D>(v, ci, cj, ck, c, lo, hi);
+      if (p.cull && !p.isos.any_within(lo - eps, hi + eps)) return false;
+      return visit_gathered(c, lo, hi, ci, cj, ck, t0, t1);
+    }
     if (!gather_candidate(v, p, ci, cj, ck, c, lo, hi)) return false;
     return visit_gathered(c, lo, hi, ci, cj, ck, t0, t1);
   }
@@ -189,6 +247,7 @@ struct CellVisitor {
     T a = t0 - widen, b = t1 + widen;
     a = a > t_min ? a : t_min;
     b = b < t_max ? b : t_max;
+    if (Lod) lod->cell_a = a;
     // Past the last hit by more than the widening: the same root found again from a neighbouring cell's overlap
     // (or by march's bisection tolerance) must not composite twice.
     T start = t_last + (b - a) * T(1e-4) + widen;
@@ -210,7 +269,11 @@ struct CellVisitor {
         f_lo = F[q] < f_lo ? F[q] : f_lo;
         f_hi = F[q] > f_hi ? F[q] : f_hi;
       }
-      if (!p.isos.any_within(f_lo - zero_tol, f_hi + zero_tol)) return false;
+      if (!p.isos.any_within(f_lo - zero_tol, f_hi + zero_tol)) {
+        // Lod: the coarse polynomial has no surface here, but level 0's lies within eps of it.
+        if (Lod && lod->eps > T(0) && p.isos.any_within(f_lo - lod->eps, f_hi + lod->eps)) return refine_here();
+        return false;
+      }
     }
     T s_start = (start - a) / (b - a);
     for (int guard = 0; guard < 16; ++guard) {
@@ -253,10 +316,15 @@ struct CellVisitor {
           best_iso = i;
         }
       }
-      if (best_iso < 0) break;
+      if (best_iso < 0) {
+        // Lod: no coarse surface in a cell whose widened range holds an isovalue: level 0 may have one here. (Only
+        // before the cell's first hit: surfaces behind a kept translucent hit in the same cell are the level's.)
+        if (Lod && lod->eps > T(0) && guard == 0) return refine_here();
+        break;
+      }
       const T t = a + best * (b - a);
       const T u[3] = {u0[0] + best * (u1[0] - u0[0]), u0[1] + best * (u1[1] - u0[1]), u0[2] + best * (u1[2] - u0[2])};
-      record_hit(c, u, t, best_iso);
+      if (!record_hit(c, u, t, best_iso)) return true;  // Lod: beyond the budget, refined
       if (out.alpha >= T(0.995)) return true;
       s_start = best + T(1e-4) + widen / (b - a);
       if (!(s_start < T(1))) break;
@@ -267,14 +335,15 @@ struct CellVisitor {
   /// Whether cell (ci, cj, ck)'s stored range holds an isovalue. The margin, 1/1024 of the block's range and
   /// 4e-6 of its magnitude, is well above the rounding of the stored ranges and of the ray polynomial's hull
   /// test (whose tolerance, 4e-7 of the cell's largest coefficient, would otherwise need the gather).
-  ISO_HD_INLINE static bool cell_range_may_hold(const LevelView& v, const TraceParams<T>& p, int ci, int cj, int ck) {
+  ISO_HD_INLINE static bool cell_range_may_hold(const LevelView& v, const TraceParams<T>& p, int ci, int cj, int ck,
+                                                T widen_by = T(0)) {
     const long at = cell_range_index(v, ci, cj, ck);
     const int q = v.cell_range[at];
     const long block = at >> 3;
     const T blo = T(v.mip_min[0][block]), bhi = T(v.mip_max[0][block]);
     const T step = (bhi - blo) / T(kCellRangeSteps);
     const T mag = abs_value(blo) > abs_value(bhi) ? abs_value(blo) : abs_value(bhi);
-    const T margin = (bhi - blo) * T(1.0 / 1024) + mag * T(4e-6);
+    const T margin = (bhi - blo) * T(1.0 / 1024) + mag * T(4e-6) + widen_by;
     return p.isos.any_within(blo + T(q & 15) * step - margin, blo + T(q >> 4) * step + margin);
   }
 
@@ -332,7 +401,8 @@ struct CellVisitor {
         ++out.roots.roots;
         T u[3];
         local(best_t, u);
-        record_hit(c, u, best_t, best_iso);
+        if (Lod) lod->cell_a = a;
+        if (!record_hit(c, u, best_t, best_iso)) return true;  // Lod: beyond the budget, refined
         if (out.alpha >= T(0.995)) return true;
         // Continue after this hit for the surfaces behind it, on the sample grid beyond it.
         t_prev = best_t + T(1e-3) * step;
@@ -457,6 +527,65 @@ ISO_HD inline TraceResult<T> trace_ray(const LevelView& v, const TraceParams<T>&
   if (level_ray(v, p, ray, lr) && !(lr.entry.cap && trace_cap<T, D>(v, p, lr, ray.dir, out))) {
     detail::CellVisitor<T, D> visitor{v, p, lr.cell, ray.dir, T(0), lr.t_len, out, -infinity_value<T>(), lr.t_origin};
     traverse_level<Order>(v, lr.cell, p.isos, T(0), lr.t_len, p.cull, out.traversal, visitor);
+  }
+  finish_ray(p, out);
+  return out;
+}
+
+/// What the error-bounded auto level adds to a ray's result.
+template <class T>
+struct LodTrace {
+  int first_level = 0;  ///< the level of the first hit (0 without one)
+  T err_px = T(0);      ///< the largest projected error of its hits against level 0, in pixels
+};
+
+/// The error-bounded auto level (FrameRequest::lod_pixels): casts `ray` from level `start` of `views` (every
+/// level of the tree), the coarse levels traversed with their bounds widened by their error bounds. A coarse hit
+/// is kept while its possible displacement against level 0 stays within p.lod.budget_px pixels; otherwise, and
+/// wherever a candidate cell's coarse polynomial has no surface that level 0 may have, the ray goes on from that
+/// cell at the next finer level, down to level 0 (exact). So no surface of level 0 is lost, and every kept hit's
+/// error is known. The composite, the hit memory and the surfaces' armed state carry over between levels. Caps
+/// come from level 0.
+template <class T, int D, TraversalOrder Order = TraversalOrder::nearest_in_place>
+ISO_HD inline TraceResult<T> trace_ray_lod(const LevelView* views, int start, const TraceParams<T>& p,
+                                           const Ray<T>& ray, LodTrace<T>& lod_out) {
+  TraceResult<T> out;
+  out.depth = infinity_value<T>();
+  LevelRay<T> lr;
+  if (level_ray(views[0], p, ray, lr) && !(lr.entry.cap && trace_cap<T, D>(views[0], p, lr, ray.dir, out))) {
+    const T cos_theta = dot(ray.dir, p.lod.forward);
+    LodRayState<T> st;
+    st.pixel_scale = p.lod.pixel_per_dist * cos_theta * cos_theta;
+    T s_from = lr.t_origin;  // world distance where the current level starts
+    T t_last_world = -infinity_value<T>();
+    bool armed[4] = {true, true, true, true};
+    for (int j = start; j >= 0; --j) {
+      if (j != 0 && !level_ray(views[j], p, ray, lr)) break;
+      if (j == 0 && start != 0 && !level_ray(views[0], p, ray, lr)) break;
+      T t_lo = s_from - lr.t_origin;
+      t_lo = t_lo > T(0) ? t_lo : T(0);
+      if (!(t_lo <= lr.t_len)) break;
+      const bool had_hit = out.hit;
+      st.refine_at = T(-1);
+      if (j > 0) {
+        detail::CellVisitor<T, D, true> visitor{views[j], p, lr.cell, ray.dir, t_lo, lr.t_len, out,
+                                                t_last_world - lr.t_origin, lr.t_origin};
+        for (int i = 0; i < 4; ++i) visitor.armed[i] = armed[i];
+        visitor.lod = &st;
+        traverse_level<Order, true>(views[j], lr.cell, p.isos, t_lo, lr.t_len, p.cull, out.traversal, visitor);
+        t_last_world = lr.t_origin + visitor.t_last;
+        for (int i = 0; i < 4; ++i) armed[i] = visitor.armed[i];
+      } else {
+        detail::CellVisitor<T, D> visitor{views[0], p, lr.cell, ray.dir, t_lo, lr.t_len, out,
+                                          t_last_world - lr.t_origin, lr.t_origin};
+        for (int i = 0; i < 4; ++i) visitor.armed[i] = armed[i];
+        traverse_level<Order>(views[0], lr.cell, p.isos, t_lo, lr.t_len, p.cull, out.traversal, visitor);
+      }
+      if (out.hit && !had_hit) lod_out.first_level = j;
+      if (!(st.refine_at >= T(0))) break;
+      s_from = lr.t_origin + st.refine_at;
+    }
+    lod_out.err_px = st.err_px;
   }
   finish_ray(p, out);
   return out;

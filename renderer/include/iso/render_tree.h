@@ -39,6 +39,10 @@ struct BuildOptions {
   /// cells culled before their ray polynomial (15-25% off a frame), for ~19% more resident memory. Off: the
   /// tree of issue 2's 1.6× budget, the same images.
   bool cell_ranges = true;
+  /// Coefficients stored as float32 (32), or as 16- or 8-bit fixed point over each level's coefficient range
+  /// (half or a quarter of their memory). The bounds, cell ranges and error bounds are those of the rounded
+  /// coefficients, so culling stays exact for the field rendered; the rounding shows in BuildStats::error.
+  int coef_bits = 32;
   BuildProgressFn progress;
   /// Set from any thread to stop the build: it throws iso::Cancelled (thread_pool.h) within one plane's work.
   const std::atomic<bool>* cancel = nullptr;
@@ -76,9 +80,15 @@ struct Level {
   std::vector<std::array<int, 3>> mip_dims;
   PackedLevelLayout layout;
   BigVector<float> storage;
-  StoredArray<float> coef;
+  StoredArray<float> coef;                ///< float32 coefficients (empty once packed to fewer bits)
+  StoredArray<std::uint16_t> coef16;      ///< 16-bit ones (coef_bits 16): q_lo + q·q_step
+  StoredArray<std::uint8_t> coef8;        ///< 8-bit ones (coef_bits 8)
+  int coef_bits = 32;
+  float q_lo = 0, q_step = 0;             ///< the fixed point's offset and step (coef_bits < 32)
   std::vector<StoredArray<float>> mip_min, mip_max;
   StoredArray<std::uint8_t> cell_range;  ///< per cell, its range in nibbles of its leaf block's (LevelView); d ≥ 2
+  std::vector<StoredArray<float>> mip_err;  ///< per mip node, a bound of |F_level − F_0| (LevelView::mip_err); j ≥ 1
+  double max_error = 0;                     ///< the largest of them: max |F_level − F_0| is at most this
 
   Level() = default;
   Level(Level&&) = default;
@@ -88,8 +98,9 @@ struct Level {
 
   /// Sizes the level for coefficient grid `dims` with `ncells` cells: its mips, layout and one buffer for them
   /// all, written by the build (only the padding between arrays is zeroed here).
-  void allocate(const std::array<int, 3>& dims, const std::array<int, 3>& ncells, bool cell_ranges);
-  std::size_t coef_bytes() const { return coef.size() * sizeof(float); }
+  void allocate(const std::array<int, 3>& dims, const std::array<int, 3>& ncells, bool cell_ranges,
+                bool error_bounds = false, int coef_bits = 32);
+  std::size_t coef_bytes() const { return layout.coef_count * static_cast<std::size_t>(layout.coef_bits) / 8; }
   std::size_t bounds_bytes() const;
   std::size_t stored_bytes() const { return storage.size() * sizeof(float); }  ///< with the alignment padding
 };
@@ -97,6 +108,8 @@ struct Level {
 struct BuildStats {
   double prefilter_ms = 0, dwt_ms = 0, compress_ms = 0, bounds_ms = 0, total_ms = 0;  ///< total = the build
   double error_ms = 0;  ///< measuring `error` (after the build)
+  double lod_error_ms = 0;
+  double quantize_step = 0;  ///< level 0's fixed-point step (coef_bits < 32): its values are within step/2  ///< the coarse levels' error bounds against level 0 (part of the build)
   std::size_t detail_coefficients = 0, kept_details = 0;
   double compression_ratio = 1.0;   ///< all coefficients / kept coefficients (1 without compression)
   bool compressed = false;

@@ -21,7 +21,10 @@ enum : int { kColorFixed = 0, kColorValue = 1, kColorMeanCurvature = 2, kColorGa
 /// A second dataset's level 0, sampled at hits (look_inside.h's FrameRequest::second_tree): its coefficients and
 /// grid, on the device where the kernel runs (the CUDA backend points it at the resident copy).
 struct SampleView {
-  const float* coef = nullptr;
+  const float* coef = nullptr;  ///< or fixed point, as in LevelView
+  const std::uint16_t* coef16 = nullptr;
+  const std::uint8_t* coef8 = nullptr;
+  float q_lo = 0, q_step = 0;
   int dims[3] = {0, 0, 0};
   int ncells[3] = {0, 0, 0};
   double cell_lo[3] = {0, 0, 0};
@@ -36,7 +39,7 @@ ISO_HD_INLINE T sample_field_degree(const SampleView& s, const T* p) {
   for (int ax = 0; ax < 3; ++ax) q[ax] = p[ax] - T(s.cell_lo[ax]);  // level 0: h = 1
   locate_cell<T>(q, s.ncells, cell, u);
   T c[(D + 1) * (D + 1) * (D + 1)];
-  gather_cell<T, D>(s.coef, s.dims, cell[0], cell[1], cell[2], c);
+  gather_grid_cell<T, D>(s, cell[0], cell[1], cell[2], c);
   return cell_value<T, D>(c, u);
 }
 

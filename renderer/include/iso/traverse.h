@@ -106,14 +106,29 @@ enum class TraversalOrder {
   plain_stack,
 };
 
+/// Whether node `idx` of mip `m` may hold an isovalue: its bounds, widened by its error bound against level 0
+/// when `Widen` (the error-bounded auto level's coarse traversal: a node level 0 has a surface in is never
+/// culled; LevelView::mip_err).
+template <bool Widen, class T>
+ISO_HD_INLINE bool node_may_hold(const LevelView& v, const IsoSet<T>& isos, int m, long idx) {
+  T lo = T(v.mip_min[m][idx]), hi = T(v.mip_max[m][idx]);
+  if (Widen && v.mip_err[m] != nullptr) {
+    const T e = T(v.mip_err[m][idx]);
+    lo -= e;
+    hi += e;
+  }
+  return isos.any_within(lo, hi);
+}
+
 /// Visits, front to back, every cell whose block bounds (and all ancestors' bounds) hold an isovalue, calling
 /// visit(ci, cj, ck, t0, t1) with the cell's ray interval clipped to [t_min, t_max]. The visitor returns true to
-/// stop. With `cull` false every cell the ray crosses is visited (the "no optimisation" baseline).
+/// stop. With `cull` false every cell the ray crosses is visited (the "no optimisation" baseline). `Widen`: the
+/// bounds are widened by the level's error bounds (node_may_hold).
 ///
 /// Parametric (Revelles et al.): each stack entry carries the per-axis entry and exit parameters of its node,
 /// taken in the order the ray meets them; a child's are the parent's or the mid-plane's, and the mid-plane's is
 /// their average (t is linear in position), so no child needs a slab test of its own.
-template <TraversalOrder Order = TraversalOrder::nearest_in_place, class T, class Visitor>
+template <TraversalOrder Order = TraversalOrder::nearest_in_place, bool Widen = false, class T, class Visitor>
 ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, const IsoSet<T>& isos, T t_min, T t_max,
                                   bool cull, TraversalCounters& counters, Visitor&& visit) {
   struct Entry {
@@ -131,7 +146,7 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     root.i = root.j = root.k = 0;
     for (int ax = 0; ax < 3; ++ax) root_slab(v, ray, ax, root.t0[ax], root.t1[ax]);
     ++counters.nodes;
-    if (cull && !isos.any_within(T(v.mip_min[root.mip][0]), T(v.mip_max[root.mip][0]))) return;
+    if (cull && !node_may_hold<Widen>(v, isos, root.mip, 0)) return;
     stack[top++] = root;
   }
   const int mask = ray.sign_mask;
@@ -186,7 +201,7 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
             } else {
               ++counters.nodes;
               const long idx = child.i + static_cast<long>(cd[0]) * (child.j + static_cast<long>(cd[1]) * child.k);
-              if (!cull || isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) {
+              if (!cull || node_may_hold<Widen>(v, isos, child_mip, idx)) {
                 if (kExpandNearestInPlace && !have_next) {
                   next = child;
                   have_next = true;
