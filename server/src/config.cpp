@@ -77,6 +77,10 @@ void apply_option(DatasetSpec& spec, const std::string& key, const std::string& 
   } else if (key == "cell_ranges") {
     if (value != "on" && value != "off") throw std::invalid_argument(what + ": use on or off");
     spec.cell_ranges = value == "on";
+  } else if (key == "coef_bits") {
+    spec.coef_bits = parse_int(value, what);
+    if (spec.coef_bits != 32 && spec.coef_bits != 16 && spec.coef_bits != 8)
+      throw std::invalid_argument(what + ": use 32, 16 or 8");
   } else if (key == "preload") {
     std::stringstream ss(value);
     std::string part;
@@ -96,7 +100,7 @@ void apply_option(DatasetSpec& spec, const std::string& key, const std::string& 
     spec.load.series = value;
   } else {
     throw std::invalid_argument("dataset '" + spec.name + "': unknown option '" + key +
-                                "' (use spacing, dims, dtype, endian, downsample, mode, levels, cell_ranges, preload, "
+                                "' (use spacing, dims, dtype, endian, downsample, mode, levels, cell_ranges, coef_bits, preload, "
                                 "series)");
   }
 }

@@ -345,6 +345,7 @@ void DatasetRegistry::build_tree(const std::string& name, int degree) {
       opts.mode = entries_.at(name).spec.mode;
       opts.levels = entries_.at(name).spec.levels;
       opts.cell_ranges = entries_.at(name).spec.cell_ranges;
+      opts.coef_bits = entries_.at(name).spec.coef_bits;
     }
     std::string last_stage;
     int last_quarter = -1;

@@ -32,6 +32,9 @@ TEST(Config, DatasetSpecWithSpacingCommasAndPreload) {
   EXPECT_TRUE(t.cell_ranges);
   EXPECT_FALSE(parse_dataset_spec("sphere=synth:sphere:48,cell_ranges=off").cell_ranges);
   EXPECT_TRUE(parse_dataset_spec("sphere=synth:sphere:48,cell_ranges=on").cell_ranges);
+  EXPECT_EQ(t.coef_bits, 32);
+  EXPECT_EQ(parse_dataset_spec("sphere=synth:sphere:48,coef_bits=16").coef_bits, 16);
+  EXPECT_EQ(parse_dataset_spec("sphere=synth:sphere:48,coef_bits=8").coef_bits, 8);
 }
 
 TEST(Config, DatasetSpecErrors) {
@@ -48,6 +51,8 @@ TEST(Config, DatasetSpecErrors) {
   EXPECT_THROW(parse_dataset_spec("foot=/x.raw,spacing=1,2"), std::invalid_argument);
   EXPECT_THROW(parse_dataset_spec("foot=/x.raw,preload=4"), std::invalid_argument);
   EXPECT_THROW(parse_dataset_spec("foot=/x.raw,cell_ranges=maybe"), std::invalid_argument);
+  EXPECT_THROW(parse_dataset_spec("foot=/x.raw,coef_bits=12"), std::invalid_argument);
+  EXPECT_THROW(parse_dataset_spec("foot=/x.raw,coef_bits=sixteen"), std::invalid_argument);
 }
 
 TEST(Config, ByteSizes) {

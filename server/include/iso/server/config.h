@@ -24,6 +24,7 @@ struct DatasetSpec {
   SplineMode mode = SplineMode::interpolate;
   int levels = -1;
   bool cell_ranges = true;            ///< `cell_ranges=off`: the smaller tree (BuildOptions::cell_ranges)
+  int coef_bits = 32;                 ///< `coef_bits=16|8`: fixed-point coefficients (BuildOptions::coef_bits)
   std::vector<int> preload_degrees;  ///< trees built at start-up (the default dataset: degree 3)
 };
 
@@ -93,7 +94,7 @@ struct ServerConfig {
 };
 
 /// Parses `name=path[,key=value…]` (keys: spacing=sx,sy,sz dims=X,Y,Z dtype endian downsample mode levels
-/// cell_ranges=on|off preload=1,2,3 series=N|UID). A value may contain commas: text up to the next `key=` belongs to the previous key.
+/// cell_ranges=on|off coef_bits=32|16|8 preload=1,2,3 series=N|UID). A value may contain commas: text up to the next `key=` belongs to the previous key.
 /// Throws std::invalid_argument naming the problem.
 DatasetSpec parse_dataset_spec(const std::string& text);
 
