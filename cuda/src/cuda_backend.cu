@@ -64,15 +64,12 @@ __device__ __forceinline__ void band_tile(const PixelKernel<T>& k, const LevelVi
     PixelCounts c;
     // The plain-stack traversal: the CPU's nearest-child shortcut costs registers here (traverse.h).
     if constexpr (Lod) {
-      TileLodCounts mine;  // this pixel's: one hit at most, added to the tile's
-      k.template shade_lod<D, TraversalOrder::plain_stack>(views, level, px, py, c, mine);
+      const LodTrace<T> lt = k.template shade_lod<D, TraversalOrder::plain_stack>(views, level, px, py, c);
       if (c.hits) {
-        int b = 0, j = 0;
-        while (b < TileLodCounts::kBins - 1 && mine.bins[b] == 0) ++b;
-        while (j < TileLodCounts::kLevels - 1 && mine.levels[j] == 0) ++j;
-        atomicAdd(&lod_bins[b], 1u);
-        atomicAdd(&lod_levels[j], 1u);
-        atomicMax(&lod_max, __float_as_uint(mine.max_px));
+        const float err = static_cast<float>(lt.err_px);
+        atomicAdd(&lod_bins[TileLodCounts::bin_of(err)], 1u);
+        atomicAdd(&lod_levels[lt.first_level < TileLodCounts::kLevels ? lt.first_level : TileLodCounts::kLevels - 1], 1u);
+        atomicMax(&lod_max, __float_as_uint(err));
       }
     } else {
       k.template shade<D, TraversalOrder::plain_stack>(views[level], px, py, c);

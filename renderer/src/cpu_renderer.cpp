@@ -95,6 +95,9 @@ FrameStats CpuRenderer::render(const std::shared_ptr<const RenderTree>& tree_ptr
   return st;
 }
 
+static_assert(TileLodCounts::kBins == LodErrorStats::kBins && TileLodCounts::kLevels == LodErrorStats::kLevels,
+              "a tile's error counts add into the frame's bin by bin");
+
 namespace {
 
 /// Packets are square blocks of kPacketSide² pixels: 16 lanes, two AVX2 registers of floats (one AVX-512).
@@ -165,10 +168,12 @@ void CpuRenderer::render_typed(const RenderTree& tree, const FrameRequest& r, Fr
       for (int py = y0; py < y1; ++py) {
         if (py > y0 && control.should_stop()) return;
         for (int px = x0; px < x1; ++px) {
-          if (order_ == TraversalOrder::plain_stack)
-            kernel.template shade_lod<D, TraversalOrder::plain_stack>(views_.data(), level, px, py, ts.counts, ts.lod);
-          else
-            kernel.template shade_lod<D>(views_.data(), level, px, py, ts.counts, ts.lod);
+          const std::uint64_t hits = ts.counts.hits;
+          const LodTrace<T> lt =
+              order_ == TraversalOrder::plain_stack
+                  ? kernel.template shade_lod<D, TraversalOrder::plain_stack>(views_.data(), level, px, py, ts.counts)
+                  : kernel.template shade_lod<D>(views_.data(), level, px, py, ts.counts);
+          if (ts.counts.hits != hits) ts.lod.add_hit(lt.first_level, static_cast<float>(lt.err_px));
         }
       }
     } else if (order_ == TraversalOrder::plain_stack) {  // the CUDA kernel's path (cuda_backend.cu, render_band)

@@ -109,13 +109,6 @@ double LodErrorStats::bin_upper_px(int b) {
   return std::ldexp(1.0, b - 9);
 }
 
-int LodErrorStats::bin_of(double px) {
-  if (!(px > 0)) return 0;
-  for (int b = 1; b < kBins - 1; ++b)
-    if (px <= bin_upper_px(b)) return b;
-  return kBins - 1;
-}
-
 double LodErrorStats::quantile_px(double p) const {
   std::uint64_t total = 0;
   for (std::uint64_t n : bins) total += n;

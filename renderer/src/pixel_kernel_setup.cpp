@@ -109,7 +109,7 @@ PixelKernel<T> make_pixel_kernel(const RenderTree& tree, const FrameRequest& r) 
     b.budget_px = static_cast<T>(r.lod_pixels);
     const Camera& c = r.camera;
     if (c.orthographic) b.pixel_world = static_cast<T>(c.ortho_height / c.height);
-    else b.pixel_per_dist = static_cast<T>(2.0 * std::tan(c.fovy_deg * kPi / 360.0) / c.height);
+    else b.pixel_per_dist = static_cast<T>(k.lod.two_tan_half / c.height);
     b.forward = k.camera.f;
   }
   for (int ax = 0; ax < 3; ++ax) k.box_hi[ax] = (dims[ax] - 1) * sp[ax];

@@ -142,7 +142,6 @@ struct LodErrorStats {
   std::array<std::uint64_t, kLevels> level_pixels{};  ///< hit pixels by the level of their first hit
   double max_px = 0;
   static double bin_upper_px(int b);  ///< the bin's upper edge (0 for bin 0, +inf for the last)
-  static int bin_of(double px);
   /// The p-quantile (0..1) of the hit pixels' error, as the upper edge of its bin (so never below the true
   /// quantile), capped by max_px; 0 without hit pixels.
   double quantile_px(double p) const;

@@ -65,7 +65,7 @@ struct TileLodCounts {
   std::uint16_t bins[kBins] = {};
   std::uint16_t levels[kLevels] = {};
   float max_px = 0;
-  /// LodErrorStats::bin_of: bin 0 exact, bin b ≤ 2^(b−9) px, the last one above.
+  /// The bin of an error (LodErrorStats::bins): 0 exact, b ≤ 2^(b−9) px, the last one above.
   ISO_HD_INLINE static int bin_of(float px) {
     if (!(px > 0.0f)) return 0;
     int b = 1;
@@ -130,16 +130,15 @@ struct PixelKernel {
     return lod_level(lod, nearest);
   }
 
-  /// Traces pixel (px, py) with the error-bounded auto level from level `start` of `views` (every level), writes
-  /// its outputs and adds its error to `lod_counts`.
+  /// Traces pixel (px, py) with the error-bounded auto level from level `start` of `views` (every level) and
+  /// writes its outputs; returns the level of its first hit and its error (for TileLodCounts; counts.hits says
+  /// whether it hit).
   template <int D, TraversalOrder Order = TraversalOrder::nearest_in_place>
-  ISO_HD void shade_lod(const LevelView* views, int start, int px, int py, PixelCounts& counts,
-                        TileLodCounts& lod_counts) const {
+  ISO_HD LodTrace<T> shade_lod(const LevelView* views, int start, int px, int py, PixelCounts& counts) const {
     const Ray<T> ray = pixel_ray(camera, T(px), T(py));
     LodTrace<T> lt;
-    const TraceResult<T> res = trace_ray_lod<T, D, Order>(views, start, params, ray, lt);
-    write(px, py, res, counts);
-    if (res.hit) lod_counts.add_hit(lt.first_level, static_cast<float>(lt.err_px));
+    write(px, py, trace_ray_lod<T, D, Order>(views, start, params, ray, lt), counts);
+    return lt;
   }
 
   /// Traces pixel (px, py) through `view` (the tile's level) and writes its outputs.
