@@ -207,28 +207,24 @@ struct CellVisitor {
     T lo, hi;
     if (Lod) {
       // The cell's bounds widened by its block's error bound: a cell level 0 has a surface in stays a candidate.
-      const T eps = T(v.mip_err[0][cell_range_index(v, ci, cj, ck) >> 3]);
-      lod->eps = eps;
-      if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(v, p, ci, cj, ck, eps)) return false;
-      gather_cell_range<T, D>(v, ci, cj, ck, c, lo, hi);
-      if (p.cull && !p.isos.any_within(lo - eps, hi + eps)) return false;
-      return visit_gathered(c, lo, hi, ci, cj, ck, t0, t1);
+      lod->eps = T(v.mip_err[0][cell_range_index(v, ci, cj, ck) >> 3]);
     }
-    if (!gather_candidate(v, p, ci, cj, ck, c, lo, hi)) return false;
+    if (!gather_candidate(v, p, ci, cj, ck, c, lo, hi, Lod ? lod->eps : T(0))) return false;
     return visit_gathered(c, lo, hi, ci, cj, ck, t0, t1);
   }
 
   /// The part of a cell's test that does not depend on the ray: its stored range, then its gathered
   /// coefficients' range, against the isovalues. False: no ray polynomial in the cell can hold one. (The CPU's
-  /// packets run it once for all their rays in the cell, then visit_gathered per ray.)
+  /// packets run it once for all their rays in the cell, then visit_gathered per ray.) `widen_by`: both ranges
+  /// widened by it (a coarse level's error bound, for the error-bounded auto level).
   ISO_HD_INLINE static bool gather_candidate(const LevelView& v, const TraceParams<T>& p, int ci, int cj, int ck,
-                                             T* c, T& lo, T& hi) {
+                                             T* c, T& lo, T& hi, T widen_by = T(0)) {
     // The cell's own Bernstein range (stored in nibbles of its block's) bounds every ray polynomial in the cell
     // (convex hull): a cell it rejects is one the ray polynomial's hull would reject, so it is skipped before
     // its coefficients are even gathered.
-    if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(v, p, ci, cj, ck)) return false;
+    if (p.cull && v.cell_range != nullptr && !cell_range_may_hold(v, p, ci, cj, ck, widen_by)) return false;
     gather_cell_range<T, D>(v, ci, cj, ck, c, lo, hi);
-    return !p.cull || p.isos.any_within(lo, hi);
+    return !p.cull || p.isos.any_within(lo - widen_by, hi + widen_by);
   }
 
   /// The ray's part: its polynomial through the gathered cell (coefficients c, range [lo, hi]) on [t0, t1], and
