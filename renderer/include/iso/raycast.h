@@ -532,24 +532,6 @@ struct LodTrace {
   T err_px = T(0);      ///< the largest projected error of its hits against level 0, in pixels
 };
 
-namespace detail {
-
-/// One level's part of trace_ray_lod: the visitor on level `v` from local t_lo on, with the ray's armed state
-/// carried in and out; returns the world distance of its last composited hit. `Lod`: a coarse level (widened
-/// traversal, the budget in `st`).
-template <class T, int D, bool Lod, TraversalOrder Order>
-ISO_HD_INLINE T trace_level_from(const LevelView& v, const TraceParams<T>& p, const LevelRay<T>& lr, const Vec3<T>& dir,
-                                 T t_lo, T t_last_world, bool* armed, LodRayState<T>* st, TraceResult<T>& out) {
-  CellVisitor<T, D, Lod> visitor{v, p, lr.cell, dir, t_lo, lr.t_len, out, t_last_world - lr.t_origin, lr.t_origin};
-  for (int i = 0; i < 4; ++i) visitor.armed[i] = armed[i];
-  visitor.lod = st;
-  traverse_level<Order, Lod>(v, lr.cell, p.isos, t_lo, lr.t_len, p.cull, out.traversal, visitor);
-  for (int i = 0; i < 4; ++i) armed[i] = visitor.armed[i];
-  return lr.t_origin + visitor.t_last;
-}
-
-}  // namespace detail
-
 /// The error-bounded auto level (FrameRequest::lod_pixels): casts `ray` from level `start` of `views` (every
 /// level of the tree), the coarse levels traversed with their bounds widened by their error bounds. A coarse hit
 /// is kept while its possible displacement against level 0 stays within p.lod.budget_px pixels; otherwise, and
@@ -571,17 +553,29 @@ ISO_HD inline TraceResult<T> trace_ray_lod(const LevelView* views, int start, co
     T t_last_world = -infinity_value<T>();
     bool armed[4] = {true, true, true, true};
     for (int j = start; j >= 0; --j) {
-      // lr holds level 0's ray (from the cap's test) only until another level's replaces it.
-      if ((j != 0 || start != 0) && !level_ray(views[j], p, ray, lr)) break;
+      if (j != 0 && !level_ray(views[j], p, ray, lr)) break;
+      if (j == 0 && start != 0 && !level_ray(views[0], p, ray, lr)) break;
       T t_lo = s_from - lr.t_origin;
       t_lo = t_lo > T(0) ? t_lo : T(0);
       if (!(t_lo <= lr.t_len)) break;
       const bool had_hit = out.hit;
       st.refine_at = T(-1);
-      t_last_world = j > 0 ? detail::trace_level_from<T, D, true, Order>(views[j], p, lr, ray.dir, t_lo, t_last_world,
-                                                                         armed, &st, out)
-                           : detail::trace_level_from<T, D, false, Order>(views[0], p, lr, ray.dir, t_lo, t_last_world,
-                                                                          armed, &st, out);
+      // Two visitors, not one helper for both: with a shared helper the device's double degree-3 kernel spilled
+      // 56 B more (cuda/resource_budget.cmake).
+      if (j > 0) {
+        detail::CellVisitor<T, D, true> visitor{views[j], p, lr.cell, ray.dir, t_lo, lr.t_len, out,
+                                                t_last_world - lr.t_origin, lr.t_origin};
+        for (int i = 0; i < 4; ++i) visitor.armed[i] = armed[i];
+        visitor.lod = &st;
+        traverse_level<Order, true>(views[j], lr.cell, p.isos, t_lo, lr.t_len, p.cull, out.traversal, visitor);
+        t_last_world = lr.t_origin + visitor.t_last;
+        for (int i = 0; i < 4; ++i) armed[i] = visitor.armed[i];
+      } else {
+        detail::CellVisitor<T, D> visitor{views[0], p, lr.cell, ray.dir, t_lo, lr.t_len, out,
+                                          t_last_world - lr.t_origin, lr.t_origin};
+        for (int i = 0; i < 4; ++i) visitor.armed[i] = armed[i];
+        traverse_level<Order>(views[0], lr.cell, p.isos, t_lo, lr.t_len, p.cull, out.traversal, visitor);
+      }
       if (out.hit && !had_hit) lod_out.first_level = j;
       if (!(st.refine_at >= T(0))) break;
       s_from = lr.t_origin + st.refine_at;
