@@ -215,39 +215,32 @@ void WsSession::handle_pick(const proto::PickRequest& pick) {
   const auto& cam = last->request.frame.camera;
   // Which coordinate is off (pick_pixel's error names the pixel, not the field).
   const std::string field = pick.x < 0 || pick.x >= cam.width ? "x" : (pick.y < 0 || pick.y >= cam.height ? "y" : "");
-  // The frame's tree, if it is still alive; else the registry's (rebuilt if the budget evicted it meanwhile).
-  TreeFuture tf;
-  if (TreePtr alive = last->rendered_tree.lock()) {
-    std::promise<TreePtr> p;
-    p.set_value(std::move(alive));
-    tf = p.get_future().share();
-  } else {
-    try {
-      tf = service_.registry().tree(last->request.dataset, last->request.degree);
-    } catch (const std::exception& e) {
-      return send_error(proto::ErrorCode::internal, e.what(), pick.id);
-    }
-    if (tf.wait_for(std::chrono::seconds(0)) != std::future_status::ready)
-      return send_error(proto::ErrorCode::busy, "the dataset's tree is being built again; retry the pick", pick.id);
-  }
-  // The second dataset's tree likewise: the frame's if alive, else the registry's at the frame's degree.
-  TreeFuture second;
-  if (!last->request.second_dataset.empty()) {
-    if (TreePtr alive = last->rendered_second_tree.lock()) {
+  // A tree the frame rendered with, if it is still alive; else the registry's at the frame's degree (rebuilt if the
+  // budget evicted it meanwhile: then the pick is answered busy). False: an error was sent, naming `error_field`.
+  auto frame_tree = [&](const std::weak_ptr<const RenderTree>& rendered, const std::string& dataset,
+                        const std::string& what, const std::string& error_field, TreeFuture& out) {
+    if (TreePtr alive = rendered.lock()) {
       std::promise<TreePtr> p;
       p.set_value(std::move(alive));
-      second = p.get_future().share();
-    } else {
-      try {
-        second = service_.registry().tree(last->request.second_dataset, last->request.degree);
-      } catch (const std::exception& e) {
-        return send_error(proto::ErrorCode::internal, e.what(), pick.id, "second_dataset");
-      }
-      if (second.wait_for(std::chrono::seconds(0)) != std::future_status::ready)
-        return send_error(proto::ErrorCode::busy, "the second dataset's tree is being built again; retry the pick",
-                          pick.id, "second_dataset");
+      out = p.get_future().share();
+      return true;
     }
-  }
+    try {
+      out = service_.registry().tree(dataset, last->request.degree);
+    } catch (const std::exception& e) {
+      send_error(proto::ErrorCode::internal, e.what(), pick.id, error_field);
+      return false;
+    }
+    if (out.wait_for(std::chrono::seconds(0)) == std::future_status::ready) return true;
+    send_error(proto::ErrorCode::busy, what + " is being built again; retry the pick", pick.id, error_field);
+    return false;
+  };
+  TreeFuture tf, second;
+  if (!frame_tree(last->rendered_tree, last->request.dataset, "the dataset's tree", "", tf)) return;
+  if (!last->request.second_dataset.empty() &&
+      !frame_tree(last->rendered_second_tree, last->request.second_dataset, "the second dataset's tree",
+                  "second_dataset", second))
+    return;
   const bool posted = service_.scheduler().post_pick([weak, tf, second, job = std::move(*last), pick, field]() mutable {
     auto c = weak.lock();
     if (!c) return;
