@@ -28,7 +28,7 @@ std::vector<std::array<int, 3>> mip_pyramid(const std::array<int, 3>& ncells) {
 }
 
 PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vector<std::array<int, 3>>& mips,
-                                bool cell_ranges, bool error_bounds, int coef_bits) {
+                                bool cell_ranges, bool error_bounds, int coef_bits, bool compact_bounds) {
   if (mips.empty() || mips.size() > static_cast<std::size_t>(kMaxMips))
     throw std::length_error("a level needs 1 to " + std::to_string(kMaxMips) + " mips, not " +
                             std::to_string(mips.size()));
@@ -39,8 +39,15 @@ PackedLevelLayout packed_layout(const std::array<int, 3>& dims, const std::vecto
   p.coef_bits = coef_bits;
   // Fixed-point coefficients take 2 or 1 bytes each: their region is counted in whole floats.
   std::size_t at = padded((p.coef_count * static_cast<std::size_t>(coef_bits) + 31) / 32);
+  p.compact_bounds = compact_bounds;
   for (int m = 0; m < p.mip_count; ++m) {
     p.mip_count_of[m] = count(mips[static_cast<std::size_t>(m)]);
+    if (compact_bounds) {
+      // A pair of codes per node: 2 bytes (8-bit leaf codes) or 4 bytes (16-bit).
+      p.mip_q[m] = at;
+      at += padded(leaf_codes_8bit(p, m) ? (p.mip_count_of[m] + 1) / 2 : p.mip_count_of[m]);
+      continue;
+    }
     p.mip_min[m] = at;
     at += padded(p.mip_count_of[m]);
     p.mip_max[m] = at;
@@ -67,10 +74,14 @@ LevelView packed_view(const LevelView& view, const PackedLevelLayout& p, const f
   v.coef = p.coef_bits == 32 ? base + p.coef : nullptr;
   v.coef16 = p.coef_bits == 16 ? reinterpret_cast<const std::uint16_t*>(base + p.coef) : nullptr;
   v.coef8 = p.coef_bits == 8 ? reinterpret_cast<const std::uint8_t*>(base + p.coef) : nullptr;
-  for (int m = 0; m < p.mip_count; ++m) {
-    v.mip_min[m] = base + p.mip_min[m];
-    v.mip_max[m] = base + p.mip_max[m];
+  v.leaf_q8 = nullptr;
+  for (int m = 0; m < kMaxMips; ++m) {
+    const bool here = m < p.mip_count;
+    v.mip_min[m] = here && !p.compact_bounds ? base + p.mip_min[m] : nullptr;
+    v.mip_max[m] = here && !p.compact_bounds ? base + p.mip_max[m] : nullptr;
+    v.mip_q16[m] = here && p.compact_bounds && !leaf_codes_8bit(p, m) ? reinterpret_cast<const std::uint16_t*>(base + p.mip_q[m]) : nullptr;
   }
+  if (p.compact_bounds && p.mip_count > 1) v.leaf_q8 = reinterpret_cast<const std::uint8_t*>(base + p.mip_q[0]);
   v.cell_range = p.has_cell_range ? reinterpret_cast<const std::uint8_t*>(base + p.cell_range) : nullptr;
   for (int m = 0; m < kMaxMips; ++m) v.mip_err[m] = p.has_error && m < p.mip_count ? base + p.mip_err[m] : nullptr;
   return v;

@@ -11,11 +11,11 @@
 namespace iso {
 
 void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& cells, bool cell_ranges,
-                     bool error_bounds, int bits) {
+                     bool error_bounds, int bits, bool compact_bounds) {
   dims = grid;
   ncells = cells;
   mip_dims = mip_pyramid(cells);
-  layout = packed_layout(grid, mip_dims, cell_ranges, error_bounds, bits);
+  layout = packed_layout(grid, mip_dims, cell_ranges, error_bounds, bits, compact_bounds);
   coef_bits = bits;
   // Not zeroed (BigAllocator): the build writes every array in full, so only the padding is touched here.
   storage = BigVector<float>(layout.total_floats);
@@ -29,9 +29,24 @@ void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& c
   // The coefficients' region's padding (its last float may hold only part of a 16- or 8-bit code).
   std::size_t end = layout.coef + (layout.coef_count * static_cast<std::size_t>(bits) + 31) / 32;
   if (bits < 32) zero_to(end - 1, end);
-  mip_min.assign(static_cast<std::size_t>(layout.mip_count), {});
-  mip_max.assign(static_cast<std::size_t>(layout.mip_count), {});
+  mip_min.assign(compact_bounds ? 0 : static_cast<std::size_t>(layout.mip_count), {});
+  mip_max.assign(compact_bounds ? 0 : static_cast<std::size_t>(layout.mip_count), {});
+  mip_q16.assign(compact_bounds ? static_cast<std::size_t>(layout.mip_count) : 0, {});
+  leaf_q8 = {};
   for (int m = 0; m < layout.mip_count; ++m) {
+    if (compact_bounds) {
+      zero_to(end, layout.mip_q[m]);
+      const std::size_t pairs = layout.mip_count_of[m];
+      if (leaf_codes_8bit(layout, m)) {
+        leaf_q8 = {reinterpret_cast<std::uint8_t*>(base + layout.mip_q[m]), 2 * pairs};
+        end = layout.mip_q[m] + (pairs + 1) / 2;
+        if (pairs % 2 == 1) zero_to(end - 1, end);
+      } else {
+        mip_q16[static_cast<std::size_t>(m)] = {reinterpret_cast<std::uint16_t*>(base + layout.mip_q[m]), 2 * pairs};
+        end = layout.mip_q[m] + pairs;
+      }
+      continue;
+    }
     zero_to(end, layout.mip_min[m]);
     mip_min[static_cast<std::size_t>(m)] = {base + layout.mip_min[m], layout.mip_count_of[m]};
     zero_to(layout.mip_min[m] + layout.mip_count_of[m], layout.mip_max[m]);
@@ -61,6 +76,8 @@ void Level::allocate(const std::array<int, 3>& grid, const std::array<int, 3>& c
 std::size_t Level::bounds_bytes() const {
   std::size_t b = 0;
   for (std::size_t m = 0; m < mip_min.size(); ++m) b += (mip_min[m].size() + mip_max[m].size()) * sizeof(float);
+  for (const auto& q : mip_q16) b += q.size() * sizeof(std::uint16_t);
+  b += leaf_q8.size();
   for (const auto& e : mip_err) b += e.size() * sizeof(float);
   return b + cell_range.size();
 }
@@ -83,6 +100,8 @@ LevelView RenderTree::view(int j) const {
   v.degree = degree_;
   v.q_lo = l.q_lo;
   v.q_step = l.q_step;
+  v.b_lo = l.b_lo;
+  v.b_top = l.b_top;
   v.mip_count = l.layout.mip_count;
   for (int m = 0; m < v.mip_count; ++m)
     for (int ax = 0; ax < 3; ++ax) v.mip_dims[m][ax] = l.mip_dims[static_cast<std::size_t>(m)][ax];

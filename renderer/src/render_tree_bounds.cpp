@@ -68,8 +68,12 @@ void fold_z(int taps, const float* const* src, const float* w, std::size_t count
 // Each task covers a tile of cell layers × a strip of cell rows, so that its ring ((d+1)³ strip planes, ~1 MiB
 // at d = 3 and 512 cells per row) stays in cache: with whole planes the ring was 64 MiB at 512³, every z pass
 // went to memory, and the pass cost 13× more per doubling instead of 8×.
+//
+// `against_mn`/`against_mx` (optional, one pair per leaf block, each holding the block's range): the cell ranges
+// are quantized against these instead of the blocks' own ranges (a compact tree's decoded, wider leaf bounds).
 template <int D>
-void leaf_bounds(Level& level, std::array<int, 3> nb, StoredArray<float> out_mn, StoredArray<float> out_mx) {
+void leaf_bounds(Level& level, std::array<int, 3> nb, StoredArray<float> out_mn, StoredArray<float> out_mx,
+                 const float* against_mn = nullptr, const float* against_mx = nullptr) {
   const int dx = level.dims[0], dy = level.dims[1];
   const int ncx = level.ncells[0], ncy = level.ncells[1], ncz = level.ncells[2];
   constexpr int R = D + 1;
@@ -183,8 +187,11 @@ void leaf_bounds(Level& level, std::array<int, 3> nb, StoredArray<float> out_mn,
                 const std::size_t p = static_cast<std::size_t>(jr) * ncx + i;
                 const std::size_t q = static_cast<std::size_t>((j0 + jr) / 2) * nb[0] + i / 2;
                 const float slack = rounding_slack(om[q], ox[q]);
+                const std::size_t at = plane_blocks * static_cast<std::size_t>(k / 2) + q;
+                const float blo = against_mn != nullptr ? against_mn[at] : om[q];
+                const float bhi = against_mx != nullptr ? against_mx[at] : ox[q];
                 level.cell_range[static_cast<std::size_t>(cell_range_index(nb.data(), i, j0 + jr, kk))] =
-                    quantize_cell_range(cmn[p] - slack, cmx[p] + slack, om[q], ox[q]);
+                    quantize_cell_range(cmn[p] - slack, cmx[p] + slack, blo, bhi);
               }
           }
       }
@@ -219,6 +226,16 @@ void reduce_mip(StoredArray<const float> mn, StoredArray<const float> mx, std::a
 void build_leaf_bounds(Level& level, int degree) {
   dispatch_degree(degree, [&](auto deg) {
     leaf_bounds<decltype(deg)::value>(level, level.mip_dims[0], level.mip_min[0], level.mip_max[0]);
+  });
+}
+
+void build_cell_ranges_against(Level& level, int degree, StoredArray<const float> block_lo, StoredArray<const float> block_hi) {
+  if (level.cell_range.empty()) return;
+  // The pass also recomputes the blocks' own bounds: into scratch, as the level's own stay as they are.
+  std::vector<float> mn(block_lo.size()), mx(block_lo.size());
+  dispatch_degree(degree, [&](auto deg) {
+    leaf_bounds<decltype(deg)::value>(level, level.mip_dims[0], {mn.data(), mn.size()}, {mx.data(), mx.size()},
+                                      block_lo.data(), block_hi.data());
   });
 }
 

@@ -322,7 +322,11 @@ std::shared_ptr<const RenderTree> RenderTree::build(const Volume& volume, const 
   st.error_ms = ms_since(t0);
   if (opt.coef_bits != 32) {
     st.quantize_step = tree->levels_[0].q_step;
-    for (Level& l : tree->levels_) detail::pack_coefficients(l);
+    t0 = Clock::now();
+    report("compact bounds", 0.0);
+    for (Level& l : tree->levels_) detail::pack_compact(l, opt.degree);
+    st.pack_ms = ms_since(t0);
+    st.total_ms += st.pack_ms;
   }
   report("done", 1.0);
   return tree;

@@ -16,9 +16,13 @@ void build_leaf_bounds(Level& level, int degree);
 /// Rounds the level's float coefficients to `bits`-bit (16 or 8) fixed point over their range, in place (each
 /// becomes dequantize(q_lo, q_step, q)), and records the fixed point in the level (render_tree_quantize.cpp).
 void quantize_in_place(Level& level, int bits);
-/// Repacks a level rounded by quantize_in_place with the codes in place of the floats (after everything that
-/// reads the float coefficients at build time).
-void pack_coefficients(Level& level);
+/// Repacks a level rounded by quantize_in_place with the codes in place of the float coefficients and compact
+/// bounds (16-bit codes, 8-bit for the leaf blocks, rounded outwards) in place of the float mips, its cell ranges
+/// requantized against the decoded leaf bounds. After everything that reads the floats at build time.
+void pack_compact(Level& level, int degree);
+/// The cell ranges of build_bounds quantized against `block_lo`/`block_hi` (one per leaf block, each holding
+/// the block's range) instead of the blocks' own bounds; the level's mips are left as they are.
+void build_cell_ranges_against(Level& level, int degree, StoredArray<const float> block_lo, StoredArray<const float> block_hi);
 
 /// Each coarse level's error bounds against level 0 (Level::mip_err, render_tree_error.cpp), from the levels as
 /// stored: levels[j] for j ≥ 1 must have been allocated with them.

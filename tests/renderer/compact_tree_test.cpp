@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "iso/bspline.h"
 #include "iso/cell_poly.h"
@@ -65,9 +66,13 @@ TEST(CompactTree, CoefficientMemoryShrinksWithTheBits) {
   const std::size_t c32 = f32->level(0).coef_bytes(), c16 = f16->level(0).coef_bytes(), c8 = f8->level(0).coef_bytes();
   EXPECT_EQ(c16 * 2, c32);
   EXPECT_EQ(c8 * 4, c32);
-  // Only the coefficients shrink: the bounds are the same size (and the whole tree with them).
-  EXPECT_EQ(f16->level(0).bounds_bytes(), f32->level(0).bounds_bytes());
-  EXPECT_LT(f16->resident_bytes(), f32->resident_bytes() - c32 / 2 + c32 / 8);
+  // The bounds shrink too (compact codes: 2 bytes a leaf block instead of 8, 4 above instead of 8), and the
+  // same for both widths; the cell ranges stay 8 bytes a leaf block.
+  const std::size_t b32 = f32->level(0).bounds_bytes(), b16 = f16->level(0).bounds_bytes();
+  EXPECT_EQ(f8->level(0).bounds_bytes(), b16);
+  EXPECT_LT(b16, b32 * 65 / 100);
+  EXPECT_GT(b16, b32 / 2);
+  EXPECT_LT(f16->resident_bytes(), f32->resident_bytes() - c32 / 2 - b32 / 3);
   EXPECT_LT(f8->resident_bytes(), f16->resident_bytes());
 }
 
@@ -91,15 +96,23 @@ TEST(CompactTree, CullingStaysExactForTheStoredField) {
   }
 }
 
-// Every leaf block's bounds hold the Bernstein coefficients of its cells as stored (decoded from the codes), so
-// they bound the field that is rendered, not the float coefficients before rounding.
-TEST(CompactTree, BlockBoundsHoldTheStoredCellsBernsteinCoefficients) {
-  const Volume v = test::random_volume({23, 19, 21}, 9);
-  auto tree = build(v, 3, 8);
-  const LevelView view = tree->view(0);
+// Every node's bounds, decoded from its compact codes, hold the Bernstein coefficients of its cells as stored
+// (decoded from the coefficient codes), with nothing to spare: so they bound the field that is rendered, not the
+// float coefficients before rounding, and the codes round outwards (a code rounded inwards cuts a block's range
+// by up to a step). Each cell's range (nibbles of its leaf block's decoded bounds) holds its own coefficients.
+void expect_bounds_hold_stored_cells(const RenderTree& tree, int j, const char* what) {
+  const LevelView view = tree.view(j);
+  ASSERT_TRUE(view.mip_min[0] == nullptr && view.mip_q16[view.mip_count - 1] != nullptr) << what << ": not compact";
   float B[4][4] = {};
   bspline_bernstein_matrix<float>(3, B);
-  std::size_t outside = 0;
+  // The true range of every node of every mip, from its cells' Bernstein coefficients.
+  std::vector<std::vector<double>> true_lo(view.mip_count), true_hi(view.mip_count);
+  for (int m = 0; m < view.mip_count; ++m) {
+    const std::size_t n = static_cast<std::size_t>(view.mip_dims[m][0]) * view.mip_dims[m][1] * view.mip_dims[m][2];
+    true_lo[m].assign(n, INFINITY);
+    true_hi[m].assign(n, -INFINITY);
+  }
+  std::size_t outside_cells = 0;
   for (int k = 0; k < view.ncells[2]; ++k)
     for (int j = 0; j < view.ncells[1]; ++j)
       for (int i = 0; i < view.ncells[0]; ++i) {
@@ -127,12 +140,47 @@ TEST(CompactTree, BlockBoundsHoldTheStoredCellsBernsteinCoefficients) {
               for (int a = 0; a < 4; ++a) s += B[r][a] * t2[x + 4 * (y + 4 * a)];
               t3[x + 4 * (y + 4 * r)] = s;
             }
-        const long block = i / 2 + static_cast<long>(view.mip_dims[0][0]) * (j / 2 + static_cast<long>(view.mip_dims[0][1]) * (k / 2));
-        const double lo = view.mip_min[0][block], hi = view.mip_max[0][block];
-        const double tol = 1e-5 * std::max(std::fabs(lo), std::fabs(hi));
-        for (double b : t3) outside += b < lo - tol || b > hi + tol;
+        const auto [mn, mx] = std::minmax_element(std::begin(t3), std::end(t3));
+        for (int m = 0; m < view.mip_count; ++m) {
+          const int s = m + 1;  // mip m's node holds 2^(m+1) cells per axis
+          const long node = (i >> s) + static_cast<long>(view.mip_dims[m][0]) * ((j >> s) + static_cast<long>(view.mip_dims[m][1]) * (k >> s));
+          true_lo[m][node] = std::min(true_lo[m][node], *mn);
+          true_hi[m][node] = std::max(true_hi[m][node], *mx);
+        }
+        // The cell's range as the per-ray code reads it (raycast.h's cell_range_may_hold, without its margin).
+        if (view.cell_range != nullptr) {
+          float blo, bhi;
+          node_bounds(view, 0, i >> 1, j >> 1, k >> 1, cell_range_index(view, i, j, k) >> 3, blo, bhi);
+          const int q = view.cell_range[cell_range_index(view, i, j, k)];
+          const double step = (static_cast<double>(bhi) - blo) / kCellRangeSteps;
+          const double tol = 1e-6 * std::max(std::fabs(blo), std::fabs(bhi));
+          outside_cells += *mn < blo + (q & 15) * step - tol || *mx > blo + (q >> 4) * step + tol;
+        }
       }
-  EXPECT_EQ(outside, 0u);
+  EXPECT_EQ(outside_cells, 0u) << what;
+  for (int m = 0; m < view.mip_count; ++m) {
+    std::size_t outside = 0;
+    for (std::size_t n = 0; n < true_lo[m].size(); ++n) {
+      if (!std::isfinite(true_lo[m][n])) continue;  // a node past the last cell
+      float lo, hi;
+      node_bounds_at(view, m, static_cast<long>(n), lo, hi);
+      outside += true_lo[m][n] < lo || true_hi[m][n] > hi;
+    }
+    EXPECT_EQ(outside, 0u) << what << ", level " << j << ", mip " << m;
+  }
+}
+
+TEST(CompactTree, BlockBoundsHoldTheStoredCellsBernsteinCoefficients) {
+  const Volume v = test::random_volume({23, 19, 21}, 9);
+  for (int bits : {16, 8}) {
+    auto tree = build(v, 3, bits);
+    for (int j = 0; j < tree->level_count(); ++j) expect_bounds_hold_stored_cells(*tree, j, bits == 16 ? "16 bits" : "8 bits");
+  }
+  // Values far from zero (a CT's offset): the codes' steps are small against the magnitude.
+  Volume offset = test::random_volume({17, 18, 19}, 4);
+  for (float& x : offset.samples) x = 1000.0f + 0.01f * x;
+  auto tree = build(offset, 3, 16);
+  expect_bounds_hold_stored_cells(*tree, 0, "offset volume");
 }
 
 TEST(CompactTree, ErrorBoundsHoldForTheStoredLevels) {

@@ -158,7 +158,7 @@ nlohmann::json info_json(const Loaded& l) {
     const Level& lv = t.level(k);
     levels.push_back({{"level", k}, {"cell_size", lv.h}, {"coef_dims", lv.dims}, {"cells", lv.ncells},
                       {"coef_bytes", lv.coef_bytes()}, {"bounds_bytes", lv.bounds_bytes()},
-                      {"pyramid_levels", lv.mip_min.size()}, {"max_error_vs_level0", lv.max_error},
+                      {"pyramid_levels", lv.mip_dims.size()}, {"compact_bounds", lv.layout.compact_bounds}, {"max_error_vs_level0", lv.max_error},
                       {"coef_bits", lv.coef_bits}, {"quantize_step", lv.q_step}});
   }
   j["levels"] = levels;
@@ -167,7 +167,8 @@ nlohmann::json info_json(const Loaded& l) {
   j["resident_ratio"] = static_cast<double>(t.resident_bytes()) / volume_bytes;
   j["load_ms"] = l.load_ms;
   j["build_ms"] = {{"total", st.total_ms}, {"prefilter", st.prefilter_ms}, {"wavelet", st.dwt_ms},
-                   {"compress", st.compress_ms}, {"bounds", st.bounds_ms}, {"lod_error_bounds", st.lod_error_ms}};
+                   {"compress", st.compress_ms}, {"bounds", st.bounds_ms}, {"lod_error_bounds", st.lod_error_ms},
+                   {"compact_pack", st.pack_ms}};
   j["compression"] = {{"compressed", st.compressed}, {"ratio", st.compression_ratio},
                       {"detail_coefficients", st.detail_coefficients}, {"kept_details", st.kept_details}};
   j["error"] = {{"rmse", st.error.rmse}, {"max_abs", st.error.max_abs},
@@ -204,8 +205,8 @@ void print_text(const Loaded& l) {
     std::printf("orientation   none (index space)\n");
   std::printf("field         degree %d, %s, wavelet %s\n", t.degree(), to_string(t.mode()).c_str(), t.wavelet().name().c_str());
   if (t.level(0).coef_bits < 32)
-    std::printf("coefficients  %d-bit fixed point (level 0 step %.4g: values within half a step)\n", t.level(0).coef_bits,
-                static_cast<double>(t.level(0).q_step));
+    std::printf("coefficients  %d-bit fixed point (level 0 step %.4g: values within half a step); bounds as 16-bit codes, "
+                "8-bit for the leaf blocks, rounded outwards\n", t.level(0).coef_bits, static_cast<double>(t.level(0).q_step));
   else
     std::printf("coefficients  float32\n");
   std::printf("levels        %d\n", t.level_count());
@@ -224,8 +225,10 @@ void print_text(const Loaded& l) {
   std::printf("resident      %s (%.3f x the float32 volume)\n", bytes_text(static_cast<double>(t.resident_bytes())).c_str(),
               static_cast<double>(t.resident_bytes()) / volume_bytes);
   std::printf("load          %.1f ms\n", l.load_ms);
-  std::printf("build         %.1f ms (prefilter %.1f, wavelet %.1f, compress %.1f, bounds %.1f, error bounds %.1f)\n",
+  std::printf("build         %.1f ms (prefilter %.1f, wavelet %.1f, compress %.1f, bounds %.1f, error bounds %.1f",
               st.total_ms, st.prefilter_ms, st.dwt_ms, st.compress_ms, st.bounds_ms, st.lod_error_ms);
+  if (t.level(0).coef_bits < 32) std::printf(", compact codes %.1f", st.pack_ms);
+  std::printf(")\n");
   if (st.compressed)
     std::printf("compression   ratio %.2f (%zu of %zu details kept)\n", st.compression_ratio, st.kept_details, st.detail_coefficients);
   else

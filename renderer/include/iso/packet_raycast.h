@@ -50,7 +50,11 @@ inline void traverse_packet(const LevelView& v, const CellRay<T>* rays, const T*
     for (int ax = 0; ax < 3; ++ax)
       for (int l = 0; l < N; ++l) root_slab(v, rays[l], ax, root.t0[ax][l], root.t1[ax][l]);
     counters.nodes += static_cast<unsigned>(__builtin_popcount(lanes));
-    if (cull && !isos.any_within(T(v.mip_min[root.mip][0]), T(v.mip_max[root.mip][0]))) return;
+    if (cull) {
+      float lo, hi;
+      node_bounds(v, root.mip, 0, 0, 0, 0, lo, hi);
+      if (!isos.any_within(T(lo), T(hi))) return;
+    }
     ++top;
   }
   while (top > 0) {
@@ -131,7 +135,11 @@ inline void traverse_packet(const LevelView& v, const CellRay<T>* rays, const T*
       }
       counters.nodes += static_cast<unsigned>(__builtin_popcount(in));
       const long idx = ci + static_cast<long>(cd[0]) * (cj + static_cast<long>(cd[1]) * ck);
-      if (cull && !isos.any_within(T(v.mip_min[child_mip][idx]), T(v.mip_max[child_mip][idx]))) continue;
+      if (cull) {
+        float lo, hi;
+        node_bounds(v, child_mip, ci, cj, ck, idx, lo, hi);
+        if (!isos.any_within(T(lo), T(hi))) continue;
+      }
       kept_n[kept] = n;
       kept_index[kept][0] = ci;
       kept_index[kept][1] = cj;

@@ -332,8 +332,9 @@ struct CellVisitor {
                                                 T widen_by = T(0)) {
     const long at = cell_range_index(v, ci, cj, ck);
     const int q = v.cell_range[at];
-    const long block = at >> 3;
-    const T blo = T(v.mip_min[0][block]), bhi = T(v.mip_max[0][block]);
+    float flo, fhi;
+    node_bounds(v, 0, ci >> 1, cj >> 1, ck >> 1, at >> 3, flo, fhi);
+    const T blo = T(flo), bhi = T(fhi);
     const T step = (bhi - blo) / T(kCellRangeSteps);
     const T mag = abs_value(blo) > abs_value(bhi) ? abs_value(blo) : abs_value(bhi);
     const T margin = (bhi - blo) * T(1.0 / 1024) + mag * T(4e-6) + widen_by;

@@ -85,7 +85,13 @@ struct Level {
   StoredArray<std::uint8_t> coef8;        ///< 8-bit ones (coef_bits 8)
   int coef_bits = 32;
   float q_lo = 0, q_step = 0;             ///< the fixed point's offset and step (coef_bits < 32)
-  std::vector<StoredArray<float>> mip_min, mip_max;
+  std::vector<StoredArray<float>> mip_min, mip_max;  ///< float bounds (empty in a compact tree)
+  /// A compact tree's bounds (coef_bits < 32; LevelView::mip_q16, leaf_q8): (min, max) code pairs per node of mip
+  /// m, 16-bit over [b_lo, b_top] (mip_q16[m]; empty for the leaf mip when it has a parent) or 8-bit over the
+  /// parent node's range (leaf_q8).
+  std::vector<StoredArray<std::uint16_t>> mip_q16;
+  StoredArray<std::uint8_t> leaf_q8;
+  float b_lo = 0, b_top = 0;
   StoredArray<std::uint8_t> cell_range;  ///< per cell, its range in nibbles of its leaf block's (LevelView); d ≥ 2
   std::vector<StoredArray<float>> mip_err;  ///< per mip node, a bound of |F_level − F_0| (LevelView::mip_err); j ≥ 1
   double max_error = 0;                     ///< the largest of them: max |F_level − F_0| is at most this
@@ -99,7 +105,7 @@ struct Level {
   /// Sizes the level for coefficient grid `dims` with `ncells` cells: its mips, layout and one buffer for them
   /// all, written by the build (only the padding between arrays is zeroed here).
   void allocate(const std::array<int, 3>& dims, const std::array<int, 3>& ncells, bool cell_ranges,
-                bool error_bounds = false, int coef_bits = 32);
+                bool error_bounds = false, int coef_bits = 32, bool compact_bounds = false);
   std::size_t coef_bytes() const { return layout.coef_count * static_cast<std::size_t>(layout.coef_bits) / 8; }
   std::size_t bounds_bytes() const;
   std::size_t stored_bytes() const { return storage.size() * sizeof(float); }  ///< with the alignment padding
@@ -108,8 +114,9 @@ struct Level {
 struct BuildStats {
   double prefilter_ms = 0, dwt_ms = 0, compress_ms = 0, bounds_ms = 0, total_ms = 0;  ///< total = the build
   double error_ms = 0;  ///< measuring `error` (after the build)
-  double lod_error_ms = 0;
-  double quantize_step = 0;  ///< level 0's fixed-point step (coef_bits < 32): its values are within step/2  ///< the coarse levels' error bounds against level 0 (part of the build)
+  double lod_error_ms = 0;   ///< the coarse levels' error bounds against level 0 (part of the build)
+  double pack_ms = 0;        ///< a compact tree's codes: coefficients, bounds and cell ranges (part of the build)
+  double quantize_step = 0;  ///< level 0's fixed-point step (coef_bits < 32): its values are within step/2
   std::size_t detail_coefficients = 0, kept_details = 0;
   double compression_ratio = 1.0;   ///< all coefficients / kept coefficients (1 without compression)
   bool compressed = false;

@@ -110,8 +110,10 @@ enum class TraversalOrder {
 /// when `Widen` (the error-bounded auto level's coarse traversal: a node level 0 has a surface in is never
 /// culled; LevelView::mip_err).
 template <bool Widen, class T>
-ISO_HD_INLINE bool node_may_hold(const LevelView& v, const IsoSet<T>& isos, int m, long idx) {
-  T lo = T(v.mip_min[m][idx]), hi = T(v.mip_max[m][idx]);
+ISO_HD_INLINE bool node_may_hold(const LevelView& v, const IsoSet<T>& isos, int m, int i, int j, int k, long idx) {
+  float flo, fhi;
+  node_bounds(v, m, i, j, k, idx, flo, fhi);
+  T lo = T(flo), hi = T(fhi);
   if (Widen && v.mip_err[m] != nullptr) {
     const T e = T(v.mip_err[m][idx]);
     lo -= e;
@@ -146,7 +148,7 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
     root.i = root.j = root.k = 0;
     for (int ax = 0; ax < 3; ++ax) root_slab(v, ray, ax, root.t0[ax], root.t1[ax]);
     ++counters.nodes;
-    if (cull && !node_may_hold<Widen>(v, isos, root.mip, 0)) return;
+    if (cull && !node_may_hold<Widen>(v, isos, root.mip, 0, 0, 0, 0)) return;
     stack[top++] = root;
   }
   const int mask = ray.sign_mask;
@@ -201,7 +203,7 @@ ISO_HD inline void traverse_level(const LevelView& v, const CellRay<T>& ray, con
             } else {
               ++counters.nodes;
               const long idx = child.i + static_cast<long>(cd[0]) * (child.j + static_cast<long>(cd[1]) * child.k);
-              if (!cull || node_may_hold<Widen>(v, isos, child_mip, idx)) {
+              if (!cull || node_may_hold<Widen>(v, isos, child_mip, child.i, child.j, child.k, idx)) {
                 if (kExpandNearestInPlace && !have_next) {
                   next = child;
                   have_next = true;
