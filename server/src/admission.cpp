@@ -24,17 +24,19 @@ FrameCost estimate_frame_cost(const FrameRequest& r, const std::array<int, 3>& d
     c.field = "width";
   }
   c.precision_factor = r.precision == Precision::f64 ? 2.0 : 1.0;
-  c.total = c.pixels * c.samples_per_ray * c.precision_factor;
+  c.lod_factor = r.level == kAutoLevel && std::isfinite(r.lod_pixels) ? kLodCostFactor : 1.0;
+  c.total = c.pixels * c.samples_per_ray * c.precision_factor * c.lod_factor;
   return c;
 }
 
 std::string describe_refusal(const FrameRequest& r, const FrameCost& c, double limit) {
   char text[512];
   std::snprintf(text, sizeof(text),
-                "estimated cost %.3g (%dx%d pixels x %.0f samples per ray%s) is over --max-frame-cost %.3g: ask for "
+                "estimated cost %.3g (%dx%d pixels x %.0f samples per ray%s%s) is over --max-frame-cost %.3g: ask for "
                 "fewer pixels%s%s",
                 c.total, r.camera.width, r.camera.height, c.samples_per_ray,
-                c.precision_factor > 1 ? " x 2 for double" : "", limit,
+                c.precision_factor > 1 ? " x 2 for double" : "",
+                c.lod_factor > 1 ? " x 2 for the error-bounded auto level" : "", limit,
                 r.roots == RootMethod::march ? ", a coarser march_step or the bernstein finder" : "",
                 !r.culling ? ", culling on" : "");
   return text;

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 namespace iso::server {
 namespace {
 
@@ -39,6 +41,24 @@ TEST(Admission, CostIsPixelsTimesSamplesPerRayDoubledInDouble) {
   big.camera.width = 1920;
   big.camera.height = 1080;
   EXPECT_GT(estimate_frame_cost(big, dims).total, 1e10);
+}
+
+// The error-bounded auto level may refine a ray through every level (2.0× level 0 at its worst, measured):
+// counted twice; "fastest" (no refinement) and fixed levels once.
+TEST(Admission, TheErrorBoundedAutoLevelCountsTwice) {
+  const std::array<int, 3> dims{256, 256, 256};
+  FrameRequest r = request(512, 384);
+  const double level0 = estimate_frame_cost(r, dims).total;
+  r.level = kAutoLevel;
+  r.lod_pixels = 1e-9;
+  const FrameCost c = estimate_frame_cost(r, dims);
+  EXPECT_DOUBLE_EQ(c.total, 2 * level0);
+  EXPECT_NE(describe_refusal(r, c, level0).find("x 2 for the error-bounded auto level"), std::string::npos);
+  r.lod_pixels = std::numeric_limits<double>::infinity();
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims).total, level0) << "fastest: no refinement";
+  r.level = 2;
+  r.lod_pixels = 0.5;
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims).total, level0) << "a fixed level";
 }
 
 TEST(Admission, TheRefusalNamesTheLimitAndWhatToChange) {
