@@ -7,7 +7,7 @@
 
 namespace iso::server {
 
-FrameCost estimate_frame_cost(const FrameRequest& r, const std::array<int, 3>& dims) {
+FrameCost estimate_frame_cost(const FrameRequest& r, const std::array<int, 3>& dims, int levels) {
   FrameCost c;
   c.pixels = double(r.camera.width) * double(r.camera.height);
   double diag = 0;
@@ -24,19 +24,24 @@ FrameCost estimate_frame_cost(const FrameRequest& r, const std::array<int, 3>& d
     c.field = "width";
   }
   c.precision_factor = r.precision == Precision::f64 ? 2.0 : 1.0;
-  c.lod_factor = r.level == kAutoLevel && std::isfinite(r.lod_pixels) ? kLodCostFactor : 1.0;
+  if (r.level == kAutoLevel && std::isfinite(r.lod_pixels) && levels > 1) {
+    const double added = std::clamp(std::ceil(std::log2(std::max(r.lod_bias, 1.0))), 1.0, double(levels - 1));
+    c.lod_factor = 1.0 + 3.0 * added;
+  }
   c.total = c.pixels * c.samples_per_ray * c.precision_factor * c.lod_factor;
   return c;
 }
 
 std::string describe_refusal(const FrameRequest& r, const FrameCost& c, double limit) {
-  char text[512];
+  char lod_text[96] = "";
+  if (c.lod_factor > 1) std::snprintf(lod_text, sizeof(lod_text), " x %.0f for the auto level's refinements (lod_bias)", c.lod_factor);
+  char text[640];
   std::snprintf(text, sizeof(text),
                 "estimated cost %.3g (%dx%d pixels x %.0f samples per ray%s%s) is over --max-frame-cost %.3g: ask for "
                 "fewer pixels%s%s",
                 c.total, r.camera.width, r.camera.height, c.samples_per_ray,
                 c.precision_factor > 1 ? " x 2 for double" : "",
-                c.lod_factor > 1 ? " x 2 for the error-bounded auto level" : "", limit,
+                lod_text, limit,
                 r.roots == RootMethod::march ? ", a coarser march_step or the bernstein finder" : "",
                 !r.culling ? ", culling on" : "");
   return text;

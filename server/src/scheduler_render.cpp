@@ -147,7 +147,7 @@ std::optional<RenderScheduler::Flight> RenderScheduler::start_flight(std::uint64
   f.ratio = double(req.camera.width) / job.request.frame.camera.width;
   // Admission (admission.h): a frame that would hold the device for too long is refused before any work.
   if (options_.max_frame_cost > 0) {
-    const FrameCost cost = estimate_frame_cost(req, f.tree->dims());
+    const FrameCost cost = estimate_frame_cost(req, f.tree->dims(), f.tree->level_count());
     if (cost.total > options_.max_frame_cost) {
       fail.code = proto::ErrorCode::too_large;
       fail.field = cost.field;

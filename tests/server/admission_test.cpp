@@ -43,22 +43,28 @@ TEST(Admission, CostIsPixelsTimesSamplesPerRayDoubledInDouble) {
   EXPECT_GT(estimate_frame_cost(big, dims).total, 1e10);
 }
 
-// The error-bounded auto level may refine a ray through every level (2.0× level 0 at its worst, measured):
-// counted twice; "fastest" (no refinement) and fixed levels once.
-TEST(Admission, TheErrorBoundedAutoLevelCountsTwice) {
-  const std::array<int, 3> dims{256, 256, 256};
+// The error-bounded auto level may start a tile log2(lod_bias) levels up (at least 1, at most the tree's coarse
+// levels) and refine each ray through them: × (1 + 3 per level). "fastest" (no refinement) and fixed levels × 1.
+TEST(Admission, TheAutoLevelCountsTheLevelsItMayRefineThrough) {
+  const std::array<int, 3> dims{128, 128, 128};
   FrameRequest r = request(512, 384);
-  const double level0 = estimate_frame_cost(r, dims).total;
+  const double level0 = estimate_frame_cost(r, dims, 5).total;
   r.level = kAutoLevel;
   r.lod_pixels = 1e-9;
-  const FrameCost c = estimate_frame_cost(r, dims);
-  EXPECT_DOUBLE_EQ(c.total, 2 * level0);
-  EXPECT_NE(describe_refusal(r, c, level0).find("x 2 for the error-bounded auto level"), std::string::npos);
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, 4 * level0) << "lod_bias 1: one level";
+  r.lod_bias = 4;
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, 7 * level0) << "lod_bias 4: two levels";
+  r.lod_bias = 100;
+  const FrameCost c = estimate_frame_cost(r, dims, 5);
+  EXPECT_DOUBLE_EQ(c.total, 13 * level0) << "lod_bias 100: all four coarse levels";
+  EXPECT_NE(describe_refusal(r, c, level0).find("x 13 for the auto level's refinements"), std::string::npos)
+      << describe_refusal(r, c, level0);
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 1).total, level0) << "a tree of one level: nothing to refine";
   r.lod_pixels = std::numeric_limits<double>::infinity();
-  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims).total, level0) << "fastest: no refinement";
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, level0) << "fastest: no refinement";
   r.level = 2;
   r.lod_pixels = 0.5;
-  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims).total, level0) << "a fixed level";
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, level0) << "a fixed level";
 }
 
 TEST(Admission, TheRefusalNamesTheLimitAndWhatToChange) {

@@ -12,23 +12,24 @@
 
 namespace iso::server {
 
-/// The estimate: pixels × samples per ray × 2 in double × 2 for the error-bounded auto level. A ray's samples:
-/// with `march`, the volume's diagonal over the step; with culling off, the cells it crosses (each one's
-/// polynomial is solved); with culling on, one (the min/max pyramid keeps a ray to the few cells near its
-/// surface). The auto level with a finite `lod_pixels` may refine a ray through every level: its worst valid
-/// request (lod_bias 100, lod_pixels 1e-9) measured 2.0× level 0's time on the 256³ foot. A coarse model, but
-/// monotone in every factor a client controls; on the project's 2-core VM the CPU does about 1.2e9 of these
-/// units a second (march, double).
+/// The estimate: pixels × samples per ray × 2 in double × the auto level's refinements. A ray's samples: with
+/// `march`, the volume's diagonal over the step; with culling off, the cells it crosses (each one's polynomial
+/// is solved); with culling on, one (the min/max pyramid keeps a ray to the few cells near its surface). The
+/// error-bounded auto level (a finite `lod_pixels`) may start a tile s levels above level 0 and refine each ray
+/// through all of them, each coarse traversal with bounds widened by the level's error: × (1 + 3·s), s = the
+/// levels that `lod_bias` may add (log2 of it, at least 1, at most the tree's coarse levels). Measured on a
+/// 128³ Marschner-Lobb field (5 levels), lod_pixels 1e-9, against level 0: lod_bias 1 1.0×, 4 1.5×, 100 4.7×
+/// at 512×384; at 4096×4096 lod_bias 100 was stopped by the 10 s deadline with 48% of its tiles
+/// done, about 10.5× level 0's 2.0 s (estimated 4, 7 and 13; bench/lod_expensive.py). A coarse model, but monotone in every factor
+/// a client controls; on the project's 2-core VM the CPU does about 1.2e9 of these units a second (march,
+/// double).
 struct FrameCost {
   double pixels = 0, samples_per_ray = 0, precision_factor = 1, lod_factor = 1, total = 0;
   std::string field;  ///< the factor that dominates, named in the refusal: "march_step", "culling" or "width"
 };
-/// What an error-bounded auto-level frame may cost against the same frame at level 0 (FrameCost::lod_factor).
-constexpr double kLodCostFactor = 2.0;
-FrameCost estimate_frame_cost(const FrameRequest& request, const std::array<int, 3>& dims);
+/// `levels`: the tree's level count (the auto level's refinements are bounded by it).
+FrameCost estimate_frame_cost(const FrameRequest& request, const std::array<int, 3>& dims, int levels = 1);
 
-/// "estimated cost 3.2e+10 (640×480 pixels × 5210 samples per ray × 2 for double) is over --max-frame-cost
-/// 1e+10; ..." — what a refusal says.
 std::string describe_refusal(const FrameRequest& request, const FrameCost& cost, double limit);
 
 }  // namespace iso::server
