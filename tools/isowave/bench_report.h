@@ -21,7 +21,12 @@ struct MachineInfo {
 };
 MachineInfo probe_machine();
 
-/// Depth error of one configuration against the float64 reference frame, in level-0 voxels.
+/// The one reference of a scene (dataset, degree, camera, isovalue) that every configuration is compared with,
+/// whatever its level, coefficient width, finder or precision, in the words the reports use.
+constexpr const char* kReferenceDescription =
+    "bernstein, double, level 0, 32-bit (float) coefficients, culling on, same dataset/degree/camera/isovalue";
+
+/// Depth error of one configuration against its scene's float64 reference frame, in level-0 voxels.
 /// The statistics cover pixels where both hit; they are NaN when there are none (written as null / "—").
 /// The depth error above which a pixel counts as wrong in bad_fraction (the 1e-3 voxel).
 constexpr double kBadPixelVoxels = 1e-3;
@@ -54,20 +59,24 @@ struct BenchResult {
   int tree_levels = 0;
   // The configuration.
   int degree = 3;
+  int coef_bits = 32;         ///< the tree's coefficients: 32 (float), 16 or 8 (fixed point)
   std::string roots;          ///< bernstein | sturm | march
   double step = 0;            ///< march step in voxels; meaningful only for march
   std::string precision;      ///< float | double
   std::string level;          ///< "0", "1", … or "auto"
+  double lod_pixels = 0;      ///< auto: the error budget in pixels (+inf: "fastest", no bound); 0 for fixed levels
   bool culling = true;
   int width = 0, height = 0;
   double iso = 0;
-  bool is_reference = false;  ///< this configuration is the float64 reference itself (error 0 by construction)
+  bool is_reference = false;  ///< this configuration is its scene's reference itself (error 0 by construction)
   // The measurements.
   std::vector<double> frame_ms;  ///< every timed frame, in order
   TimeSummary time;
   double mrays_per_s = 0;
   std::size_t rays = 0, hit_pixels = 0, nodes = 0, cells = 0, polys = 0, roots_found = 0;
-  int level_min = 0, level_max = 0;  ///< levels actually used (differ under auto)
+  int level_min = 0, level_max = 0;  ///< the tiles' start levels (differ under auto)
+  std::vector<std::size_t> hit_pixels_by_level;  ///< hit pixels by the level of their first hit (the last frame)
+  double lod_max_px = 0;             ///< the renderer's own bound of the auto level's displacement, pixels
   DepthError error;
   double reference_ms = 0;           ///< the one untimed reference frame this was compared with
 
