@@ -65,6 +65,7 @@ struct BenchResult {
   std::string precision;      ///< float | double
   std::string level;          ///< "0", "1", … or "auto"
   double lod_pixels = 0;      ///< auto: the error budget in pixels (+inf: "fastest", no bound); 0 for fixed levels
+  double lod_bias = 0;        ///< auto: the start level's bias (FrameRequest::lod_bias); 0 for fixed levels
   bool culling = true;
   int width = 0, height = 0;
   double iso = 0;

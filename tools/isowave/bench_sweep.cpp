@@ -94,11 +94,12 @@ std::vector<BenchGroup> preset_groups(const std::string& name) {
   full_res.datasets = {{kFoot, 1}};
   full_res.degrees = {3};
   full_res.cullings = {true};
-  // Multiresolution against error, at a smaller image where coarse levels are chosen: the fixed levels, the
-  // error-bounded auto level at its default budget and without a bound, each at every coefficient width.
+  // Multiresolution against error, at the 512x384: the fixed levels, and the error-bounded auto level at
+  // its default budget and without a bound, each at every coefficient width.
   BenchGroup lod = full_res;
   lod.levels = {0, 1, 2, kAutoLevel};
   lod.lod_pixels = {kDefaultLodPixels, HUGE_VAL};
+  lod.lod_biases = {1.0, 16.0};  // at bias 1 every tile of this image starts at level 0; at 16 they start coarse
   lod.coef_bits = {32, 16, 8};
   lod.size = {512, 384};
   return {table1, quick, full_res, lod};
@@ -152,6 +153,15 @@ std::vector<BenchGroup> plan_groups(const BenchArgs& a) {
     }
   });
   const auto lod_pixels = parse_list<double>(a.lod_pixels, parse_lod_pixels);
+  const auto lod_biases = parse_list<double>(a.lod_biases, [](const std::string& s) {
+    try {
+      std::size_t used = 0;
+      const double v = std::stod(s, &used);
+      if (used == s.size() && v > 0 && v <= 1024) return v;
+    } catch (const std::exception&) {
+    }
+    throw CLI::ValidationError("--lod-bias", "expected a positive bias up to 1024, got '" + s + "'");
+  });
   const auto steps = parse_list<double>(a.steps, [](const std::string& s) {
     try {
       std::size_t used = 0;
@@ -185,6 +195,7 @@ std::vector<BenchGroup> plan_groups(const BenchArgs& a) {
     if (!cullings.empty()) g.cullings = cullings;
     if (!levels.empty()) g.levels = levels;
     if (!lod_pixels.empty()) g.lod_pixels = lod_pixels;
+    if (!lod_biases.empty()) g.lod_biases = lod_biases;
     if (!steps.empty()) g.steps = steps;
     if (size) g.size = *size;
     if (a.frames) g.frames = *a.frames;
@@ -197,26 +208,28 @@ std::vector<BenchGroup> plan_groups(const BenchArgs& a) {
 
 std::vector<BenchConfig> expand(const std::vector<BenchGroup>& groups) {
   std::vector<BenchConfig> out;
+  const auto add = [&](BenchConfig c) {
+    if (std::none_of(out.begin(), out.end(), [&](const BenchConfig& o) { return o.key() == c.key(); })) out.push_back(c);
+  };
   for (const auto& g : groups)
     for (const auto& ds : g.datasets)
       for (int degree : g.degrees)
         for (int coef_bits : g.coef_bits)
           for (int level : g.levels) {
-            const std::vector<double> budgets = level == kAutoLevel ? g.lod_pixels : std::vector<double>{0.0};
-            for (double budget : budgets)
-              for (bool culling : g.cullings)
-                for (Precision precision : g.precisions)
-                  for (RootMethod roots : g.roots) {
-                    const std::vector<double> steps = roots == RootMethod::march ? g.steps : std::vector<double>{0.0};
-                    for (double step : steps) {
-                      BenchConfig c{ds,     degree,    coef_bits, roots,      step,       precision, level,
-                                    budget, culling,   g.size[0], g.size[1], g.frames,  g.iso};
-                      // Culling off is the slow "no optimisation" baseline: fewer frames keep the sweep bearable.
-                      if (!culling) c.frames = std::max(1, g.frames / 2);
-                      if (std::none_of(out.begin(), out.end(), [&](const BenchConfig& o) { return o.key() == c.key(); }))
-                        out.push_back(c);
-                    }
-                  }
+            // The auto level's budgets and biases; a fixed level has neither (0, so that it deduplicates).
+            const bool is_auto = level == kAutoLevel;
+            for (double budget : is_auto ? g.lod_pixels : std::vector<double>{0.0})
+              for (double bias : is_auto ? g.lod_biases : std::vector<double>{0.0})
+                for (bool culling : g.cullings)
+                  for (Precision precision : g.precisions)
+                    for (RootMethod roots : g.roots)
+                      for (double step : roots == RootMethod::march ? g.steps : std::vector<double>{0.0}) {
+                        BenchConfig c{ds,   degree,  coef_bits, roots,     step,      precision, level,
+                                      budget, bias,  culling,   g.size[0], g.size[1], g.frames,  g.iso};
+                        // Culling off is the slow "no optimisation" baseline: fewer frames keep the sweep bearable.
+                        if (!culling) c.frames = std::max(1, g.frames / 2);
+                        add(c);
+                      }
           }
   return out;
 }
@@ -278,9 +291,9 @@ DepthError compare_depth(const Reference& ref, std::span<const float> depth) {
 
 std::string level_name(const BenchConfig& c) {
   if (c.level != kAutoLevel) return std::to_string(c.level);
-  if (!std::isfinite(c.lod_pixels)) return "auto fastest";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "auto %gpx", c.lod_pixels);
+  char buf[64];
+  if (std::isfinite(c.lod_pixels)) std::snprintf(buf, sizeof buf, "auto %gpx bias %g", c.lod_pixels, c.lod_bias);
+  else std::snprintf(buf, sizeof buf, "auto fastest bias %g", c.lod_bias);
   return buf;
 }
 
@@ -304,7 +317,8 @@ BenchReport start_report(const BenchArgs& a) {
   report.machine = probe_machine();
   report.preset = a.preset.empty() ? "quick" : a.preset;
   if (!a.datasets.empty() || !a.downsamples.empty() || !a.degrees.empty() || !a.coef_bits.empty() || !a.roots.empty() ||
-      !a.precisions.empty() || !a.levels.empty() || !a.lod_pixels.empty() || !a.cullings.empty() || !a.steps.empty() ||
+      !a.precisions.empty() || !a.levels.empty() || !a.lod_pixels.empty() || !a.lod_biases.empty() || !a.cullings.empty() ||
+      !a.steps.empty() ||
       a.iso || !a.size.empty() || a.frames)
     report.preset += " (with overrides)";
   return report;
@@ -396,7 +410,10 @@ Reference render_reference(CpuRenderer& renderer, const RenderTree& tree, const 
 BenchResult measure(const BenchConfig& c, const LoadedDataset& data, const RenderTree& tree, CpuRenderer& renderer,
                     FrameRequest req, const Reference& reference) {
   req.level = c.level;
-  if (c.level == kAutoLevel) req.lod_pixels = c.lod_pixels;
+  if (c.level == kAutoLevel) {
+    req.lod_pixels = c.lod_pixels;
+    req.lod_bias = c.lod_bias;
+  }
   req.roots = c.roots;
   if (c.roots == RootMethod::march) req.march_step_voxels = c.step;
   req.precision = c.precision;
@@ -424,6 +441,7 @@ BenchResult measure(const BenchConfig& c, const LoadedDataset& data, const Rende
   r.precision = to_string(c.precision);
   r.level = c.level == kAutoLevel ? "auto" : std::to_string(c.level);
   r.lod_pixels = c.level == kAutoLevel ? c.lod_pixels : 0.0;
+  r.lod_bias = c.level == kAutoLevel ? c.lod_bias : 0.0;
   r.culling = c.culling;
   r.width = c.width;
   r.height = c.height;

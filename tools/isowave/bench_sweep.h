@@ -1,8 +1,8 @@
 #pragma once
 /// \file bench_sweep.h
 /// The sweep behind `isowave bench`: the presets and the command line's lists turned into configurations
-/// (dataset × degree × coefficient width × level × culling × precision × root finder, march steps and auto-level
-/// budgets), and each configuration timed and compared with the one reference of its scene. A library of its own
+/// (dataset × degree × coefficient width × level × culling × precision × root finder, march steps and the auto
+/// level's budgets and biases), and each configuration timed and compared with the one reference of its scene. A library of its own
 /// (with bench_report.h's writers) so that iso_tool_tests can run a small sweep; cmd_bench.cpp adds the flags.
 
 #include <array>
@@ -34,6 +34,7 @@ struct BenchGroup {
   std::vector<Precision> precisions{Precision::f32};
   std::vector<int> levels{0};                         ///< level numbers and/or kAutoLevel
   std::vector<double> lod_pixels{kDefaultLodPixels};  ///< auto configurations only; +inf = "fastest"
+  std::vector<double> lod_biases{1.0};                ///< auto only: FrameRequest::lod_bias (start level)
   std::vector<bool> cullings{true};
   std::array<int, 2> size{800, 600};
   int frames = 5;
@@ -49,20 +50,22 @@ struct BenchConfig {
   Precision precision = Precision::f32;
   int level = 0;
   double lod_pixels = 0;  ///< auto only; 0 for fixed levels so that they deduplicate across --lod-pixels
+  double lod_bias = 0;    ///< auto only; 0 for fixed levels (likewise)
   bool culling = true;
   int width = 800, height = 600;
   int frames = 5;
   std::optional<double> iso;
   auto key() const {
-    return std::tie(dataset.path, dataset.downsample, degree, coef_bits, roots, step, precision, level, lod_pixels, culling,
-                    width, height);
+    return std::tie(dataset.path, dataset.downsample, degree, coef_bits, roots, step, precision, level, lod_pixels, lod_bias,
+                    culling, width, height);
   }
 };
 
 /// The command line's text, parsed by plan_groups (so that a typo fails before any work).
 struct BenchArgs {
   std::string preset;
-  std::vector<std::string> datasets, downsamples, degrees, coef_bits, roots, precisions, levels, lod_pixels, cullings, steps;
+  std::vector<std::string> datasets, downsamples, degrees, coef_bits, roots, precisions, levels, lod_pixels, lod_biases,
+      cullings, steps;
   std::optional<double> iso;
   std::string size;
   std::optional<int> frames;

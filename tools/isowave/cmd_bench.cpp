@@ -15,7 +15,8 @@ void register_bench(CLI::App& app) {
               "bernstein, double, level 0, 32-bit coefficients, culling on. Coarse levels, auto and 16/8-bit "
               "coefficients thus show their error against the finest field.");
   sub->add_option("--preset", a->preset, "table1 (the paper's Table 1), quick (the default), full (both, the 256³ foot, "
-                                         "and levels 0,1,2,auto x coef-bits 32,16,8 at 512x384)");
+                                         "and on it levels 0,1,2,auto (0.5 px and fastest, bias 1 and 16) x coef-bits "
+                                         "32,16,8 at 512x384)");
   sub->add_option("--dataset", a->datasets, "Volume file(s) or synth:NAME[:N] (replaces the preset's foot)");
   sub->add_option("--downsample", a->downsamples, "Block-average factor(s), each crossed with every dataset")->delimiter(',');
   sub->add_option("--degrees", a->degrees, "Spline degrees, e.g. 1,2,3")->delimiter(',');
@@ -24,9 +25,12 @@ void register_bench(CLI::App& app) {
       ->delimiter(',');
   sub->add_option("--roots", a->roots, "Root finders: bernstein,sturm,march")->delimiter(',');
   sub->add_option("--precision", a->precisions, "Per-ray arithmetic: float,double")->delimiter(',');
-  sub->add_option("--levels", a->levels, "Resolution levels: numbers and/or auto")->delimiter(',');
+  sub->add_option("--levels", a->levels, "Resolution levels: numbers and/or auto (see --lod-pixels, --lod-bias)")->delimiter(',');
   sub->add_option("--lod-pixels", a->lod_pixels, "Auto level's error budgets in pixels and/or fastest (auto "
                                                   "configurations only; default 0.5)")
+      ->delimiter(',');
+  sub->add_option("--lod-bias", a->lod_biases, "Auto level's start-level biases, e.g. 1,16 (auto configurations only; "
+                                                "default 1: start where a cell is below 1 pixel)")
       ->delimiter(',');
   sub->add_option("--culling", a->cullings, "Min/max culling: on,off")->delimiter(',');
   sub->add_option("--steps", a->steps, "March steps in voxels (march configurations only), e.g. 0.5,0.25,0.1")->delimiter(',');
