@@ -46,13 +46,14 @@ if(TARGET isowave)
 endif()
 
 if(TARGET iso::image_io)
-  # The tool's PNG/JPEG/.npy writers, read back with independent decoders (zlib, TurboJPEG).
+  # The tool's PNG/JPEG/.npy writers, read back with independent decoders (zlib, TurboJPEG); the looking-inside
+  # flags; `bench`'s sweep on synthetic fields and its writers.
   find_package(PkgConfig REQUIRED)
   pkg_check_modules(ISO_TEST_TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
   file(GLOB ISO_TOOL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cpp)
   add_executable(iso_tool_tests ${ISO_TOOL_TESTS})
-  target_link_libraries(iso_tool_tests PRIVATE iso::image_io iso::cli_flags GTest::gmock GTest::gtest GTest::gtest_main
-                        ZLIB::ZLIB PkgConfig::ISO_TEST_TURBOJPEG)
+  target_link_libraries(iso_tool_tests PRIVATE iso::image_io iso::cli_flags iso::bench GTest::gmock GTest::gtest
+                        GTest::gtest_main ZLIB::ZLIB PkgConfig::ISO_TEST_TURBOJPEG nlohmann_json::nlohmann_json)
   iso_set_warnings(iso_tool_tests)
   iso_enable_sanitizers(iso_tool_tests)
   gtest_discover_tests(iso_tool_tests PROPERTIES LABELS "unit" TIMEOUT 60 DISCOVERY_TIMEOUT 60)
