@@ -223,6 +223,30 @@ INSTANTIATE_TEST_SUITE_P(
       return n;
     });
 
+// Compact trees (16- and 8-bit coefficients, their bounds as 16- and 8-bit codes): the device decodes the codes
+// as the host does (level_view.h's node_bounds, cell_poly.h's gathers), exact and error-bounded auto levels.
+class GpuCompact : public ::testing::TestWithParam<int> {};
+
+TEST_P(GpuCompact, MatchesTheCpuBackend) {
+  ISO_REQUIRE_GPU();
+  const Volume v = make_synthetic("marschner-lobb", 64);
+  BuildOptions o;
+  o.degree = 3;
+  o.levels = 3;
+  o.coef_bits = GetParam();
+  const std::shared_ptr<const RenderTree> tree = RenderTree::build(v, o);
+  ASSERT_TRUE(tree->level(0).layout.compact_bounds);
+  for (int level : {0, kAutoLevel}) {
+    FrameRequest req = scene(*tree, level, 320, 240);
+    req.want_normals = true;
+    expect_parity(tree, req, nullptr, "marschner-lobb d3 " + std::to_string(GetParam()) + "-bit level " +
+                                          (level == kAutoLevel ? std::string("auto") : std::string("0")));
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Bits, GpuCompact, ::testing::Values(16, 8),
+                         [](const auto& p) { return "coef" + std::to_string(p.param); });
+
 TEST(GpuBackend, ReportsItselfOrWhyNot) {
   const cuda::DeviceInfo info = cuda::probe_device();
   if (!info.available) {
