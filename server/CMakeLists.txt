@@ -16,6 +16,7 @@ add_library(iso_server_core STATIC
   src/jpeg_encoder.cpp
   src/logging.cpp
   src/metrics.cpp
+  src/pacing.cpp
   src/scheduler.cpp
   src/scheduler_render.cpp
   src/service.cpp
