@@ -122,7 +122,8 @@ std::string frame_header_json(const FrameHeader& h) {
          {"queue_ms", finite(h.queue_ms)},
          {"hit_pixels", h.hit_pixels},
          {"bytes", h.bytes},
-         {"jpeg_quality", h.jpeg_quality}};
+         {"jpeg_quality", h.jpeg_quality},
+         {"detail", h.detail}};
   if (!h.instance.empty()) j["instance"] = h.instance;
   if (h.legend) j["legend"] = legend_json(*h.legend);
   if (h.lod) j["lod"] = lod_json(*h.lod);
@@ -165,6 +166,7 @@ FrameHeader parse_frame_header(std::string_view text) {
   num("jpeg_quality", h.jpeg_quality, false);
   if (auto it = j.find("dataset"); it != j.end() && it->is_string()) h.dataset = it->get<std::string>();
   if (auto it = j.find("instance"); it != j.end() && it->is_string()) h.instance = it->get<std::string>();
+  if (auto it = j.find("detail"); it != j.end() && it->is_string()) h.detail = it->get<std::string>();
   if (auto it = j.find("legend"); it != j.end()) h.legend = parse_legend(*it);
   if (auto it = j.find("lod"); it != j.end()) h.lod = parse_lod(*it);
   if (auto it = j.find("quality"); it != j.end())

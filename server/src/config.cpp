@@ -290,6 +290,7 @@ void load_config_file(const std::string& path, ServerConfig& c) {
       else if (k == "frame_budget_ms") c.interactive_budget_ms = v.get<int>();
       else if (k == "still_delay_ms") c.still_delay_ms = v.get<int>();
       else if (k == "interactive_quality") c.interactive_jpeg_quality = v.get<int>();
+      else if (k == "pace_detail") c.pace_detail = v.get<bool>();
       else if (k == "max_frame_cost") c.max_frame_cost = v.get<double>();
       else if (k == "max_frame_ms") c.max_frame_ms = v.get<int>();
       else if (k == "hide_descriptions") c.hide_descriptions = v.get<bool>();

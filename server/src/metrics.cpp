@@ -62,6 +62,12 @@ void Metrics::frame_lod(bool bounded, double max_px, double p99_px, const std::v
   for (std::size_t l = 0; l < level_pixels.size(); ++l) lod_level_pixels_[l] += level_pixels[l];
 }
 
+void Metrics::interactive_detail(const std::string& detail, bool explore) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++interactive_by_detail_[detail];
+  if (explore) ++explorations_;
+}
+
 void Metrics::error(const std::string& code) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++errors_[code];
@@ -109,6 +115,17 @@ std::string Metrics::render_text(const Gauges& g) const {
   for (std::size_t l = 0; l < lod_level_pixels_.size(); ++l)
     out += "isowave_hit_pixels_by_level_total{level=\"" + std::to_string(l) + "\"} " +
            std::to_string(lod_level_pixels_[l]) + "\n";
+  // Interactive pacing (pacing.h): the detail interactive frames were rendered at, and the exploration frames.
+  header(out, "isowave_interactive_frames_by_detail_total", "counter",
+         "Interactive frames handed to clients, by the detail the pacing rendered them at.");
+  for (const char* d : {"requested", "auto_2px", "fastest"}) {
+    auto it = interactive_by_detail_.find(d);
+    out += std::string("isowave_interactive_frames_by_detail_total{detail=\"") + d + "\"} " +
+           std::to_string(it == interactive_by_detail_.end() ? 0 : it->second) + "\n";
+  }
+  header(out, "isowave_pacing_exploration_frames_total", "counter",
+         "Interactive frames rendered at a detail option to measure it, not as the pacing's choice.");
+  out += "isowave_pacing_exploration_frames_total " + std::to_string(explorations_) + "\n";
   header(out, "isowave_bytes_sent_total", "counter", "Frame and response bytes sent.");
   out += "isowave_bytes_sent_total " + std::to_string(bytes_sent_.load()) + "\n";
   header(out, "isowave_requests_dropped_total", "counter", "Pending render requests replaced by newer ones.");

@@ -21,6 +21,10 @@ const char* to_string(Stage stage) {
 RenderScheduler::RenderScheduler(Backend& backend, Metrics& metrics, SchedulerOptions options)
     : backend_(backend), metrics_(metrics), options_(options), frames_in_flight_(std::max(1, backend.frames_in_flight())) {
   options_.slice_ms = std::max(1, options_.slice_ms);
+  pacing_.budget_ms = options_.interactive_budget_ms;
+  pacing_.min_ratio = options_.min_interactive_ratio;
+  pacing_.initial_ratio = options_.initial_interactive_ratio;
+  pacing_.detail = options_.pace_detail;
   for (int i = 0; i < frames_in_flight_; ++i)
     render_threads_.emplace_back([this] { render_loop(); });
   for (int i = 0; i < std::max(1, options_.encoder_threads); ++i)
@@ -75,6 +79,7 @@ std::uint64_t RenderScheduler::open_session(Deliver deliver, SessionOptions opti
   s.deliver = std::move(deliver);
   s.paced = options.paced;
   s.ratio = options_.initial_interactive_ratio;
+  s.pacer = Pacer(pacing_);
   auto named = options.share.empty() ? named_shares_.end() : named_shares_.find(options.share);
   if (named != named_shares_.end()) {
     s.share = named->second;

@@ -38,6 +38,7 @@ void RenderScheduler::render_loop() {
     const Class cls = class_of(picked);
     std::optional<Flight> flight;
     std::optional<RenderJob> job;
+    PacePlan plan;
     if (picked.flight) {
       flight = std::move(picked.flight);
       picked.flight.reset();
@@ -47,11 +48,11 @@ void RenderScheduler::render_loop() {
       picked.stage = Stage::rendering;
       picked.follow_up_in_flight = job->follow_up;
       cancel->store(false);
+      if (job->request.quality == proto::Quality::interactive) plan = plan_interactive(picked, *job);
     }
-    const double ratio = picked.ratio;
     lock.unlock();
     const auto t0 = Clock::now();
-    if (job) flight = start_flight(key, std::move(*job), ratio);
+    if (job) flight = start_flight(key, std::move(*job), plan);
     if (flight && !render_slice(key, *flight, *cancel)) flight.reset();
     const double slice_ms = ms_between(t0, Clock::now());
     lock.lock();
@@ -88,7 +89,20 @@ void RenderScheduler::render_loop() {
   }
 }
 
-std::optional<RenderScheduler::Flight> RenderScheduler::start_flight(std::uint64_t key, RenderJob job, double ratio) {
+PacePlan RenderScheduler::plan_interactive(Session& s, const RenderJob& job) {
+  const proto::RenderRequest& rq = job.request;
+  PaceContext context{rq.dataset, rq.second_dataset, rq.degree, rq.frame.level, rq.frame.lod_pixels};
+  if (s.pace_context != context) {
+    // Another dataset or detail: what the earlier frames cost says nothing about these.
+    if (s.pace_context) s.pacer.forget();
+    s.pace_context = std::move(context);
+  }
+  const double pixels = double(rq.frame.camera.width) * rq.frame.camera.height;
+  return s.pacer.plan(allowed_details(rq.frame, pacing_), pixels);
+}
+
+std::optional<RenderScheduler::Flight> RenderScheduler::start_flight(std::uint64_t key, RenderJob job,
+                                                                     const PacePlan& plan) {
   RenderOutcome fail;
   fail.id = job.request.id;
   Flight f;
@@ -130,17 +144,26 @@ std::optional<RenderScheduler::Flight> RenderScheduler::start_flight(std::uint64
       return std::nullopt;
     }
   }
-  // The request as rendered: interactive frames at the session's ratio, at least 16 pixels a side.
+  // The request as rendered: interactive frames at the pacer's ratio (at least 16 pixels a side) and detail;
+  // stills as asked.
   FrameRequest& req = f.request;
   req = job.request.frame;
   // Held by the flight's request for every slice, so the registry counts it as resident until the frame ends
   // (dataset_registry.h: a tree evicted while held stays counted and is taken back, never built twice).
   req.second_tree = std::move(second);
-  if (job.request.quality == proto::Quality::interactive && ratio < 1.0) {
-    req.camera.width = std::max(16, static_cast<int>(std::lround(req.camera.width * ratio)));
-    req.camera.height = std::max(16, static_cast<int>(std::lround(req.camera.height * ratio)));
-    req.camera.width = std::min(req.camera.width, job.request.frame.camera.width);
-    req.camera.height = std::min(req.camera.height, job.request.frame.camera.height);
+  if (job.request.quality == proto::Quality::interactive) {
+    if (plan.ratio < 1.0) {
+      req.camera.width = std::max(16, static_cast<int>(std::lround(req.camera.width * plan.ratio)));
+      req.camera.height = std::max(16, static_cast<int>(std::lround(req.camera.height * plan.ratio)));
+      req.camera.width = std::min(req.camera.width, job.request.frame.camera.width);
+      req.camera.height = std::min(req.camera.height, job.request.frame.camera.height);
+    }
+    // Never finer than asked: the plan names a coarser option only where allowed_details allows one.
+    if (allowed_details(job.request.frame, pacing_)[static_cast<int>(plan.detail)]) {
+      apply_detail(plan.detail, req, pacing_);
+      f.detail = plan.detail;
+      f.explore = plan.explore;
+    }
   }
   req.want_depth = job.request.output == proto::Output::depth;
   req.want_normals = false;
@@ -223,17 +246,26 @@ RenderScheduler::EncodeTask RenderScheduler::frame_rendered(Session& s, std::uin
   c.mean_render_ms = (c.mean_render_ms * double(c.frames) + render_ms) / double(c.frames + 1);
   c.last_render_ms = render_ms;
   ++c.frames;
+  proto::LodReport lod = proto::frame_lod(f.request, f.stats.lod, f.tree->level_count());
   if (f.job.request.quality == proto::Quality::interactive) {
-    // Adapt the interactive ratio: render cost grows with the pixel count, ratio², so scale by the square root
-    // of budget / cost, damped, within [min, 1].
-    const double cost = std::max(1.0, render_ms + s.last_encode_ms);
-    const double factor = std::clamp(std::sqrt(options_.interactive_budget_ms / cost), 0.7, 1.25);
-    s.ratio = std::clamp(f.ratio * factor, options_.min_interactive_ratio, 1.0);
+    // The pacer learns what this detail cost per pixel and the error it reported (pacing.h), and picks the next
+    // interactive frame's ratio and detail: damped, within [min, 1], as the ratio always was.
+    const FrameRequest& asked = f.job.request.frame;
+    const double request_pixels = double(asked.camera.width) * asked.camera.height;
+    PaceSample sample;
+    sample.detail = f.detail;
+    sample.pixels = double(f.request.camera.width) * f.request.camera.height;
+    sample.render_ms = render_ms;
+    sample.bounded = lod.bounded;
+    sample.error_px = lod.p99_px;
+    const DetailSet allowed = allowed_details(asked, pacing_);
+    s.pacer.rendered(sample, f.ratio, f.explore, allowed, request_pixels);
+    s.ratio = s.pacer.plan(allowed, request_pixels).ratio;
   }
   const double queue_ms = ms_between(f.job.submitted, f.started);
   std::optional<ColorLegend> legend = proto::frame_legend(*f.tree, f.request);
-  proto::LodReport lod = proto::frame_lod(f.request, f.stats.lod, f.tree->level_count());
-  return EncodeTask{key, std::move(f.job), std::move(f.frame), f.stats, queue_ms, f.ratio, legend, std::move(lod)};
+  return EncodeTask{key,      std::move(f.job), std::move(f.frame), f.stats,        queue_ms,
+                    f.ratio,  f.detail,         f.explore,          std::move(legend), std::move(lod)};
 }
 
 void RenderScheduler::encode_loop() {
@@ -305,6 +337,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
   h.hit_pixels = t.stats.hit_pixels;
   h.legend = t.legend;
   h.lod = t.lod;
+  h.detail = to_string(t.detail);
   const auto e0 = Clock::now();
   if (rq.output == proto::Output::depth) {
     out.depth.assign(f.depth.begin(), f.depth.end());
@@ -326,7 +359,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
     auto it = sessions_.find(t.session);
     if (it == sessions_.end()) return false;
     Session& s = it->second;
-    s.last_encode_ms = h.encode_ms;
+    if (rq.quality == proto::Quality::interactive) s.pacer.encoded(double(f.width) * f.height, h.encode_ms);
     if (s.closed || !s.deliver || t.job.seq <= s.delivered_seq) return false;
     s.delivered_seq = t.job.seq;
     // The newest interactive frame is on its way: its still follow-up is due still_delay_ms from now.
@@ -338,6 +371,7 @@ bool RenderScheduler::encode_one(EncodeTask& t, JpegEncoder& encoder) {
   }
   metrics_.frame(proto::to_string(rq.quality), h.render_ms / 1e3, h.encode_ms / 1e3, h.queue_ms / 1e3);
   metrics_.frame_lod(t.lod.bounded, t.lod.max_px, t.lod.p99_px, t.lod.levels);
+  if (rq.quality == proto::Quality::interactive) metrics_.interactive_detail(to_string(t.detail), t.explore);
   deliver(std::move(out));
   return true;
 }

@@ -180,6 +180,7 @@ Service::Service(ServerConfig config)
   so.still_delay_ms = config_.still_delay_ms;
   so.interactive_jpeg_quality = config_.interactive_jpeg_quality;
   so.min_interactive_ratio = config_.min_interactive_ratio;
+  so.pace_detail = config_.pace_detail;
   so.max_frame_cost = config_.max_frame_cost;
   so.max_frame_ms = config_.max_frame_ms;
   so.slice_ms = config_.slice_ms;

@@ -177,8 +177,9 @@ TEST(ProtoSerialize, FrameHeaderHasItsKeysAndOnlyFiniteNumbers) {
   const json j = json::parse(frame_header_json(h));
   for (const char* k : {"type", "id", "dataset", "width", "height", "request_width", "request_height", "ratio",
                         "quality", "degree", "level", "level_min", "level_max", "render_ms", "encode_ms", "queue_ms",
-                        "hit_pixels", "bytes", "jpeg_quality"})
+                        "hit_pixels", "bytes", "jpeg_quality", "detail"})
     EXPECT_TRUE(j.contains(k)) << k;
+  EXPECT_EQ(j["detail"], "requested");
   EXPECT_EQ(j["type"], "frame");
   EXPECT_EQ(j["level"], 1);  // = level_min
   EXPECT_EQ(j["quality"], "interactive");

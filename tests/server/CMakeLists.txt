@@ -4,7 +4,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(ISO_SERVER_TEST_TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS headers)
 
-add_executable(iso_server_unit_tests scheduler_test.cpp scheduler_slices_test.cpp pacing_test.cpp registry_test.cpp config_test.cpp auth_throttle_test.cpp
+add_executable(iso_server_unit_tests scheduler_test.cpp scheduler_slices_test.cpp pacing_test.cpp scheduler_pacing_test.cpp registry_test.cpp config_test.cpp auth_throttle_test.cpp
                browser_guard_test.cpp admission_test.cpp client_address_test.cpp metrics_test.cpp)
 target_link_libraries(iso_server_unit_tests PRIVATE iso::server_core iso::proto iso::renderer GTest::gtest
                       GTest::gtest_main)

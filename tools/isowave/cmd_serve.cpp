@@ -36,6 +36,7 @@ struct ServeArgs {
   double max_frame_cost = 1e10;
   int max_frame_ms = 10000;
   bool private_static = false;
+  std::string pace_detail = "on";
 };
 
 void apply_listen(const std::string& text, server::ServerConfig& c) {
@@ -112,6 +113,7 @@ server::ServerConfig to_config(const ServeArgs& a, CLI::App& cmd) {
   if (given("--frame-budget-ms")) c.interactive_budget_ms = a.frame_budget_ms;
   if (given("--still-delay-ms")) c.still_delay_ms = a.still_delay_ms;
   if (given("--interactive-quality")) c.interactive_jpeg_quality = a.interactive_quality;
+  if (given("--pace-detail")) c.pace_detail = a.pace_detail == "on";
   return c;
 }
 
@@ -200,6 +202,9 @@ void register_serve(CLI::App& app) {
   cmd->add_option("--frame-budget-ms", a->frame_budget_ms, "Interactive frame-time budget the resolution adapts to")->check(CLI::Range(5, 10000))->capture_default_str();
   cmd->add_option("--still-delay-ms", a->still_delay_ms, "Still frame this long after the last interactive request")->check(CLI::Range(0, 60000))->capture_default_str();
   cmd->add_option("--interactive-quality", a->interactive_quality, "JPEG quality of interactive frames")->check(CLI::Range(1, 100))->capture_default_str();
+  cmd->add_option("--pace-detail", a->pace_detail, "Interactive frames may render at a coarser level of detail than requested where that holds the frame budget with a smaller error (off: only their resolution adapts)")
+      ->check(CLI::IsMember({"on", "off"}))
+      ->capture_default_str();
   cmd->callback([a, cmd] {
     const int rc = server::run_server(to_config(*a, *cmd));
     if (rc != 0) throw CLI::RuntimeError(rc);

@@ -143,6 +143,10 @@ struct FrameHeader {
   std::optional<ColorLegend> legend;
   /// The frame's level-of-detail error ("lod"); every frame the server sends has it.
   std::optional<LodReport> lod;
+  /// What the frame was rendered at besides its size ("detail"): "requested" (the request's own level and
+  /// lod_pixels; every still), or, for an interactive frame the server paced to a coarser detail, "auto_2px"
+  /// (level auto, lod_pixels 2) or "fastest" (level auto, lod_pixels "fastest").
+  std::string detail = "requested";
 };
 /// The legend a frame of `request` over `tree` carries in its header, or nothing for a plain frame (colour
 /// fixed, no cut that draws caps), whose header then stays as it was before looking inside existed.

@@ -81,6 +81,7 @@ struct ServerConfig {
   int still_delay_ms = 150;
   int interactive_jpeg_quality = 60;
   double min_interactive_ratio = 0.25;
+  bool pace_detail = true;           ///< interactive frames may render coarser than asked (pacing.h); off: resolution only
   // What a listing says.
   bool hide_descriptions = false;    ///< leave DICOM series descriptions out of `datasets` (they may name people)
   // Uploads (POST /api/datasets): off unless allow_upload, which needs data_dir and an upload token.

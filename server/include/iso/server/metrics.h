@@ -42,6 +42,9 @@ class Metrics {
   /// A frame's level-of-detail report (proto::LodReport): its max and p99 error in pixels when bounded, else one
   /// more unbounded frame; its hit pixels by level.
   void frame_lod(bool bounded, double max_px, double p99_px, const std::vector<std::uint64_t>& level_pixels);
+  /// An interactive frame handed to its client, by the detail the pacer rendered it at (pacing.h); `explore`: an
+  /// exploration frame (a detail option measured, not the pacer's choice).
+  void interactive_detail(const std::string& detail, bool explore);
   void dropped_request() { dropped_.fetch_add(1, std::memory_order_relaxed); }
   void error(const std::string& code);
   void http_request(int status);
@@ -70,6 +73,8 @@ class Metrics {
   std::map<std::string, Histogram> render_, encode_, queue_;
   Histogram lod_max_{Histogram::kPixelBounds}, lod_p99_{Histogram::kPixelBounds};
   std::uint64_t lod_unbounded_ = 0;
+  std::map<std::string, std::uint64_t> interactive_by_detail_;
+  std::uint64_t explorations_ = 0;
   std::vector<std::uint64_t> lod_level_pixels_;  ///< by level
   struct Builds {
     std::uint64_t total = 0, cold = 0, failed = 0;

@@ -17,10 +17,12 @@
 /// meanwhile, so the encode queue holds at most one frame per session.
 ///
 /// Latest wins: a session has at most one frame in flight and one job pending; a newer job replaces the pending
-/// one, which is dropped unanswered. Interactive jobs render at a reduced resolution (the session's ratio,
-/// adapted to hold the frame-time budget) and JPEG quality; `still_delay` after a session's last interactive
-/// frame was delivered, the scheduler renders that view once more at full quality, unless something newer came
-/// (which also stops a follow-up already rendering).
+/// one, which is dropped unanswered. Interactive jobs render at a reduced resolution and JPEG quality, and
+/// possibly at a coarser detail than the request's: the session's Pacer (pacing.h) picks the ratio and detail
+/// that hold the frame-time budget with the smallest error, from what its earlier frames cost and reported;
+/// `still_delay` after a session's last interactive frame was delivered, the scheduler renders that view once more
+/// at full quality and the request's own detail, unless something newer came (which also stops a follow-up
+/// already rendering).
 ///
 /// Paced sessions (WebSocket clients) get their next frame rendered only once the previous one has left the
 /// process (`frame_sent`): a client that stops reading holds one frame in the server and costs no device time;
@@ -47,6 +49,7 @@
 #include "iso/proto/messages.h"
 #include "iso/server/dataset_registry.h"
 #include "iso/server/metrics.h"
+#include "iso/server/pacing.h"
 
 namespace iso::server {
 
@@ -100,6 +103,9 @@ struct SchedulerOptions {
   int interactive_jpeg_quality = 60;
   double min_interactive_ratio = 0.25;
   double initial_interactive_ratio = 0.5;
+  /// Interactive frames may render at a coarser detail than requested where that holds the budget with a smaller
+  /// error (pacing.h); false: only their resolution adapts.
+  bool pace_detail = true;
   /// Frames estimated to cost more are refused before rendering (admission.h); 0: no limit.
   double max_frame_cost = 1e10;
   /// A frame that has rendered this long (its slices' time) is stopped and answered with an error; 0: no limit.
@@ -165,11 +171,20 @@ class RenderScheduler {
   struct Flight {
     RenderJob job;
     TreePtr tree;
-    FrameRequest request;  ///< as rendered: interactive frames at the session's ratio
+    FrameRequest request;  ///< as rendered: interactive frames at the session's ratio and detail
     std::unique_ptr<Frame> frame;
     FrameStats stats;      ///< the slices so far
     Clock::time_point started;
     double ratio = 1;      ///< rendered width / requested width
+    Detail detail = Detail::requested;  ///< what `request` renders at (pacing.h); stills: requested
+    bool explore = false;  ///< an interactive frame exploring a detail option that is not the pacer's choice
+  };
+  /// What an interactive frame's estimates hold for: another dataset or requested detail starts them again.
+  struct PaceContext {
+    std::string dataset, second_dataset;
+    int degree = 0, level = 0;
+    double lod_pixels = 0;
+    bool operator==(const PaceContext&) const = default;
   };
   struct Session {
     Deliver deliver;
@@ -185,8 +200,9 @@ class RenderScheduler {
     bool paced = false;
     std::uint64_t share = 0;
     std::shared_ptr<std::atomic<bool>> cancel = std::make_shared<std::atomic<bool>>(false);
-    double ratio = 0.5;
-    double last_encode_ms = 0;
+    double ratio = 0.5;  ///< the ratio the next interactive frame renders at (stats)
+    Pacer pacer;
+    std::optional<PaceContext> pace_context;
     std::uint64_t next_seq = 1, delivered_seq = 0;
     SessionCounters counters;
   };
@@ -202,6 +218,8 @@ class RenderScheduler {
     FrameStats stats;
     double queue_ms = 0;
     double ratio = 1;
+    Detail detail = Detail::requested;  ///< the header's `detail`
+    bool explore = false;
     /// The header's legend, from the tree the frame was rendered with (its value range and spacing give the
     /// auto ranges); the encoder no longer holds that tree.
     std::optional<ColorLegend> legend;
@@ -221,9 +239,12 @@ class RenderScheduler {
   std::uint64_t next_in_class(Class c, const Candidates& by_share);
   bool eligible(const Session& s) const;
   static Class class_of(const Session& s);
-  /// Starts a frame: its tree, its size at the session's ratio, admission. nullopt when it ended at once (an
-  /// error delivered). No lock held.
-  std::optional<Flight> start_flight(std::uint64_t key, RenderJob job, double ratio);
+  /// Starts a frame: its tree, its size and detail as `plan` says (interactive frames only), admission. nullopt
+  /// when it ended at once (an error delivered). No lock held.
+  std::optional<Flight> start_flight(std::uint64_t key, RenderJob job, const PacePlan& plan);
+  /// The pacer's plan for an interactive job of session `s` (its estimates forgotten first when the job's dataset
+  /// or detail differ from the last one's). mutex_ held.
+  PacePlan plan_interactive(Session& s, const RenderJob& job);
   /// Renders one slice of `flight`; false when the frame ended (an error delivered, or cancelled). No lock held.
   bool render_slice(std::uint64_t key, Flight& flight, const std::atomic<bool>& cancel);
   /// The frame is complete: counters, the interactive ratio, stage encoding; returns the encoder's task. mutex_ held.
@@ -242,6 +263,7 @@ class RenderScheduler {
   Backend& backend_;
   Metrics& metrics_;
   SchedulerOptions options_;
+  PacingOptions pacing_;  ///< every session's Pacer's, from options_
   const int frames_in_flight_;  ///< render threads: the backend's frames_in_flight()
 
   std::mutex stop_mutex_;  ///< serialises stop()
