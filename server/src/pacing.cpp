@@ -54,6 +54,8 @@ Pacer::Pacer(PacingOptions options) : o_(options), last_ratio_(std::clamp(option
 
 void Pacer::forget() {
   for (Estimate& e : estimates_) e = Estimate{};
+  scale_ = last_scale_ = 0;
+  scale_measured_ = false;
   // "fastest" bounds nothing: known before it is ever rendered.
   estimates_[index(Detail::fastest)].bounded = false;
   for (Estimate& e : estimates_) e.explore_interval = o_.explore_every;
@@ -71,7 +73,7 @@ std::array<Pacer::Option, kDetailCount> Pacer::evaluate(const DetailSet& allowed
     op.allowed = allowed[index(d)];
     op.measured = op.allowed && e.measured;
     if (!op.measured) continue;
-    op.ms_per_pixel = e.render_ms_per_pixel + (encode_measured_ ? encode_ms_per_pixel_ : 0.0);
+    op.ms_per_pixel = e.relative_cost * scale_ + (encode_measured_ ? encode_ms_per_pixel_ : 0.0);
     // Cost grows with the rendered pixels, ratio² × request_pixels: the ratio that costs the budget.
     op.target_ratio = op.ms_per_pixel > 0 && request_pixels > 0
                           ? std::sqrt(o_.budget_ms / (op.ms_per_pixel * request_pixels))
@@ -167,12 +169,29 @@ PacePlan Pacer::plan(const DetailSet& allowed, double request_pixels) const {
 void Pacer::rendered(const PaceSample& s, double ratio, bool explore, const DetailSet& allowed, double request_pixels) {
   ++frames_;
   Estimate& e = estimates_[index(s.detail)];
-  // Smoothed while the option renders frame after frame; a stale estimate (explored, or not chosen for a while)
-  // is replaced: the view may have changed since.
+  // An option rendered frame after frame has fresh estimates, smoothed; a stale one (explored, or back after a
+  // while) is measured again.
   const bool fresh = e.measured && frames_ - e.frame <= 2;
   const double w = fresh ? o_.smoothing : 1.0;
-  const double k = s.render_ms / std::max(1.0, s.pixels);
-  e.render_ms_per_pixel = w * k + (1 - w) * e.render_ms_per_pixel;
+  const double k = std::max(0.0, s.render_ms) / std::max(1.0, s.pixels);
+  // Cost = relative_cost × scale_: the scale follows the view (the option rendered every frame keeps it up to
+  // date), an option's relative cost is what it cost against that scale when it was last measured, so an
+  // option not rendered for a while is still compared with the others at the present view.
+  // A relative cost is measured against the frame just before (the nearest view; the smoothed scale lags
+  // behind a change of view).
+  if (!scale_measured_) {
+    scale_ = last_scale_ = k;
+    scale_measured_ = true;
+    e.relative_cost = 1;
+  } else if (!e.measured) {
+    e.relative_cost = last_scale_ > 0 ? k / last_scale_ : 1;
+  } else if (!fresh || explore) {
+    const double rel = last_scale_ > 0 ? k / last_scale_ : e.relative_cost;
+    e.relative_cost = o_.smoothing * rel + (1 - o_.smoothing) * e.relative_cost;
+  } else if (e.relative_cost > 0) {
+    last_scale_ = k / e.relative_cost;
+    scale_ = o_.smoothing * last_scale_ + (1 - o_.smoothing) * scale_;
+  }
   const double err = s.bounded ? std::max(0.0, s.error_px) : 0.0;
   e.error_px = fresh && e.bounded && s.bounded ? w * err + (1 - w) * e.error_px : err;
   e.bounded = s.bounded;

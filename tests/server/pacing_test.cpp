@@ -21,6 +21,7 @@ double cost_for_ratio(double r) { return kBudget / (kPixels * r * r); }
 struct Device {
   std::map<Detail, double> ms_per_pixel;  ///< an option missing here is as expensive as requested
   std::map<Detail, double> error_px;      ///< p99 in rendered pixels (fastest: unbounded)
+  double view = 1;                        ///< every option's cost times this (the view changed)
 };
 
 struct Frame {
@@ -40,7 +41,8 @@ std::vector<Frame> run(Pacer& pacer, const Device& dev, int n, const DetailSet& 
     s.detail = p.detail;
     s.pixels = double(w) * h;
     auto k = dev.ms_per_pixel.find(p.detail);
-    s.render_ms = s.pixels * (k == dev.ms_per_pixel.end() ? dev.ms_per_pixel.at(Detail::requested) : k->second);
+    s.render_ms =
+        dev.view * s.pixels * (k == dev.ms_per_pixel.end() ? dev.ms_per_pixel.at(Detail::requested) : k->second);
     s.bounded = p.detail != Detail::fastest;
     auto e = dev.error_px.find(p.detail);
     s.error_px = s.bounded && e != dev.error_px.end() ? e->second : 0.0;
@@ -263,6 +265,29 @@ TEST(Pacing, AnOptionOnlySlightlyBetterDoesNotReplaceTheChoice) {
   run(pacer, dev, 100, DetailSet{true, true, false});
   EXPECT_TRUE(pacer.estimate(Detail::auto_2px).measured);
   EXPECT_EQ(pacer.choice(), Detail::requested);
+}
+
+TEST(Pacing, ACostlierViewDoesNotMakeAnOptionMeasuredEarlierLookCheap) {
+  // auto_2px costs 1.5x the request's detail per pixel at every view. Measured at a cheap view, it must not look
+  // cheaper than the request's detail once the view costs 4x as much (it was measured at that cheap view).
+  Device dev;
+  dev.ms_per_pixel = {{Detail::requested, cost_for_ratio(1.2)}, {Detail::auto_2px, 1.5 * cost_for_ratio(1.2)}};
+  dev.error_px = {{Detail::requested, 0.0}, {Detail::auto_2px, 0.3}};
+  Pacer pacer;
+  // Ratio 1 holds the budget at first: nothing is explored. Then a costlier view: the budget binds.
+  run(pacer, dev, 20, DetailSet{true, true, false});
+  dev.view = 2;
+  run(pacer, dev, 40, DetailSet{true, true, false});
+  ASSERT_TRUE(pacer.estimate(Detail::auto_2px).measured);
+  EXPECT_NEAR(pacer.estimate(Detail::auto_2px).relative_cost, 1.5, 0.01);
+  dev.view = 8;
+  const auto frames = run(pacer, dev, 60, DetailSet{true, true, false});
+  for (std::size_t i = 0; i < frames.size(); ++i)
+    if (!frames[i].plan.explore) {
+      EXPECT_EQ(frames[i].plan.detail, Detail::requested) << i;
+    }
+  EXPECT_EQ(pacer.choice(), Detail::requested);
+  EXPECT_NEAR(pacer.last_ratio(), 1.2 / std::sqrt(8.0), 0.02);
 }
 
 TEST(Pacing, ForgetStartsTheEstimatesAgainButKeepsTheRatio) {

@@ -7,6 +7,13 @@
 /// cost follows the ratio that holds the budget, from the ratio and the error the option's error in requested
 /// pixels, and the option whose ratio holds the budget with the smallest such error is rendered.
 ///
+/// Costs change with the view far more than between options, and only the option rendered now is measured now.
+/// So an option's cost is kept as relative_cost × scale: the scale follows the frames rendered (smoothed), an
+/// option's relative cost is its cost over the scale of the frame before when it was last rendered (smoothed over
+/// its measurements). An option measured a while ago
+/// at a cheaper view is thus compared at the present view, not at that one. Encoding costs the same per pixel at
+/// any detail and is added to every option's cost.
+///
 /// Only interactive frames are paced (the still follow-up renders the client's request as it is). A detail
 /// option is never finer than the request's: a request at level 0 or at auto with a small lod_pixels may be
 /// rendered coarser while the user drags (as it is rendered at a lower resolution), a fixed coarser level or
@@ -114,13 +121,16 @@ class Pacer {
 
   struct Estimate {
     bool measured = false;
-    double render_ms_per_pixel = 0;
+    /// Its render cost per pixel over scale() (the first option measured: 1), as last measured.
+    double relative_cost = 1;
     bool bounded = true;
     double error_px = 0;             ///< rendered pixels
     std::uint64_t frame = 0;         ///< the interactive frame (1, 2, ...) it was last rendered in
     int explore_interval = 0;        ///< frames after `frame` before it is explored again
   };
   const Estimate& estimate(Detail d) const { return estimates_[static_cast<int>(d)]; }
+  /// Render ms per pixel of an option of relative cost 1 at the present view.
+  double scale() const { return scale_; }
 
  private:
   Detail choose(const std::array<Option, kDetailCount>& options) const;
@@ -128,6 +138,8 @@ class Pacer {
 
   PacingOptions o_;
   std::array<Estimate, kDetailCount> estimates_;
+  double scale_ = 0, last_scale_ = 0;  ///< smoothed, and the last frame's (rendered at its choice)
+  bool scale_measured_ = false;
   double encode_ms_per_pixel_ = 0;
   bool encode_measured_ = false;
   Detail choice_ = Detail::requested;
