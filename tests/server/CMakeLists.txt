@@ -75,4 +75,8 @@ if(TARGET isowave)
   # The error-bounded level of detail: lod_pixels taken and refused naming it, every header's lod (level 0 exact,
   # auto within its budget, fastest unbounded; the still follow-up's and X-Isowave-Lod), /metrics' lod figures.
   iso_python_server_test(lod tests/server/test_lod.py)
+  # Interactive pacing by detail: every interactive header true to what was rendered (detail, lod, ratio), level 0
+  # paced coarser under a budget it cannot hold, a fixed level and "fastest" never changed, the still follow-up
+  # exact at full size, --pace-detail off, /metrics' frames by detail.
+  iso_python_server_test(pacing tests/server/test_pacing.py)
 endif()

@@ -80,7 +80,7 @@ TEST(Config, ConfigFileWithABadKeyNamesFileAndKey) {
   const std::string good = std::string(tmpl) + "/good.json", bad = std::string(tmpl) + "/bad.json";
   std::ofstream(good) << R"({"listen": "127.0.0.1:0", "token": "abc", "datasets": [{"name": "s", "path": "synth:sphere:16"}],
                             "request_timeout": 12, "max_auth_failures": 4, "private_static": true,
-                            "gpu_memory_budget": "2GiB"})";
+                            "gpu_memory_budget": "2GiB", "pace_detail": false})";
   std::ofstream(bad) << R"({"listen": "127.0.0.1:0", "no_such_key": 1})";
   ServerConfig c;
   ASSERT_NO_THROW(load_config_file(good, c));
@@ -88,6 +88,7 @@ TEST(Config, ConfigFileWithABadKeyNamesFileAndKey) {
   EXPECT_EQ(c.request_timeout_s, 12);
   EXPECT_EQ(c.max_auth_failures, 4);
   EXPECT_TRUE(c.private_static);
+  EXPECT_FALSE(c.pace_detail);
   EXPECT_EQ(c.gpu_memory_budget, std::size_t(2) << 30);
   ASSERT_EQ(c.datasets.size(), 1u);
   EXPECT_EQ(c.datasets[0].name, "s");
