@@ -192,6 +192,47 @@ TEST(Pacing, ExplorationIsAtMostOneInEveryNFramesAndBacksOff) {
   for (std::size_t j = 1; j < at.size(); ++j) EXPECT_LT(frames[at[j]].render_ms, 1.3 * kBudget) << at[j];
 }
 
+TEST(Pacing, TwoOptionsWorthExploringStillGetAtMostOneFrameInN) {
+  // Nothing bounded holds the budget: auto_2px and fastest are both worth measuring, and then the request's own
+  // detail again; never two exploration frames within explore_every frames.
+  Device dev;
+  dev.ms_per_pixel = {{Detail::requested, 4 * cost_for_ratio(0.25)}, {Detail::auto_2px, 4 * cost_for_ratio(0.25)},
+                      {Detail::fastest, 3 * cost_for_ratio(0.25)}};
+  dev.error_px = {{Detail::requested, 0.0}, {Detail::auto_2px, 0.4}};
+  PacingOptions o;
+  Pacer pacer(o);
+  const auto frames = run(pacer, dev, 200, kAll);
+  std::vector<int> at;
+  std::map<Detail, int> explored;
+  for (int i = 0; i < int(frames.size()); ++i)
+    if (frames[i].plan.explore) {
+      at.push_back(i);
+      ++explored[frames[i].plan.detail];
+    }
+  EXPECT_GE(explored[Detail::auto_2px], 1);
+  EXPECT_GE(explored[Detail::fastest], 1);
+  for (std::size_t j = 1; j < at.size(); ++j) EXPECT_GE(at[j] - at[j - 1], o.explore_every) << at[j];
+}
+
+TEST(Pacing, ABoundedOptionReplacesFastestOnceItHoldsTheBudget) {
+  // A costly view: only "fastest" holds the budget. Then a view 16x cheaper: the request's detail holds it at
+  // ratio 0.6, and a bounded error beats an unbounded one however fast "fastest" is.
+  Device dev;
+  dev.ms_per_pixel = {{Detail::requested, 16 * cost_for_ratio(0.6)}, {Detail::fastest, 0.25 * cost_for_ratio(0.6)}};
+  dev.error_px = {{Detail::requested, 0.0}};
+  const DetailSet allowed{true, false, true};
+  Pacer pacer;
+  run(pacer, dev, 60, allowed);
+  ASSERT_EQ(pacer.choice(), Detail::fastest);
+  dev.view = 1.0 / 16;
+  const auto frames = run(pacer, dev, 20, allowed);
+  EXPECT_EQ(pacer.choice(), Detail::requested);
+  for (std::size_t i = 2; i < frames.size(); ++i)
+    if (!frames[i].plan.explore) {
+      EXPECT_EQ(frames[i].plan.detail, Detail::requested) << i;
+    }
+}
+
 TEST(Pacing, NothingIsExploredWhileTheRequestHoldsTheBudgetAtFullSize) {
   Device dev;
   dev.ms_per_pixel = {{Detail::requested, cost_for_ratio(1.5)}};
