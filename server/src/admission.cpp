@@ -25,7 +25,7 @@ FrameCost estimate_frame_cost(const FrameRequest& r, const std::array<int, 3>& d
   }
   c.precision_factor = r.precision == Precision::f64 ? 2.0 : 1.0;
   if (r.level == kAutoLevel && std::isfinite(r.lod_pixels) && levels > 1) {
-    const double added = std::clamp(std::ceil(std::log2(std::max(r.lod_bias, 1.0))), 1.0, double(levels - 1));
+    const double added = std::clamp(std::ceil(std::log2(std::max(r.lod_bias, 1.0))), 0.0, double(levels - 1));
     c.lod_factor = 1.0 + 3.0 * added;
   }
   c.total = c.pixels * c.samples_per_ray * c.precision_factor * c.lod_factor;

@@ -43,15 +43,18 @@ TEST(Admission, CostIsPixelsTimesSamplesPerRayDoubledInDouble) {
   EXPECT_GT(estimate_frame_cost(big, dims).total, 1e10);
 }
 
-// The error-bounded auto level may start a tile log2(lod_bias) levels up (at least 1, at most the tree's coarse
-// levels) and refine each ray through them: × (1 + 3 per level). "fastest" (no refinement) and fixed levels × 1.
+// The error-bounded auto level may start a tile log2(lod_bias) levels above its footprint's (at most the tree's
+// coarse levels) and refine each ray through them: × (1 + 3 per level). The default bias 1 (the protocol's
+// default request), "fastest" (no refinement) and fixed levels × 1.
 TEST(Admission, TheAutoLevelCountsTheLevelsItMayRefineThrough) {
   const std::array<int, 3> dims{128, 128, 128};
   FrameRequest r = request(512, 384);
   const double level0 = estimate_frame_cost(r, dims, 5).total;
   r.level = kAutoLevel;
   r.lod_pixels = 1e-9;
-  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, 4 * level0) << "lod_bias 1: one level";
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, level0) << "lod_bias 1: the footprint's level";
+  r.lod_bias = 2;
+  EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, 4 * level0) << "lod_bias 2: one level";
   r.lod_bias = 4;
   EXPECT_DOUBLE_EQ(estimate_frame_cost(r, dims, 5).total, 7 * level0) << "lod_bias 4: two levels";
   r.lod_bias = 100;

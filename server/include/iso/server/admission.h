@@ -15,12 +15,13 @@ namespace iso::server {
 /// The estimate: pixels × samples per ray × 2 in double × the auto level's refinements. A ray's samples: with
 /// `march`, the volume's diagonal over the step; with culling off, the cells it crosses (each one's polynomial
 /// is solved); with culling on, one (the min/max pyramid keeps a ray to the few cells near its surface). The
-/// error-bounded auto level (a finite `lod_pixels`) may start a tile s levels above level 0 and refine each ray
-/// through all of them, each coarse traversal with bounds widened by the level's error: × (1 + 3·s), s = the
-/// levels that `lod_bias` may add (log2 of it, at least 1, at most the tree's coarse levels). Measured on a
-/// 128³ Marschner-Lobb field (5 levels), lod_pixels 1e-9, against level 0: lod_bias 1 1.0×, 4 1.5×, 100 4.7×
-/// at 512×384; at 4096×4096 lod_bias 100 was stopped by the 10 s deadline with 48% of its tiles
-/// done, about 10.5× level 0's 2.0 s (estimated 4, 7 and 13; bench/lod_expensive.py). A coarse model, but monotone in every factor
+/// error-bounded auto level (a finite `lod_pixels`) starts a tile at its footprint's level, or up to s levels
+/// above it with `lod_bias`, and refines each ray through them, each coarse traversal with bounds widened by the
+/// level's error: × (1 + 3·s), s = log2(lod_bias) rounded up, within [0, the tree's coarse levels]. The default
+/// bias 1 adds nothing: the footprint's level is level 0's cost or less (measured 1.0× on the foot and below).
+/// Measured on a 128³ Marschner-Lobb field (5 levels), lod_pixels 1e-9, against level 0: lod_bias 1 1.0×, 4
+/// 1.5×, 100 4.7× at 512×384; at 4096×4096 lod_bias 100 was stopped by the 10 s deadline with 48% of its tiles
+/// done, about 10.5× level 0's 2.0 s (estimated 1, 7 and 13; bench/lod_expensive.py). A coarse model, but monotone in every factor
 /// a client controls; on the project's 2-core VM the CPU does about 1.2e9 of these units a second (march,
 /// double).
 struct FrameCost {
