@@ -4,35 +4,32 @@ pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 
-add_library(iso_image_io STATIC isowave/image_io.cpp)
-add_library(iso::image_io ALIAS iso_image_io)
-target_include_directories(iso_image_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(iso_image_io PUBLIC iso::renderer PRIVATE ZLIB::ZLIB PkgConfig::TURBOJPEG)
-iso_set_warnings(iso_image_io)
-iso_enable_sanitizers(iso_image_io)
+# One static library of the tool's, NAME with its alias iso::SHORT: SOURCES, linked PUBLIC / PRIVATE, with the
+# project's warnings and sanitizers. INCLUDE_SELF puts this folder on its users' include path.
+function(iso_tool_library name short)
+  cmake_parse_arguments(L "INCLUDE_SELF" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  add_library(${name} STATIC ${L_SOURCES})
+  add_library(iso::${short} ALIAS ${name})
+  if(L_INCLUDE_SELF)
+    target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  endif()
+  target_link_libraries(${name} PUBLIC ${L_PUBLIC} PRIVATE ${L_PRIVATE})
+  iso_set_warnings(${name})
+  iso_enable_sanitizers(${name})
+endfunction()
+
+iso_tool_library(iso_image_io image_io INCLUDE_SELF SOURCES isowave/image_io.cpp
+                 PUBLIC iso::renderer PRIVATE ZLIB::ZLIB PkgConfig::TURBOJPEG)
 
 # The looking-inside flags (clip, crop, colouring): a library of their own so that iso_tool_tests can link them.
-add_library(iso_cli_flags STATIC isowave/look_flags.cpp)
-add_library(iso::cli_flags ALIAS iso_cli_flags)
-target_include_directories(iso_cli_flags PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(iso_cli_flags PUBLIC iso::renderer CLI11::CLI11)
-iso_set_warnings(iso_cli_flags)
-iso_enable_sanitizers(iso_cli_flags)
+iso_tool_library(iso_cli_flags cli_flags INCLUDE_SELF SOURCES isowave/look_flags.cpp PUBLIC iso::renderer CLI11::CLI11)
 
 # The options the subcommands share (loading, building, the camera), and `bench`'s sweep with its writers:
 # libraries of their own so that iso_tool_tests can run a small sweep and read what it writes.
-add_library(iso_cli_common STATIC isowave/cli_common.cpp isowave/render_setup.cpp)
-add_library(iso::cli_common ALIAS iso_cli_common)
-target_include_directories(iso_cli_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(iso_cli_common PUBLIC iso::renderer CLI11::CLI11)
-iso_set_warnings(iso_cli_common)
-iso_enable_sanitizers(iso_cli_common)
-
-add_library(iso_bench STATIC isowave/bench_sweep.cpp isowave/bench_report.cpp)
-add_library(iso::bench ALIAS iso_bench)
-target_link_libraries(iso_bench PUBLIC iso::cli_common PRIVATE nlohmann_json::nlohmann_json)
-iso_set_warnings(iso_bench)
-iso_enable_sanitizers(iso_bench)
+iso_tool_library(iso_cli_common cli_common INCLUDE_SELF SOURCES isowave/cli_common.cpp isowave/render_setup.cpp
+                 PUBLIC iso::renderer CLI11::CLI11)
+iso_tool_library(iso_bench bench SOURCES isowave/bench_sweep.cpp isowave/bench_report.cpp
+                 PUBLIC iso::cli_common PRIVATE nlohmann_json::nlohmann_json)
 
 add_executable(isowave
   isowave/main.cpp
