@@ -7,7 +7,7 @@
 #
 #   tests/fuzz/run.sh [SECONDS_PER_TARGET (default 30)] [TARGET ...]
 # Environment: ISO_FUZZ_BUILD_DIR (default <repo>/build-asan, shared with deploy/sanitize.sh), ISO_FUZZ_JOBS
-# (build jobs, default 2), CXX (default clang++).
+# (build jobs, default 2), ISO_FUZZ_PARALLEL (targets run at once, default nproc), CXX (default clang++).
 set -euo pipefail
 
 seconds=${1:-30}
@@ -33,14 +33,16 @@ export UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=0}
 
 out="$build/fuzz-run"
-failed=0
-for t in "${targets[@]}"; do
-  dir="$out/$t"
+# One target per processor at a time (ISO_FUZZ_PARALLEL): each run is single-threaded, so on a 2-core CI machine
+# the seven targets take about four slots of SECONDS instead of seven, each with the same time.
+parallel=${ISO_FUZZ_PARALLEL:-$(nproc)}
+run_one() {
+  local t=$1 dir="$out/$1" rc execs rate
   rm -rf "$dir"
   mkdir -p "$dir/corpus" "$dir/artifacts"
   cp -r "$here/corpus/$t/." "$dir/corpus/"
-  args=(-max_total_time="$seconds" -rss_limit_mb=2048 -malloc_limit_mb=2048 -timeout=10
-        -print_final_stats=1 -artifact_prefix="$dir/artifacts/")
+  local args=(-max_total_time="$seconds" -rss_limit_mb=2048 -malloc_limit_mb=2048 -timeout=10
+              -print_final_stats=1 -artifact_prefix="$dir/artifacts/")
   [[ -f "$here/dict/$t.dict" ]] && args+=(-dict="$here/dict/$t.dict")
   set +e
   "$build/tests/fuzz/fuzz_$t" "${args[@]}" "$dir/corpus" >"$dir/log.txt" 2>&1
@@ -48,13 +50,27 @@ for t in "${targets[@]}"; do
   set -e
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$dir/log.txt" | tail -1)
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$dir/log.txt" | tail -1)
+  local found
   mapfile -t found < <(find "$dir/artifacts" -type f | sort)
   if [[ $rc -ne 0 || ${#found[@]} -gt 0 ]]; then
-    failed=1
-    echo "fuzz $t: ${execs:-?} execs (${rate:-?}/s), ${#found[@]} crashes (exit $rc): ${found[*]:-see $dir/log.txt}"
-    grep -m1 -E "ERROR: (AddressSanitizer|LeakSanitizer|libFuzzer)|runtime error|SUMMARY" "$dir/log.txt" || true
+    {
+      echo "fuzz $t: ${execs:-?} execs (${rate:-?}/s), ${#found[@]} crashes (exit $rc): ${found[*]:-see $dir/log.txt}"
+      grep -m1 -E "ERROR: (AddressSanitizer|LeakSanitizer|libFuzzer)|runtime error|SUMMARY" "$dir/log.txt" || true
+    } >"$dir/result.txt"
+    touch "$dir/failed"
   else
-    echo "fuzz $t: ${execs:-?} execs (${rate:-?}/s), 0 crashes"
+    echo "fuzz $t: ${execs:-?} execs (${rate:-?}/s), 0 crashes" >"$dir/result.txt"
   fi
+}
+for t in "${targets[@]}"; do
+  while [[ $(jobs -rp | wc -l) -ge $parallel ]]; do wait -n || true; done
+  run_one "$t" &
+done
+wait
+# The lines in the targets' order, whatever order they finished in; a target that left no result failed too.
+failed=0
+for t in "${targets[@]}"; do
+  if [[ -f "$out/$t/result.txt" ]]; then cat "$out/$t/result.txt"; else echo "fuzz $t: no result (see $out/$t/log.txt)"; failed=1; fi
+  [[ -e "$out/$t/failed" ]] && failed=1
 done
 exit $failed
