@@ -46,7 +46,15 @@ function(iso_add_cuda_backend name)
   set_target_properties(${name} PROPERTIES CUDA_ARCHITECTURES "${ISO_CUDA_ARCHITECTURES}")
   target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   target_link_libraries(${name} PUBLIC iso::renderer PRIVATE iso::cuda_residency CUDA::cudart_static)
-  target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr>)
+  # --threads=0: nvcc compiles the architectures in parallel, one per processor (five of them, about a minute each
+  # after a minute of front end, were the longest serial step of a build). --resource-usage: ptxas' report, which
+  # capture_ptxas.sh keeps out of the build log in ${name}.ptxas.txt for iso_cuda_resource_check.
+  target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr --threads=0 --resource-usage>)
+  set(launcher sh ${CMAKE_CURRENT_SOURCE_DIR}/capture_ptxas.sh ${CMAKE_CURRENT_BINARY_DIR}/${name}.ptxas.txt)
+  if(ISO_CCACHE)
+    list(APPEND launcher ${ISO_CCACHE})
+  endif()
+  set_target_properties(${name} PROPERTIES CUDA_COMPILER_LAUNCHER "${launcher}")
   if(ISO_CUDA_LINEINFO)
     target_compile_options(${name} PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-lineinfo>)
   endif()
@@ -60,21 +68,17 @@ iso_add_cuda_backend(iso_cuda)
 add_library(iso::cuda ALIAS iso_cuda)
 iso_add_cuda_backend(iso_cuda_nofma FMAD_OFF EXCLUDE_FROM_ALL)
 
-# Registers, stack and spills of every kernel instantiation, from ptxas, for the newest architecture, checked
-# against a budget (cuda/resource_budget.cmake): a change to the per-ray code that grows them fails the build,
-# and the table is printed in the build log either way.
+# Registers, stack and spills of every kernel instantiation, from the ptxas report of iso_cuda's own compile for
+# the newest architecture, checked against a budget (cuda/resource_budget.cmake): a change to the per-ray code
+# that grows them fails the build, and the table is printed in the build log either way.
 list(GET ISO_CUDA_ARCHITECTURES -1 iso_cuda_check_arch)
 set(iso_stamp ${CMAKE_CURRENT_BINARY_DIR}/ptxas_budget_sm${iso_cuda_check_arch}.ok)
-get_target_property(iso_renderer_includes iso_renderer INTERFACE_INCLUDE_DIRECTORIES)
 add_custom_command(
   OUTPUT ${iso_stamp}
-  COMMAND ${CMAKE_COMMAND} -DNVCC=${CMAKE_CUDA_COMPILER} -DARCH=${iso_cuda_check_arch}
-          -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/src/cuda_backend.cu
-          "-DINCLUDES=${iso_renderer_includes};${CMAKE_CURRENT_SOURCE_DIR}/include;${CMAKE_CURRENT_SOURCE_DIR}/src"
+  COMMAND ${CMAKE_COMMAND} -DLOG=${CMAKE_CURRENT_BINARY_DIR}/iso_cuda.ptxas.txt -DARCH=${iso_cuda_check_arch}
           -DWORK=${CMAKE_CURRENT_BINARY_DIR} -DSTAMP=${iso_stamp} -P ${CMAKE_CURRENT_SOURCE_DIR}/resource_budget.cmake
-  # iso_cuda: re-run whenever the backend is recompiled (any per-ray header it includes changed).
-  DEPENDS iso_cuda src/cuda_backend.cu src/device_memory.h src/resident_trees.h src/tree_device.h
-          resource_budget.cmake
+  # iso_cuda: re-run whenever the backend is recompiled (which rewrites its report).
+  DEPENDS iso_cuda resource_budget.cmake
   COMMENT "ptxas resource usage of the CUDA kernels (sm_${iso_cuda_check_arch}) against the budget"
   VERBATIM)
 add_custom_target(iso_cuda_resource_check ALL DEPENDS ${iso_stamp})

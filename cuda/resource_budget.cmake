@@ -1,7 +1,8 @@
-# Compiles the CUDA backend for one architecture with ptxas' resource report, prints registers, stack and spills
-# per kernel instantiation, and fails when one is over its budget (then no stamp is written, so the next build
-# checks again). Run by the iso_cuda_resource_check target:
-#   cmake -DNVCC=… -DARCH=90 -DSOURCE=…/cuda_backend.cu -DINCLUDES="a;b" -DWORK=dir -DSTAMP=file -P resource_budget.cmake
+# Reads ptxas' resource report of the CUDA backend's compile (iso_cuda.ptxas.txt, which capture_ptxas.sh writes
+# while iso_cuda compiles), prints registers, stack and spills per kernel instantiation for one architecture, and
+# fails when one is over its budget (then no stamp is written, so the next build checks again). Run by the
+# iso_cuda_resource_check target:
+#   cmake -DLOG=…/iso_cuda.ptxas.txt -DARCH=90 -DWORK=dir -DSTAMP=file -P resource_budget.cmake
 #
 # Budgets per instantiation (render_band<T, D>), bytes of stack frame and of spill stores, with nvcc 13.0 for
 # sm_90 (registers / stack / spill stores):
@@ -60,30 +61,25 @@ set(budget_spill_lod_double_2 192)
 set(budget_spill_lod_double_3 1152)
 
 file(REMOVE ${STAMP})
-set(include_args "")
-foreach(dir IN LISTS INCLUDES)
-  list(APPEND include_args "-I${dir}")
-endforeach()
-execute_process(
-  COMMAND ${NVCC} -std=c++17 --expt-relaxed-constexpr -O3 -DNDEBUG -arch=sm_${ARCH} --resource-usage -cubin
-          -o ${WORK}/resource_check.cubin ${include_args} ${SOURCE}
-  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
-set(log "${out}${err}")
-file(WRITE ${WORK}/ptxas_usage_sm${ARCH}.txt "${log}")
-if(NOT rc EQUAL 0)
-  message(FATAL_ERROR "nvcc failed (${rc}):\n${log}")
+if(NOT EXISTS "${LOG}")
+  message(FATAL_ERROR "no ptxas report at ${LOG}: it is written while iso_cuda compiles (cuda/capture_ptxas.sh); "
+                      "delete iso_cuda's object files and build again")
 endif()
+file(READ "${LOG}" log)
+file(WRITE ${WORK}/ptxas_usage_sm${ARCH}.txt "${log}")
 
-# ptxas prints, per entry function: "Compiling entry function '<mangled>'", then "N bytes stack frame, S bytes
-# spill stores, L bytes spill loads", then "Used R registers".
+# ptxas prints, per entry function and architecture: "Compiling entry function '<mangled>' for 'sm_NN'", then "N
+# bytes stack frame, S bytes spill stores, L bytes spill loads", then "Used R registers". nvcc --threads prints
+# each architecture's report whole. Only ARCH's entries count.
 string(REPLACE "\n" ";" lines "${log}")
 set(kernel "")
 set(failures "")
 set(seen 0)
 foreach(line IN LISTS lines)
-  if(line MATCHES "Compiling entry function '([^']+)'")
+  if(line MATCHES "Compiling entry function '([^']+)' for 'sm_([0-9a-z]+)'")
     set(kernel "")
-    if(CMAKE_MATCH_1 MATCHES "render_band(_lod)?I([fd])Li([123])E")
+    set(entry_arch ${CMAKE_MATCH_2})
+    if(entry_arch STREQUAL ARCH AND CMAKE_MATCH_1 MATCHES "render_band(_lod)?I([fd])Li([123])E")
       set(type float)
       if(CMAKE_MATCH_2 STREQUAL "d")
         set(type double)

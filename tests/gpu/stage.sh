@@ -7,10 +7,10 @@
 #   tests/gpu/stage.sh [--out DIR]        (default <repo>/.gpu-stage; prints its size, which must stay < 64 MiB)
 #
 # The build: Release, sm_90 (the H100; ISO_STAGE_ARCH to change), -DISOWAVE_NATIVE=OFF (code for this CPU may
-# fault on another), -lineinfo (compute-sanitizer and ncu name source lines), ptxas' resource report in the
-# build log (the same figures cuobjdump prints there), libstdc++ and libgcc linked into the test and benchmark
-# binaries (compute-sanitizer's and ncu's injected libraries may need a newer libstdc++ than ours; isowave keeps
-# the shared one, which libspdlog needs too), an RPATH of $ORIGIN/../lib (the staged libraries are found without
+# fault on another), -lineinfo (compute-sanitizer and ncu name source lines), ptxas' resource report from the
+# file each backend's compile writes (cuda/capture_ptxas.sh; the figures cuobjdump prints there), libstdc++ and
+# libgcc linked into the test and benchmark binaries (compute-sanitizer's and ncu's injected libraries may need a
+# newer libstdc++ than ours; isowave keeps the shared one, which libspdlog needs too), an RPATH of $ORIGIN/../lib (the staged libraries are found without
 # LD_LIBRARY_PATH, also under the tools), into build-gpu-stage/ (ISO_STAGE_BUILD). Targets:
 # isowave, iso_gpu_tests, iso_gpu_tests_nofma (the same tests with --fmad=false device code) and iso_gpu_bench.
 #
@@ -47,14 +47,12 @@ shared=$(cd "$shared" && pwd)
 echo "stage.sh: building sm_$arch binaries in $build"
 mkdir -p "$build"
 cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release -DISOWAVE_CUDA=ON -DISO_CUDA_ARCHITECTURES="$arch" \
-  -DISOWAVE_NATIVE=OFF -DISO_CUDA_LINEINFO=ON -DCMAKE_CUDA_FLAGS="--resource-usage" -DISO_BUILD_TESTS=ON \
+  -DISOWAVE_NATIVE=OFF -DISO_CUDA_LINEINFO=ON -DISO_BUILD_TESTS=ON \
   '-DCMAKE_BUILD_RPATH=$ORIGIN/../lib' -DCMAKE_EXE_LINKER_FLAGS=-Wl,--disable-new-dtags -DISO_GPU_TESTS_STATIC_LIBSTDCXX=ON \
   -DISO_SANITIZE= -DISOWAVE_DICOM=OFF \
   -DISO_SHARED_DIR="$shared" >"$build/stage-configure.log" 2>&1 || { tail -30 "$build/stage-configure.log"; exit 1; }
 # DICOM is off in the staged build: no GPU test reads it, and GDCM with its codecs and libcrypto would add about
 # 13 MB of staged libraries to what travels to the GPU machine.
-# The CUDA objects are removed first so that their ptxas report is in this build's log even when nothing changed.
-find "$build/cuda" -name '*.cu.o' -delete 2>/dev/null || true
 cmake --build "$build" -j "$jobs" --target isowave iso_gpu_tests iso_gpu_tests_nofma iso_gpu_bench \
   >"$build/stage-build.log" 2>&1 || { grep -E "error|Error" "$build/stage-build.log" | head -40; exit 1; }
 echo "stage.sh: built in $((SECONDS - started)) s"
@@ -63,9 +61,14 @@ rm -rf "$stage"
 mkdir -p "$stage/bin" "$stage/lib" "$stage/glibc" "$stage/shared"
 cp "$build/isowave" "$build/tests/gpu/iso_gpu_tests" "$build/tests/gpu/iso_gpu_tests_nofma" \
   "$build/tests/gpu/iso_gpu_bench" "$stage/bin/"
-# ptxas: "Compiling entry function '…render_band…' for 'sm_90'", then the stack/spill and register lines.
-grep -E "Compiling entry function|bytes stack frame|Used [0-9]+ registers|Building CUDA object" "$build/stage-build.log" \
-  | grep -A2 -E "render_band|Building CUDA" >"$stage/ptxas.txt" || true
+# ptxas: "Compiling entry function '…render_band…' for 'sm_90'", then the stack/spill and register lines, from the
+# report each backend's compile left beside it (cuda/capture_ptxas.sh).
+for lib in iso_cuda iso_cuda_nofma; do
+  report="$build/cuda/$lib.ptxas.txt"
+  [[ -f $report ]] || { echo "stage.sh: no ptxas report at $report (delete $build/cuda and stage again)" >&2; exit 1; }
+  echo "== $lib"
+  grep -E "Compiling entry function|bytes stack frame|Used [0-9]+ registers" "$report" | grep -A2 -E "render_band" || true
+done >"$stage/ptxas.txt"
 
 # Shared libraries: glibc's own go to glibc/ (used only when the image's glibc is too old), the rest to lib/.
 glibc_re='/(ld-linux-x86-64\.so\.2|libc\.so\.6|libm\.so\.6|libdl\.so\.2|libpthread\.so\.0|librt\.so\.1)$'
