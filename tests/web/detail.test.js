@@ -4,7 +4,7 @@
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import * as h from './harness.js';
-import { describeLod, describeDetail, Overlay } from '../../web/js/overlay.js';
+import { describeLod } from '../../web/js/overlay.js';
 
 const VIEWPORT = { width: 780, height: 540 };
 const sent = (page) => page.evaluate(() => window.isowave.pacer.lastSent.body);
@@ -18,22 +18,6 @@ test('describeLod words a header lod', () => {
   assert.equal(describeLod({ bounded: false, max_px: null, p99_px: null, levels: [0, 7, 3] }), 'unbounded · levels 1–2');
   assert.equal(describeLod({ bounded: true, max_px: 0, p99_px: 0, levels: [0, 0] }), 'exact', 'no hit: no levels');
   assert.equal(describeLod(undefined), '–', 'a server without lod');
-});
-
-test('the overlay says when the server paced a frame to a coarser detail', () => {
-  assert.equal(describeDetail('auto_2px'), ' · paced to ≤ 2 px');
-  assert.equal(describeDetail('fastest'), ' · paced to fastest');
-  assert.equal(describeDetail('requested'), '');
-  assert.equal(describeDetail(undefined), '', 'a server without pacing');
-  const element = { textContent: '' };
-  const overlay = new Overlay(element);
-  const header = { id: 1, quality: 'interactive', render_ms: 12, encode_ms: 2, queue_ms: 0, ratio: 0.5, width: 390,
-    height: 270, lod: { bounded: true, max_px: 1.5, p99_px: 0.9, levels: [3, 9, 0] }, detail: 'auto_2px' };
-  overlay.frameShown(header, 2048, 0, undefined);
-  assert.equal(element.textContent.split('\n').find((l) => l.startsWith('error')), 'error     ≤ 1.5 px (p99 0.9) · levels 0–1 · paced to ≤ 2 px');
-  assert.equal(overlay.stats.detail, 'auto_2px');
-  overlay.frameShown({ ...header, id: 2, quality: 'still', detail: 'requested' }, 2048, 1, undefined);
-  assert.equal(element.textContent.split('\n').find((l) => l.startsWith('error')), 'error     ≤ 1.5 px (p99 0.9) · levels 0–1');
 });
 
 test('the detail control: four budgets, their requests, the error shown, the link', { timeout: 120000 }, async () => {

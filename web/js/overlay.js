@@ -12,14 +12,6 @@ export function describeLod(lod) {
     (used.length ? ` · levels ${[...new Set([used[0], used.at(-1)])].join('–')}` : '');
 }
 
-/** A header's detail, when the server paced an interactive frame to a coarser one than asked (protocol.md,
- *  Interactive detail): " · paced to ≤ 2 px", " · paced to fastest"; nothing for the request's own detail. */
-export function describeDetail(detail) {
-  if (detail === 'auto_2px') return ' · paced to ≤ 2 px';
-  if (detail === 'fastest') return ' · paced to fastest';
-  return '';
-}
-
 export class Overlay {
   constructor(element) {
     this.element = element;
@@ -40,7 +32,7 @@ export class Overlay {
       latencyMs: sent && !followUp ? shownAt - sent.sentAt : this.stats.latencyMs,
       eventLatencyMs: sent && !followUp ? shownAt - sent.eventAt : this.stats.eventLatencyMs,
       renderMs: header.render_ms, encodeMs: header.encode_ms, queueMs: header.queue_ms,
-      lod: header.lod, detail: header.detail, error: describeLod(header.lod) + describeDetail(header.detail),
+      lod: header.lod, error: describeLod(header.lod),
       ratio: header.ratio, width: header.width, height: header.height, kb: bytes / 1024, quality: header.quality,
     });
     this.render();
