@@ -76,7 +76,7 @@ set(iso_stamp ${CMAKE_CURRENT_BINARY_DIR}/ptxas_budget_sm${iso_cuda_check_arch}.
 add_custom_command(
   OUTPUT ${iso_stamp}
   COMMAND ${CMAKE_COMMAND} -DLOG=${CMAKE_CURRENT_BINARY_DIR}/iso_cuda.ptxas.txt -DARCH=${iso_cuda_check_arch}
-          -DWORK=${CMAKE_CURRENT_BINARY_DIR} -DSTAMP=${iso_stamp} -P ${CMAKE_CURRENT_SOURCE_DIR}/resource_budget.cmake
+          -DSTAMP=${iso_stamp} -P ${CMAKE_CURRENT_SOURCE_DIR}/resource_budget.cmake
   # iso_cuda: re-run whenever the backend is recompiled (which rewrites its report).
   DEPENDS iso_cuda resource_budget.cmake
   COMMENT "ptxas resource usage of the CUDA kernels (sm_${iso_cuda_check_arch}) against the budget"

@@ -2,7 +2,7 @@
 # while iso_cuda compiles), prints registers, stack and spills per kernel instantiation for one architecture, and
 # fails when one is over its budget (then no stamp is written, so the next build checks again). Run by the
 # iso_cuda_resource_check target:
-#   cmake -DLOG=…/iso_cuda.ptxas.txt -DARCH=90 -DWORK=dir -DSTAMP=file -P resource_budget.cmake
+#   cmake -DLOG=…/iso_cuda.ptxas.txt -DARCH=90 -DSTAMP=file -P resource_budget.cmake
 #
 # Budgets per instantiation (render_band<T, D>), bytes of stack frame and of spill stores, with nvcc 13.0 for
 # sm_90 (registers / stack / spill stores):
@@ -66,7 +66,6 @@ if(NOT EXISTS "${LOG}")
                       "delete iso_cuda's object files and build again")
 endif()
 file(READ "${LOG}" log)
-file(WRITE ${WORK}/ptxas_usage_sm${ARCH}.txt "${log}")
 
 # ptxas prints, per entry function and architecture: "Compiling entry function '<mangled>' for 'sm_NN'", then "N
 # bytes stack frame, S bytes spill stores, L bytes spill loads", then "Used R registers". nvcc --threads prints
@@ -106,8 +105,8 @@ foreach(line IN LISTS lines)
   endif()
 endforeach()
 if(NOT seen EQUAL 12)
-  message(FATAL_ERROR "expected ptxas figures for 12 render_band and render_band_lod instantiations, found ${seen}; the log is "
-                      "${WORK}/ptxas_usage_sm${ARCH}.txt")
+  message(FATAL_ERROR "expected ptxas figures for 12 render_band and render_band_lod instantiations, found ${seen}; the report is "
+                      "${LOG}")
 endif()
 if(failures)
   message(FATAL_ERROR "over the ptxas resource budget (cuda/resource_budget.cmake): ${failures}")

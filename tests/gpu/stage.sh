@@ -10,8 +10,9 @@
 # fault on another), -lineinfo (compute-sanitizer and ncu name source lines), ptxas' resource report from the
 # file each backend's compile writes (cuda/capture_ptxas.sh; the figures cuobjdump prints there), libstdc++ and
 # libgcc linked into the test and benchmark binaries (compute-sanitizer's and ncu's injected libraries may need a
-# newer libstdc++ than ours; isowave keeps the shared one, which libspdlog needs too), an RPATH of $ORIGIN/../lib (the staged libraries are found without
-# LD_LIBRARY_PATH, also under the tools), into build-gpu-stage/ (ISO_STAGE_BUILD). Targets:
+# newer libstdc++ than ours; isowave keeps the shared one, which libspdlog needs too), an RPATH of $ORIGIN/../lib
+# (the staged libraries are found without LD_LIBRARY_PATH, also under the tools), into build-gpu-stage/
+# (ISO_STAGE_BUILD). Targets:
 # isowave, iso_gpu_tests, iso_gpu_tests_nofma (the same tests with --fmad=false device code) and iso_gpu_bench.
 #
 # The folder:
