@@ -3,6 +3,7 @@
 # e.g. `--target isowave` for the server alone; other arguments go to CMake's configure step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source deploy/cmake-generator.sh
 target=()
 if [ "${1:-}" = "--target" ]; then
   target=(--target "$2")

@@ -6,6 +6,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config  # toolchain
+  ninja-build                       # the build's generator (deploy/build.sh; make works too)
   zlib1g-dev                        # gzip volumes, PNG output
   libturbojpeg0-dev                 # JPEG frames
   nlohmann-json3-dev                # JSON: protocol, stats, reports

@@ -21,6 +21,7 @@ case "${1:-}" in
   *) echo "usage: deploy/sanitize.sh [--fuzz SECONDS | --configure]" >&2; exit 2 ;;
 esac
 
+source "$repo/deploy/cmake-generator.sh"
 # -O1 keeps the instrumented binaries fast enough for the live tests and the stack traces readable. Portable code
 # (no -march=native), no CUDA: neither changes what the sanitizers check in host code.
 cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -45,6 +45,7 @@ command -v nvcc >/dev/null || { echo "stage.sh: nvcc is not on PATH (the GPU bin
   { echo "stage.sh: no shared folder with golden/cases.json and data/ at $shared (set ISO_SHARED_DIR)" >&2; exit 1; }
 shared=$(cd "$shared" && pwd)
 
+source "$repo/deploy/cmake-generator.sh"
 echo "stage.sh: building sm_$arch binaries in $build"
 mkdir -p "$build"
 cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=Release -DISOWAVE_CUDA=ON -DISO_CUDA_ARCHITECTURES="$arch" \
