@@ -100,8 +100,8 @@ TEST(CompactTree, CullingStaysExactForTheStoredField) {
 // (decoded from the coefficient codes), with nothing to spare: so they bound the field that is rendered, not the
 // float coefficients before rounding, and the codes round outwards (a code rounded inwards cuts a block's range
 // by up to a step). Each cell's range (nibbles of its leaf block's decoded bounds) holds its own coefficients.
-void expect_bounds_hold_stored_cells(const RenderTree& tree, int j, const char* what) {
-  const LevelView view = tree.view(j);
+void expect_bounds_hold_stored_cells(const RenderTree& tree, int level, const char* what) {
+  const LevelView view = tree.view(level);
   ASSERT_TRUE(view.mip_min[0] == nullptr && view.mip_q16[view.mip_count - 1] != nullptr) << what << ": not compact";
   float B[4][4] = {};
   bspline_bernstein_matrix<float>(3, B);
@@ -166,7 +166,7 @@ void expect_bounds_hold_stored_cells(const RenderTree& tree, int j, const char* 
       node_bounds_at(view, m, static_cast<long>(n), lo, hi);
       outside += true_lo[m][n] < lo || true_hi[m][n] > hi;
     }
-    EXPECT_EQ(outside, 0u) << what << ", level " << j << ", mip " << m;
+    EXPECT_EQ(outside, 0u) << what << ", level " << level << ", mip " << m;
   }
 }
 
