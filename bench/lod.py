@@ -8,7 +8,8 @@ depth difference across level 0's normal, over a pixel at that depth). Also reco
 (`lod_error` of --stats: max and p99 in pixels, hit pixels by level). Ratios are per view, auto over level 0,
 measured back to back on the same machine.
 
-    /usr/bin/python3 bench/lod.py build/isowave [--views 4] [--repeat 5] [--out bench/results/lod.json]
+    /usr/bin/python3 bench/lod.py build/isowave [--views 4] [--repeat 5] [--fixed-levels 1,2,3,4]
+                                                [--out bench/results/lod.json]
 """
 import argparse
 import json
@@ -89,11 +90,16 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--budgets", default="0.5,2")
     ap.add_argument("--lod-bias", default="1")
+    # Whole frames at one coarse level, held to the first budget like an auto frame: the share of hits each level
+    # alone renders within it, measured against level 0, and what that level costs, bound what any choice of
+    # levels per pixel could gain here (the auto level's bounds are conservative; these are the true distances).
+    ap.add_argument("--fixed-levels", default="", help="e.g. 1,2,3,4")
     ap.add_argument("--out", default=str(ROOT / "bench/results/lod.json"))
     a = ap.parse_args()
     budgets = [float(b) for b in a.budgets.split(",")]
     modes = [("level0", ["--level", "0"], 0.0)]
     modes += [(f"auto_{b:g}px", ["--level", "auto", "--lod-pixels", f"{b:g}", "--lod-bias", a.lod_bias], b) for b in budgets]
+    modes += [(f"level{k}", ["--level", k], budgets[0]) for k in a.fixed_levels.split(",") if k]
     modes += [("fastest", ["--level", "auto", "--lod-pixels", "fastest", "--lod-bias", a.lod_bias], math.inf)]
     report = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "repeat": a.repeat, "lod_bias": a.lod_bias,
               "scenes": []}
@@ -125,7 +131,7 @@ def main():
                     for key in ("holes", "false_hits", "over_budget", "reference_hits"):
                         summary[name][key] = sum(r[key] for r in rows[name])
                     summary[name]["over_budget_or_hole_share"] = (summary[name]["holes"] + summary[name]["over_budget"]) / max(summary[name]["reference_hits"], 1)
-                    summary[name]["reported_max_px"] = max((r["lod_error"]["max_px"] or 0) for r in rows[name]) if math.isfinite(dict((m[0], m[2]) for m in modes)[name]) else None
+                    summary[name]["reported_max_px"] = max((r["lod_error"]["max_px"] or 0) for r in rows[name]) if name.startswith("auto") else None
                     levels = np.sum([r["lod_error"]["hit_pixels_by_level"] for r in rows[name]], axis=0)
                     summary[name]["hit_pixels_by_level"] = levels.tolist()
             report["scenes"].append({"scene": sc["name"], "summary": summary, "views": rows})
