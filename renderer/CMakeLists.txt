@@ -15,6 +15,10 @@ endif()
 # backend sets its own device flags.
 if(ISOWAVE_NATIVE)
   target_compile_options(iso_renderer PUBLIC $<$<COMPILE_LANGUAGE:CXX>:-march=native>)
+else()
+  # Without AVX, GCC notes that the per-ray code's 32-byte lane vectors would be passed differently in an AVX
+  # build (-Wpsabi). Those functions are inline, built with one set of flags per binary: no call crosses the two.
+  target_compile_options(iso_renderer PUBLIC $<$<COMPILE_LANGUAGE:CXX>:-Wno-psabi>)
 endif()
 # The per-ray code must stay deterministic: no -ffast-math, but allow contraction into FMAs, and let sqrt
 # and friends compile inline (no errno, no trap semantics; results are the same IEEE values).

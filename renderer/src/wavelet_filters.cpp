@@ -77,11 +77,12 @@ Filter daubechies_polynomial(int K) {
 Filter alternating_flip(const Filter& f) {
   Filter r;
   r.first = 1 - f.last();
-  r.taps.resize(f.taps.size());
-  for (std::size_t i = 0; i < r.taps.size(); ++i) {
+  // reserve + push_back: GCC 12 warned of a null dereference inside resize's default-append (a false positive).
+  r.taps.reserve(f.taps.size());
+  for (std::size_t i = 0; i < f.taps.size(); ++i) {
     const int k = r.first + static_cast<int>(i);
     const double sign = (k % 2 == 0) ? -1.0 : 1.0;
-    r.taps[i] = sign * f.at(1 - k);
+    r.taps.push_back(sign * f.at(1 - k));
   }
   return r;
 }

@@ -201,7 +201,9 @@ TEST(ProtoSerialize, ErrorMessages) {
   EXPECT_FALSE(b.contains("field"));
   expect_matches_schema(b, "server/error");
   // Invalid UTF-8 echoed from a client is replaced, not thrown.
-  EXPECT_NO_THROW(json::parse(error_json(ErrorCode::unknown_dataset, "no dataset \xff\xfe", 1, "dataset")));
+  json replaced;
+  EXPECT_NO_THROW(replaced = json::parse(error_json(ErrorCode::unknown_dataset, "no dataset \xff\xfe", 1, "dataset")));
+  EXPECT_EQ(replaced["code"], "unknown_dataset");
 
   const json h = json::parse(http_error_json(ErrorCode::too_large, "too big", "width"));
   EXPECT_EQ(h["error"]["code"], "too_large");

@@ -239,7 +239,11 @@ TEST(Registry, AFramesSecondTreeIsHeldWhileItRendersAndOnlyWeaklyAfter) {
   EXPECT_TRUE(both_counted) << "while the frame renders, both its trees are resident and counted";
   ASSERT_TRUE(out.header.legend.has_value());
   EXPECT_EQ(out.header.legend->by, ColorBy::second_dataset);
-  EXPECT_EQ(out.header.legend->hi, second.lock()->value_range()[1]);  // the ramp's range, not the sphere's
+  {  // held only for this check: the frame's own hold on it is what the rest of the test watches
+    const auto second_tree = second.lock();
+    ASSERT_NE(second_tree, nullptr);
+    EXPECT_EQ(out.header.legend->hi, second_tree->value_range()[1]);  // the ramp's range, not the sphere's
+  }
   std::this_thread::sleep_for(50ms);  // the encoder has let go of the frame it delivered
   auto last = sched.last_rendered(session);
   ASSERT_TRUE(last);
