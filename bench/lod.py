@@ -131,7 +131,8 @@ def main():
                     for key in ("holes", "false_hits", "over_budget", "reference_hits"):
                         summary[name][key] = sum(r[key] for r in rows[name])
                     summary[name]["over_budget_or_hole_share"] = (summary[name]["holes"] + summary[name]["over_budget"]) / max(summary[name]["reference_hits"], 1)
-                    summary[name]["reported_max_px"] = max((r["lod_error"]["max_px"] or 0) for r in rows[name]) if name.startswith("auto") else None
+                    auto = name.startswith("auto")  # fixed levels and "fastest" report no bound
+                    summary[name]["reported_max_px"] = max((r["lod_error"]["max_px"] or 0) for r in rows[name]) if auto else None
                     levels = np.sum([r["lod_error"]["hit_pixels_by_level"] for r in rows[name]], axis=0)
                     summary[name]["hit_pixels_by_level"] = levels.tolist()
             report["scenes"].append({"scene": sc["name"], "summary": summary, "views": rows})

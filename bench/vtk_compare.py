@@ -3,16 +3,17 @@
 
 VTK: vtkFlyingEdges3D extracts the isosurface of the raw samples (its normals from the samples' gradient), and
 vtkPolyDataMapper draws the triangles in an 800×600 window, one sample per pixel, through Mesa's llvmpipe
-(software OpenGL, in Xvfb); a frame is one Render() of an orbit step plus the read-back of its pixels (a server would encode
-them). isowave: `isowave render --repeat R` at the same camera (CONVENTIONS §4: eye, target, up +z, fovy), its
-frame_ms median. The two alternate for --rounds rounds; the reported ratio is the median of the per-round ratios,
-with their range. The extraction (a new isovalue means a new mesh) is timed too: isowave needs none.
+(software OpenGL, in Xvfb); a frame is one Render() of an orbit step plus the read-back of its pixels (a server
+would encode them). isowave: `isowave render --repeat R` at the same camera (CONVENTIONS §4: eye, target, up +z,
+fovy), its frame_ms median. The two alternate for --rounds rounds; the reported ratio is the median of the
+per-round ratios, with their range. The extraction (a new isovalue means a new mesh) is timed too: isowave needs
+none.
 
 Needs, beyond the project's test packages (not installed by deploy/install-deps.sh; only this benchmark uses
 them): apt-get install --no-install-recommends python3-vtk9 xvfb xauth. Run it under Xvfb:
 
     xvfb-run -a -s "-screen 0 1024x768x24" /usr/bin/python3 bench/vtk_compare.py build/isowave [--rounds 5]
-        [--repeat 9] [--degree 3] [--out bench/results/vtk_compare.json]
+        [--repeat 9] [--degree 3] [--images DIR] [--out bench/results/vtk_compare.json]
 """
 import argparse
 import gzip
