@@ -73,9 +73,12 @@ void BuildArgs::add_to(CLI::App& app) {
   app.add_option("--levels", levels, "Coarse wavelet levels beyond level 0 (-1: automatic)")->capture_default_str();
   app.add_option("--dual", dual, "Vanishing moments of the dual wavelet (0: the default pair for the degree)");
   app.add_option("--border", border, "DWT border rule")->check(CLI::IsMember({"mirror", "periodic", "zero"}))->capture_default_str();
-  auto* k = app.add_option("--keep", keep, "Compression: keep this fraction of the largest detail coefficients")
+  // Neither saves memory: the kept details are synthesized back into dense levels (README, Measured results).
+  auto* k = app.add_option("--keep", keep,
+                           "Compression: keep this fraction of the largest detail coefficients (saves no memory)")
                 ->check(CLI::Range(0.0, 1.0));
-  auto* t = app.add_option("--threshold", threshold, "Compression: drop detail coefficients below this magnitude")
+  auto* t = app.add_option("--threshold", threshold,
+                           "Compression: drop detail coefficients below this magnitude (saves no memory)")
                 ->check(CLI::NonNegativeNumber);
   k->excludes(t);
   app.add_flag("--no-cell-ranges", no_cell_ranges,

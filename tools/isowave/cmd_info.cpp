@@ -230,7 +230,11 @@ void print_text(const Loaded& l) {
   if (t.level(0).coef_bits < 32) std::printf(", compact codes %.1f", st.pack_ms);
   std::printf(")\n");
   if (st.compressed)
-    std::printf("compression   ratio %.2f (%zu of %zu details kept)\n", st.compression_ratio, st.kept_details, st.detail_coefficients);
+    // The ratio counts coefficients: the kept details are synthesized back into dense levels, so the resident
+    // bytes above are those of an uncompressed tree (--coef-bits is what saves memory).
+    std::printf("compression   %.2fx fewer coefficients (%zu of %zu details kept); no memory saved, the levels stay "
+                "dense (--coef-bits 16 saves memory)\n",
+                st.compression_ratio, st.kept_details, st.detail_coefficients);
   else
     std::printf("compression   none\n");
   std::printf("error         RMSE %.4g, max abs %.4g, PSNR %.2f dB (level 0 at the samples)\n", st.error.rmse,
