@@ -99,7 +99,13 @@ def main():
     budgets = [float(b) for b in a.budgets.split(",")]
     modes = [("level0", ["--level", "0"], 0.0)]
     modes += [(f"auto_{b:g}px", ["--level", "auto", "--lod-pixels", f"{b:g}", "--lod-bias", a.lod_bias], b) for b in budgets]
-    modes += [(f"level{k}", ["--level", k], budgets[0]) for k in a.fixed_levels.split(",") if k]
+    try:
+        fixed = sorted({int(k) for k in a.fixed_levels.split(",") if k.strip()})
+    except ValueError:
+        sys.exit(f"lod.py: --fixed-levels takes level numbers like 1,2,3 (got {a.fixed_levels!r})")
+    if any(k < 1 for k in fixed):
+        sys.exit("lod.py: --fixed-levels are coarse levels, 1 and up (level 0 is always rendered)")
+    modes += [(f"level{k}", ["--level", str(k)], budgets[0]) for k in fixed]
     modes += [("fastest", ["--level", "auto", "--lod-pixels", "fastest", "--lod-bias", a.lod_bias], math.inf)]
     report = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "repeat": a.repeat, "lod_bias": a.lod_bias,
               "scenes": []}

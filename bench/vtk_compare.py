@@ -92,7 +92,7 @@ def vtk_scene(samples, frames, png=None):
         writer.SetFileName(png)
         writer.SetInputConnection(grab.GetOutputPort())
         writer.Write()
-    return {"extract_ms": extract_ms, "triangles": mesh.GetNumberOfCells(), "frame_ms": statistics.median(times),
+    return {"vtk": vtk.vtkVersion.GetVTKVersion(), "extract_ms": extract_ms, "triangles": mesh.GetNumberOfCells(), "frame_ms": statistics.median(times),
             "opengl": renderer_line}
 
 
@@ -114,6 +114,8 @@ def main():
     ap.add_argument("--out", default=str(ROOT / "bench/results/vtk_compare.json"))
     ap.add_argument("--images", help="folder for the last round's frames, vtk.png and isowave.png")
     a = ap.parse_args()
+    if a.rounds < 1 or a.repeat < 1:
+        sys.exit("vtk_compare.py: --rounds and --repeat must be at least 1")
     if not os.environ.get("DISPLAY"):
         sys.exit("vtk_compare.py: no DISPLAY; run it under xvfb-run (see --help)")
     samples = np.frombuffer(gzip.decompress(FOOT.read_bytes()), dtype=np.uint8).reshape(256, 256, 256)
@@ -132,7 +134,7 @@ def main():
     ratios = [x["ratio"] for x in rounds]
     report = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "degree": a.degree, "iso": ISO,
               "size": list(SIZE), "eye": EYE, "target": TARGET, "fovy": FOVY, "repeat": a.repeat,
-              "opengl": rounds[0]["vtk"]["opengl"], "triangles": rounds[0]["vtk"]["triangles"],
+              "vtk": rounds[0]["vtk"]["vtk"], "opengl": rounds[0]["vtk"]["opengl"], "triangles": rounds[0]["vtk"]["triangles"],
               "vtk_frame_ms_median": statistics.median(x["vtk"]["frame_ms"] for x in rounds),
               "vtk_extract_ms_median": statistics.median(x["vtk"]["extract_ms"] for x in rounds),
               "isowave_frame_ms_median": statistics.median(x["isowave_ms"] for x in rounds),
