@@ -25,7 +25,7 @@ source "$repo/deploy/cmake-generator.sh"
 # -O1 keeps the instrumented binaries fast enough for the live tests and the stack traces readable. Portable code
 # (no -march=native), no CUDA: neither changes what the sanitizers check in host code.
 cmake -S "$repo" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_COMPILER="${CXX:-clang++}" -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" -DCMAKE_CXX_FLAGS="-Wno-psabi" \
+  -DCMAKE_CXX_COMPILER="${CXX:-clang++}" -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" \
   -DISO_SANITIZE=address,undefined -DISO_FUZZ=ON \
   -DISOWAVE_CUDA=OFF -DISOWAVE_NATIVE=OFF -DISO_BUILD_TESTS=ON >/dev/null
 [[ $mode == configure ]] && exit 0
